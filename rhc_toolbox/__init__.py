@@ -1,0 +1,29 @@
+"""rhc_toolbox: receding-horizon formation control of USVs in ocean currents.
+
+One symbolic RHC problem (CasADi), interchangeable backends, the paper scenario.
+
+>>> import rhc_toolbox
+>>> scenario = rhc_toolbox.load_scenario("paper-square", duration=2.0)
+>>> result = rhc_toolbox.simulate(scenario, solver="pso", seed=0)
+"""
+
+from __future__ import annotations
+
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.scenarios import load_scenario
+from rhc_toolbox.simulate import SimulationResult, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ProblemParameters",
+    "RHCProblem",
+    "Scenario",
+    "ScenarioError",
+    "SimulationResult",
+    "__version__",
+    "load_scenario",
+    "simulate",
+]

@@ -1,0 +1,115 @@
+"""Command line: ``rhc-toolbox run`` and ``rhc-toolbox list`` (DESIGN.md §6).
+
+Bad input (an invalid scenario field, an unknown name) is reported in one line naming
+the field and what is allowed, with exit code 2 and nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from rhc_toolbox import solvers
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.estimators import available_estimators
+from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
+
+EXIT_BAD_INPUT = 2
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    overrides = dict(parse_assignment(item) for item in args.set or [])
+    for key in ("solver", "estimator"):
+        if getattr(args, key, None):
+            overrides[f"{key}.name"] = getattr(args, key)
+    if getattr(args, "seed", None) is not None:
+        overrides["seed"] = args.seed
+    return load_scenario(args.scenario, **overrides)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from rhc_toolbox.plotting import animate, save_figures
+    from rhc_toolbox.simulate import simulate
+
+    scenario = _scenario(args)
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{scenario.solver.name}-seed{scenario.seed}"
+    result = simulate(scenario, progress=not args.quiet)
+    result.save(out)
+    written = [out / "result.npz", out / "summary.json"]
+    if args.plot:
+        written += save_figures(result, out)
+    if args.animate:
+        written.append(animate(result, out / "animation.gif"))
+    summary = result.summary()
+    brief = {
+        k: summary[k]
+        for k in (
+            "scenario",
+            "solver",
+            "seed",
+            "mean_error",
+            "steady_error",
+            "collisions_per_window",
+            "min_distance",
+            "solve_time_ms",
+            "fallbacks",
+            "wall_time_s",
+        )
+    }
+    print(json.dumps(brief, indent=2))
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    print("scenarios:  " + ", ".join(bundled()))
+    print("solvers:    " + ", ".join(solvers.available()))
+    print("estimators: " + ", ".join(available_estimators()))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``rhc-toolbox`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="rhc-toolbox",
+        description="Receding-horizon formation control of USVs in ocean currents.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate one scenario and write results")
+    run.add_argument("scenario", nargs="?", default="paper-square", help="bundled name or TOML path")
+    run.add_argument("--solver", help=f"backend: {', '.join(solvers.available())}")
+    run.add_argument("--estimator", help=f"current estimator: {', '.join(available_estimators())}")
+    run.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    run.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. solver.generations=100"
+    )
+    run.add_argument("--out", help="output folder (default: runs/<scenario>-<solver>-seed<N>)")
+    run.add_argument("--plot", action="store_true", help="write PNG figures")
+    run.add_argument("--animate", action="store_true", help="write animation.gif")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    lst = sub.add_parser("list", help="list bundled scenarios, solvers and estimators")
+    lst.set_defaults(func=_cmd_list)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rhc-toolbox`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ScenarioError as error:
+        print(f"rhc-toolbox: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

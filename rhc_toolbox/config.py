@@ -1,0 +1,134 @@
+"""Typed conversion of plain TOML data into frozen, validated dataclasses.
+
+One generic converter serves every scenario table and every backend's options: it
+follows the dataclass field annotations (``float``, ``int``, ``bool``, ``str``,
+``tuple[X, ...]``, fixed-length tuples, nested dataclasses and ``dict[str, X]``),
+rejects unknown keys, missing fields, wrong shapes and non-finite numbers, and prefixes
+every error with the dotted path of the offending field. Range checks live in each
+dataclass's ``__post_init__`` and raise :class:`~rhc_toolbox.errors.ScenarioError` with
+the bare field name; the converter adds the path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, TypeVar
+
+from rhc_toolbox.errors import ScenarioError
+
+T = TypeVar("T")
+
+
+def _describe(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _convert(value: object, annotation: Any, path: str) -> Any:
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ScenarioError(path, f"must be a number (got {_describe(value)})")
+        number = float(value)
+        if not math.isfinite(number):
+            raise ScenarioError(path, f"must be a finite number (got {value})")
+        return number
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(path, f"must be an integer (got {_describe(value)})")
+        return value
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(path, f"must be true or false (got {_describe(value)})")
+        return value
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ScenarioError(path, f"must be a string (got {_describe(value)})")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ScenarioError(path, f"must be an array (got {_describe(value)})")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ScenarioError(
+                path, f"must have exactly {len(args)} entries (got {len(value)})"
+            )
+        return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin in (dict, Mapping):
+        if not isinstance(value, Mapping):
+            raise ScenarioError(path, f"must be a table (got {_describe(value)})")
+        return types.MappingProxyType(
+            {str(k): _convert(v, args[1], f"{path}.{k}") for k, v in value.items()}
+        )
+    if dataclasses.is_dataclass(annotation) and isinstance(annotation, type):
+        return from_mapping(annotation, value, path)
+    raise TypeError(f"unsupported annotation {annotation!r} at {path}")  # pragma: no cover
+
+
+def from_mapping(cls: type[T], data: object, path: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from plain data, validating everything.
+
+    Parameters
+    ----------
+    cls
+        A dataclass type whose annotations drive the conversion.
+    data
+        A mapping (typically parsed TOML).
+    path
+        Dotted path of ``data`` inside the scenario, used in error messages.
+
+    Raises
+    ------
+    ScenarioError
+        On an unknown key, a missing field, a wrong type or shape, a non-finite number
+        or a range violation; the message names the field and what is allowed.
+    """
+    if not isinstance(data, Mapping):
+        raise ScenarioError(path, f"must be a table (got {_describe(data)})")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = f"{path}.{unknown[0]}" if path else unknown[0]
+        raise ScenarioError(
+            where, f"unknown key; allowed keys here: {', '.join(sorted(fields))}"
+        )
+    kwargs: dict[str, Any] = {}
+    for name, field in fields.items():
+        sub = f"{path}.{name}" if path else name
+        if name not in data:
+            no_default = (
+                field.default is dataclasses.MISSING
+                and field.default_factory is dataclasses.MISSING
+            )
+            if no_default:
+                raise ScenarioError(sub, "missing required field")
+            continue
+        kwargs[name] = _convert(data[name], hints[name], sub)
+    try:
+        return cls(**kwargs)
+    except ScenarioError as error:
+        raise error.within(path) if path else error from None
+
+
+def to_plain(obj: object) -> Any:
+    """Convert a (nested) dataclass back to plain TOML/JSON-compatible data."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Mapping):
+        return {str(k): to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, tuple | list):
+        return [to_plain(v) for v in obj]
+    return obj
+
+
+def check(condition: bool, field: str, message: str) -> None:
+    """Raise :class:`ScenarioError` for ``field`` unless ``condition`` holds."""
+    if not condition:
+        raise ScenarioError(field, message)

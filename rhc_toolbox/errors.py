@@ -1,0 +1,25 @@
+"""Exceptions with a fixed meaning for users of the toolbox."""
+
+from __future__ import annotations
+
+
+class ScenarioError(ValueError):
+    """Invalid scenario input, raised at load time before any solver is built.
+
+    Parameters
+    ----------
+    field
+        Dotted path of the offending field, e.g. ``"controller.horizon"``.
+    message
+        What is wrong and what is allowed.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}" if field else message)
+
+    def within(self, prefix: str) -> ScenarioError:
+        """Return the same error with ``prefix`` prepended to the field path."""
+        field = f"{prefix}.{self.field}" if self.field else prefix
+        return ScenarioError(field, self.message)

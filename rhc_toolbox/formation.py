@@ -1,0 +1,194 @@
+"""Formation patterns, their schedule, the neighbor graph and desired states (Eq. 2, 4).
+
+Offsets p_j are in the path frame and rotate with the reference heading ψ_r
+(DESIGN.md §3). Desired positions follow Eq. 2 (positions only); the desired heading,
+speed and yaw rate follow from the desired path itself by finite differences over the
+horizon (Eq. 4): ψ_jd = atan2(ẏ_jd, ẋ_jd), u_jd = |ṗ_jd|, ω_jd = ψ̇_jd (unwrapped).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox.reference import PolylineReference
+from rhc_toolbox.scenario import FormationConfig
+
+FloatArray = npt.NDArray[np.float64]
+
+_STILL = 1e-9  # below this desired speed (m/s) the heading falls back to ψ_r
+
+
+def _rotate(vectors: FloatArray, psi: FloatArray) -> FloatArray:
+    """Rotate 2-D vectors (K × 2) by angles ψ (K,): the planar part of R(ψ)."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.stack(
+        [c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]], axis=1
+    )
+
+
+@dataclass(frozen=True)
+class DesiredHorizon:
+    """Desired states of one vehicle over a horizon of M steps.
+
+    Attributes
+    ----------
+    eta_d
+        Desired poses [x_d, y_d, ψ_d] at steps 0..M, shape (M+1, 3).
+    u_d
+        Desired speeds u_jd at steps 0..M, shape (M+1,).
+    omega_d
+        Desired yaw rates ω_jd at steps 0..M−1, shape (M,).
+    """
+
+    eta_d: FloatArray
+    u_d: FloatArray
+    omega_d: FloatArray
+
+
+@dataclass(frozen=True)
+class Formation:
+    """Patterns with a time schedule, the neighbor graph and the reference path.
+
+    Attributes
+    ----------
+    reference
+        The reference path η_r(t).
+    pattern_offsets
+        Offsets of every scheduled entry, shape (n_entries, N, 2), path frame.
+    starts
+        Start time of every scheduled entry (s), increasing, first 0.
+    pattern_names
+        Name of the pattern of every scheduled entry.
+    mu
+        μ_j ∈ {0, 1}: the reference is available to vehicle j.
+    neighbors
+        N_j as 0-based vehicle indices.
+    """
+
+    reference: PolylineReference
+    pattern_offsets: FloatArray
+    starts: FloatArray
+    pattern_names: tuple[str, ...]
+    mu: tuple[int, ...]
+    neighbors: tuple[tuple[int, ...], ...]
+
+    @classmethod
+    def from_config(cls, config: FormationConfig, reference: PolylineReference) -> Formation:
+        """Build from the ``[formation]`` table (neighbor ids there are 1-based)."""
+        offsets = np.array(
+            [config.patterns[e.pattern] for e in config.schedule], dtype=float
+        )
+        return cls(
+            reference=reference,
+            pattern_offsets=offsets,
+            starts=np.array([e.start for e in config.schedule], dtype=float),
+            pattern_names=tuple(e.pattern for e in config.schedule),
+            mu=tuple(config.graph.mu),
+            neighbors=tuple(tuple(i - 1 for i in n) for n in config.graph.neighbors),
+        )
+
+    @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles N."""
+        return int(self.pattern_offsets.shape[1])
+
+    def entry_at(self, times: npt.ArrayLike) -> npt.NDArray[np.intp]:
+        """Index of the active schedule entry at ``times``."""
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        return np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.starts) - 1)
+
+    def pattern_at(self, time: float) -> str:
+        """Name of the pattern active at ``time``."""
+        return self.pattern_names[int(self.entry_at(time)[0])]
+
+    def desired_positions(
+        self, j: int, times: npt.ArrayLike, positions: FloatArray
+    ) -> FloatArray:
+        """Desired positions of vehicle ``j`` (Eq. 2, positions only).
+
+        Parameters
+        ----------
+        j
+            0-based vehicle index.
+        times
+            Times t (K,) at which the desired positions are wanted.
+        positions
+            Positions every vehicle is believed to have at ``times``, shape (N, K, 2);
+            only the rows of N_j are read.
+
+        Returns
+        -------
+        numpy.ndarray
+            (K × 2): (Σ_{i∈N_j}(p_i + R(ψ_r)(p_j − p_i)) + μ_j(p_r + R(ψ_r)p_j)) / (N_j + μ_j).
+        """
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        p_r, psi_r = self.reference.pose(t)
+        offsets = self.pattern_offsets[self.entry_at(t)]  # (K, N, 2)
+        total = self.mu[j] * (p_r + _rotate(offsets[:, j], psi_r))
+        for i in self.neighbors[j]:
+            total = total + positions[i] + _rotate(offsets[:, j] - offsets[:, i], psi_r)
+        return np.asarray(total / (len(self.neighbors[j]) + self.mu[j]), dtype=float)
+
+    def desired_horizon(
+        self, j: int, t: float, dt: float, horizon: int, positions: FloatArray
+    ) -> DesiredHorizon:
+        """Desired poses, speeds and yaw rates of vehicle ``j`` over the horizon.
+
+        Parameters
+        ----------
+        j
+            0-based vehicle index.
+        t
+            Current time t_k.
+        dt
+            Step δt.
+        horizon
+            M.
+        positions
+            Believed positions of every vehicle at t_k + mδt for m = 0..M+1,
+            shape (N, M+2, 2) (neighbors' shifted broadcasts, Alg. 1 line 1).
+        """
+        times = t + dt * np.arange(horizon + 2)
+        p_d = self.desired_positions(j, times, positions)
+        velocity = np.diff(p_d, axis=0) / dt  # steps 0..M
+        speed = np.linalg.norm(velocity, axis=1)
+        _, psi_r = self.reference.pose(times[:-1])
+        psi = np.where(speed > _STILL, np.arctan2(velocity[:, 1], velocity[:, 0]), psi_r)
+        psi = np.unwrap(psi)
+        eta_d = np.column_stack([p_d[:-1], psi])
+        return DesiredHorizon(eta_d=eta_d, u_d=speed, omega_d=np.diff(psi) / dt)
+
+    def desired_now(self, t: float, positions: FloatArray) -> FloatArray:
+        """Desired positions (N × 2) of all vehicles at time ``t`` from actual positions.
+
+        Used by the metric of Eq. 29: η_jd from Eq. 2 with the actual states.
+        """
+        pos = positions[:, None, :]
+        return np.vstack([self.desired_positions(j, [t], pos) for j in range(self.n_vehicles)])
+
+
+def shift_trajectory(trajectory: FloatArray, n_points: int) -> FloatArray:
+    """Shift a broadcast trajectory one step and extend it at constant velocity.
+
+    Parameters
+    ----------
+    trajectory
+        Broadcast prediction (M+1, d) made at the previous step (steps 0..M).
+    n_points
+        Number of points wanted, starting at the current step.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n_points, d): rows 1.. of ``trajectory``, extrapolated linearly with the last
+        step's increment when more points are asked for (Alg. 1 lines 1, 17).
+    """
+    shifted = trajectory[1:]
+    step = trajectory[-1] - trajectory[-2] if len(trajectory) >= 2 else np.zeros_like(trajectory[-1])
+    if len(shifted) >= n_points:
+        return np.array(shifted[:n_points], dtype=float)
+    extra = shifted[-1] + step * np.arange(1, n_points - len(shifted) + 1)[:, None]
+    return np.vstack([shifted, extra])

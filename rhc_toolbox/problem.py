@@ -1,0 +1,278 @@
+"""The RHC problem of Eq. 9–12, written once in CasADi.
+
+:class:`RHCProblem` builds, once per structure (:class:`ProblemSettings`), the symbolic
+rollout over M Euler steps and the cost terms of Eq. 10 as separate
+:class:`casadi.Function` objects of ``(z, p)``:
+
+- ``rollout``: predicted poses η^0..η^M (3 × (M+1));
+- ``errors``: body-frame errors η_e^0..η_e^M of Eq. 3 (3 × (M+1));
+- ``tracking_cost``: (γ/2)|η_e^M|² + Σ_m δt(η_e^mᵀQη_e^m + u_e^mᵀRu_e^m);
+- ``collision_indicator``: h^m, m = 0..M−1 (1 when closer than d_safe to any other
+  vehicle's broadcast position at step m);
+- ``cost``: tracking_cost + Σ_m δt·P·h^m — the one cost every backend reports;
+- ``collision_margins``: |p^m − o_i^m|² − d_safe² for m = 1..M (smooth, for IPOPT);
+- ``terminal_residuals``: [y_e^M, x_e^M] of the terminal region Ω (Eq. 22).
+
+``z`` is the decision vector of Eq. 17, ``[u_0..u_{M−1}, ω_0..ω_{M−1}]``; ``p`` packs a
+:class:`ProblemParameters`. Backends get everything from this object; it knows no
+solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox import model
+from rhc_toolbox.scenario import Scenario
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ProblemSettings:
+    """Everything that fixes the structure and constants of the symbolic problem."""
+
+    horizon: int
+    dt: float
+    gamma: float
+    Q: tuple[float, float, float]
+    R: tuple[float, float]
+    collision_penalty: float
+    d_safe: float
+    u_min: float
+    u_max: float
+    omega_max: float
+    K_x: float
+    K_psi: float
+    n_others: int
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> ProblemSettings:
+        """Per-vehicle problem settings of a scenario (n_others = N − 1)."""
+        c, v = scenario.controller, scenario.vehicles
+        return cls(
+            horizon=c.horizon,
+            dt=c.dt,
+            gamma=c.gamma,
+            Q=c.Q,
+            R=c.R,
+            collision_penalty=c.collision_penalty,
+            d_safe=c.d_safe,
+            u_min=v.u_min,
+            u_max=v.u_max,
+            omega_max=v.omega_max,
+            K_x=c.K_x,
+            K_psi=c.K_psi,
+            n_others=v.count - 1,
+        )
+
+
+@dataclass(frozen=True)
+class ProblemParameters:
+    """Numerical data of one vehicle's RHC problem at one time step.
+
+    Attributes
+    ----------
+    eta0
+        Measured pose η_j(t_k), shape (3,).
+    eta_d
+        Desired poses at steps 0..M, shape (M+1, 3).
+    u_d
+        Desired speeds at steps 0..M, shape (M+1,).
+    omega_d
+        Desired yaw rates at steps 0..M−1, shape (M,).
+    current
+        Current estimate V̂_c = [V_x, V_y] held over the horizon, shape (2,).
+    others
+        Other vehicles' broadcast positions at steps 0..M, shape (N−1, M+1, 2).
+    """
+
+    eta0: FloatArray
+    eta_d: FloatArray
+    u_d: FloatArray
+    omega_d: FloatArray
+    current: FloatArray
+    others: FloatArray
+
+
+class RHCProblem:
+    """One vehicle's RHC problem (Eq. 10–12), built once from :class:`ProblemSettings`.
+
+    Parameters
+    ----------
+    settings
+        Structure and constants. Problems with equal settings are interchangeable.
+    """
+
+    def __init__(self, settings: ProblemSettings) -> None:
+        self.settings = settings
+        M = settings.horizon
+        self.n_z = 2 * M
+        self.n_p = 3 + 3 * (M + 1) + (M + 1) + M + 2 + 2 * settings.n_others * (M + 1)
+        self.lower = np.concatenate([np.full(M, settings.u_min), np.full(M, -settings.omega_max)])
+        self.upper = np.concatenate([np.full(M, settings.u_max), np.full(M, settings.omega_max)])
+        self._batches: dict[tuple[str, int], BatchEvaluator] = {}
+        self._build()
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> RHCProblem:
+        """The per-vehicle problem of a scenario."""
+        return cls(ProblemSettings.from_scenario(scenario))
+
+    @property
+    def horizon(self) -> int:
+        """Number of prediction steps M."""
+        return self.settings.horizon
+
+    # -- parameters ---------------------------------------------------------------
+    def pack(self, params: ProblemParameters) -> FloatArray:
+        """Flatten :class:`ProblemParameters` into the parameter vector ``p``."""
+        M, n_o = self.horizon, self.settings.n_others
+        parts = (
+            (params.eta0, (3,), "eta0"),
+            (params.eta_d, (M + 1, 3), "eta_d"),
+            (params.u_d, (M + 1,), "u_d"),
+            (params.omega_d, (M,), "omega_d"),
+            (params.current, (2,), "current"),
+            (params.others, (n_o, M + 1, 2), "others"),
+        )
+        for array, shape, name in parts:
+            if np.shape(array) != shape:
+                raise ValueError(f"ProblemParameters.{name}: expected shape {shape}, got {np.shape(array)}")
+        return np.concatenate([np.asarray(a, dtype=float).ravel() for a, _, _ in parts])
+
+    def split(self, z: npt.ArrayLike) -> FloatArray:
+        """Decision vector (2M,) → inputs (M × 2) with columns [u, ω]."""
+        z = np.asarray(z, dtype=float)
+        return np.column_stack([z[: self.horizon], z[self.horizon :]])
+
+    @staticmethod
+    def join(inputs: npt.ArrayLike) -> FloatArray:
+        """Inputs (M × 2) → decision vector (2M,) of Eq. 17."""
+        return np.asarray(inputs, dtype=float).T.ravel().copy()
+
+    # -- symbolic construction ------------------------------------------------------
+    def _unpack(self, p: ca.SX) -> tuple[ca.SX, ...]:
+        M, n_o = self.horizon, self.settings.n_others
+        sizes = [3, 3 * (M + 1), M + 1, M, 2, 2 * n_o * (M + 1)]
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        eta0, eta_d, u_d, omega_d, current, others = (
+            p[int(offsets[i]) : int(offsets[i + 1])] for i in range(len(sizes))
+        )
+        # row-major (M+1, 3) and (n_o, M+1, 2) blocks, read as CasADi column-major
+        eta_d = ca.reshape(eta_d, 3, M + 1)
+        others = ca.reshape(others, 2, n_o * (M + 1))
+        return eta0, eta_d, u_d, omega_d, current, others
+
+    def _build(self) -> None:
+        s = self.settings
+        M, n_o, dt = s.horizon, s.n_others, s.dt
+        z = ca.SX.sym("z", self.n_z)
+        p = ca.SX.sym("p", self.n_p)
+        eta0, eta_d, u_d, omega_d, current, others = self._unpack(p)
+        Q = ca.diag(ca.DM(s.Q))
+        R = ca.diag(ca.DM(s.R))
+
+        etas = [eta0]
+        for m in range(M):
+            etas.append(model.euler_step(etas[-1], ca.vertcat(z[m], z[M + m]), current, dt))
+        errors = [model.body_error(etas[m], eta_d[:, m]) for m in range(M + 1)]
+        running = 0
+        input_errors = []
+        for m in range(M):
+            u_e = model.control_split(
+                ca.vertcat(z[m], z[M + m]), etas[m][2], errors[m][2], u_d[m], omega_d[m], current
+            )
+            input_errors.append(u_e)
+            running += ca.bilin(Q, errors[m]) + ca.bilin(R, u_e)
+        tracking = 0.5 * s.gamma * ca.sumsqr(errors[M]) + dt * running
+
+        d2 = s.d_safe**2
+        indicator = []
+        margins = []
+        for m in range(M + 1):
+            dist2 = [
+                ca.sumsqr(etas[m][:2] - others[:, i * (M + 1) + m]) for i in range(n_o)
+            ]
+            if m < M:
+                close = sum((ca.if_else(d < d2, 1, 0) for d in dist2), ca.SX(0))
+                indicator.append(ca.if_else(close > 0, 1, 0))
+            if m >= 1:
+                margins.extend(d - d2 for d in dist2)
+        h = ca.vertcat(*indicator)
+        cost = tracking + dt * s.collision_penalty * ca.sum1(h)
+
+        X = ca.horzcat(*etas)
+        E = ca.horzcat(*errors)
+        args, names = [z, p], ["z", "p"]
+        self.rollout = ca.Function("rollout", args, [X], names, ["eta"])
+        self.errors = ca.Function("errors", args, [E], names, ["eta_e"])
+        self.input_errors = ca.Function(
+            "input_errors", args, [ca.horzcat(*input_errors)], names, ["u_e"]
+        )
+        self.tracking_cost = ca.Function("tracking_cost", args, [tracking], names, ["J"])
+        self.collision_indicator = ca.Function("collision_indicator", args, [h], names, ["h"])
+        self.cost = ca.Function("cost", args, [cost], names, ["J"])
+        self.collision_margins = ca.Function(
+            "collision_margins", args, [ca.vertcat(*margins) if margins else ca.SX(0, 1)],
+            names, ["g"],
+        )
+        self.terminal_residuals = ca.Function(
+            "terminal_residuals", args, [ca.vertcat(errors[M][1], errors[M][0])], names, ["r"]
+        )
+
+    # -- numerical helpers ----------------------------------------------------------
+    def evaluate_cost(self, z: npt.ArrayLike, p: FloatArray) -> float:
+        """The shared cost J(z, p) of Eq. 10 (collision penalty included)."""
+        return float(self.cost(np.asarray(z, dtype=float), p))
+
+    def trajectory(self, z: npt.ArrayLike, p: FloatArray) -> FloatArray:
+        """Predicted poses η^0..η^M for decision vector ``z``, shape (M+1, 3)."""
+        return np.asarray(self.rollout(np.asarray(z, dtype=float), p)).T
+
+    def clip(self, z: FloatArray) -> FloatArray:
+        """Project decision vectors onto the input bounds of Eq. 12b–c."""
+        return np.clip(z, self.lower, self.upper)
+
+    def batch(self, function: str, n: int) -> BatchEvaluator:
+        """A zero-copy evaluator of ``function`` ('cost', 'tracking_cost', …) over n particles.
+
+        Built once per (function, n) and reused on every later call.
+        """
+        key = (function, n)
+        if key not in self._batches:
+            self._batches[key] = BatchEvaluator(getattr(self, function), n, self.n_z, self.n_p)
+        return self._batches[key]
+
+
+class BatchEvaluator:
+    """Evaluate a scalar ``(z, p)`` Function over many particles with bound buffers.
+
+    The Function is mapped over ``n`` particles with ``p`` shared (not repeated), and
+    evaluated through :meth:`casadi.Function.buffer` on preallocated float64 arrays, so
+    no per-element conversion happens on a call (DESIGN.md §5 performance facts).
+    """
+
+    def __init__(self, function: ca.Function, n: int, n_z: int, n_p: int) -> None:
+        self.n = n
+        self._mapped = function.map(f"{function.name()}_x{n}", "serial", n, [1], [])
+        self._z = np.zeros(n * n_z)
+        self._p = np.zeros(n_p)
+        self._out = np.zeros(n)
+        self._buffer, self._trigger = self._mapped.buffer()
+        self._buffer.set_arg(0, memoryview(self._z))
+        self._buffer.set_arg(1, memoryview(self._p))
+        self._buffer.set_res(0, memoryview(self._out))
+        self.calls = 0
+
+    def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:
+        """Values for particles ``Z`` (n × n_z) at parameters ``p``; a fresh array (n,)."""
+        np.copyto(self._z.reshape(Z.shape), Z)
+        np.copyto(self._p, p)
+        self._trigger()
+        self.calls += 1
+        return self._out.copy()

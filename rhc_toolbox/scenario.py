@@ -1,0 +1,359 @@
+"""Frozen, validated scenario dataclasses (DESIGN.md §4 and §6).
+
+A :class:`Scenario` is pure data: every number of the paper scenario is a field here,
+nothing is a constant in code. Build one with :func:`rhc_toolbox.load_scenario`, which
+validates every field at load time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from rhc_toolbox.config import check, from_mapping, to_plain
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.options import (
+    ESTIMATOR_OPTIONS,
+    SOLVER_OPTIONS,
+    parse_named_options,
+)
+
+Vec2 = tuple[float, float]
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class VehiclesConfig:
+    """Vehicle fleet: radius ρ, input bounds (Eq. 12b–c) and initial poses η_j(0)."""
+
+    radius: float
+    u_min: float
+    u_max: float
+    omega_max: float
+    initial: tuple[Pose, ...]
+
+    def __post_init__(self) -> None:
+        check(self.radius > 0, "radius", f"must be > 0 m (got {self.radius})")
+        check(self.u_min >= 0, "u_min", f"must be ≥ 0 m/s (Eq. 12b) (got {self.u_min})")
+        check(
+            self.u_max > self.u_min,
+            "u_max",
+            f"must be > u_min = {self.u_min} m/s (got {self.u_max})",
+        )
+        check(self.omega_max > 0, "omega_max", f"must be > 0 rad/s (got {self.omega_max})")
+        check(len(self.initial) >= 1, "initial", "must list at least one vehicle pose")
+
+    @property
+    def count(self) -> int:
+        """Number of vehicles N."""
+        return len(self.initial)
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """Reference path η_r(t): a polyline through ``waypoints`` at constant ``speed``."""
+
+    kind: str
+    waypoints: tuple[Vec2, ...]
+    speed: float
+
+    def __post_init__(self) -> None:
+        check(self.kind == "polyline", "kind", f"must be 'polyline' (got {self.kind!r})")
+        check(len(self.waypoints) >= 2, "waypoints", "must hold at least 2 points")
+        check(self.speed > 0, "speed", f"must be > 0 m/s (got {self.speed})")
+        for i, (a, b) in enumerate(zip(self.waypoints[:-1], self.waypoints[1:], strict=True)):
+            check(
+                math.hypot(b[0] - a[0], b[1] - a[1]) > 0,
+                f"waypoints[{i + 1}]",
+                "must differ from the previous waypoint",
+            )
+
+
+@dataclass(frozen=True)
+class ScheduleEntry:
+    """Pattern ``pattern`` becomes active at time ``start`` (s)."""
+
+    start: float
+    pattern: str
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Neighbor graph of Eq. 2: μ_j (reference available) and N_j (1-based ids)."""
+
+    mu: tuple[int, ...]
+    neighbors: tuple[tuple[int, ...], ...]
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    """Formation patterns (path-frame offsets p_j), their schedule and the graph."""
+
+    patterns: Mapping[str, tuple[Vec2, ...]]
+    schedule: tuple[ScheduleEntry, ...]
+    graph: GraphConfig
+
+    def __post_init__(self) -> None:
+        check(len(self.patterns) >= 1, "patterns", "must define at least one pattern")
+        check(len(self.schedule) >= 1, "schedule", "must list at least one entry")
+        check(
+            self.schedule[0].start == 0.0,
+            "schedule[0].start",
+            f"must be 0 s (got {self.schedule[0].start})",
+        )
+        for i, entry in enumerate(self.schedule):
+            check(
+                entry.pattern in self.patterns,
+                f"schedule[{i}].pattern",
+                f"unknown pattern {entry.pattern!r}; defined: {', '.join(self.patterns)}",
+            )
+            if i > 0:
+                check(
+                    entry.start > self.schedule[i - 1].start,
+                    f"schedule[{i}].start",
+                    f"must be later than schedule[{i - 1}].start = {self.schedule[i - 1].start}",
+                )
+
+
+@dataclass(frozen=True)
+class CurrentConfig:
+    """Gauss–Markov ocean current of Eq. 30–31 (DESIGN.md §3).
+
+    Each vehicle's mean speed is drawn uniformly in speed·(1 ± speed_spread), its mean
+    direction in direction_deg·(1 ± direction_spread); the bands are also the clip
+    ranges. ``lambda_*`` are the per-step correlation factors, ``sigma_*`` the
+    stationary standard deviations of the driving noise.
+    """
+
+    speed: float
+    speed_spread: float
+    direction_deg: float
+    direction_spread: float
+    lambda_speed: float
+    lambda_direction: float
+    sigma_speed: float
+    sigma_direction_deg: float
+
+    def __post_init__(self) -> None:
+        check(self.speed >= 0, "speed", f"must be ≥ 0 m/s (got {self.speed})")
+        for name in ("speed_spread", "direction_spread"):
+            value = getattr(self, name)
+            check(0 <= value < 1, name, f"must be in [0, 1) (got {value})")
+        for name in ("lambda_speed", "lambda_direction"):
+            value = getattr(self, name)
+            check(0 <= value < 1, name, f"must be in [0, 1) (got {value})")
+        for name in ("sigma_speed", "sigma_direction_deg"):
+            value = getattr(self, name)
+            check(value >= 0, name, f"must be ≥ 0 (got {value})")
+
+
+@dataclass(frozen=True)
+class MeasurementConfig:
+    """Gaussian noise on the measured pose used by controllers and estimators."""
+
+    position_std: float
+    heading_std: float
+
+    def __post_init__(self) -> None:
+        for name in ("position_std", "heading_std"):
+            value = getattr(self, name)
+            check(value >= 0, name, f"must be ≥ 0 (got {value})")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """RHC parameters: horizon M, δt, weights of Eq. 10, gains of Eq. 19, d_safe."""
+
+    horizon: int
+    dt: float
+    gamma: float
+    Q: tuple[float, float, float]
+    R: tuple[float, float]
+    collision_penalty: float
+    K_x: float
+    K_psi: float
+    d_safe: float
+
+    def __post_init__(self) -> None:
+        check(self.horizon >= 1, "horizon", f"must be an integer ≥ 1 (got {self.horizon})")
+        check(self.dt > 0, "dt", f"must be > 0 s (got {self.dt})")
+        check(self.gamma > 0, "gamma", f"must be > 0 (got {self.gamma})")
+        check(all(q >= 0 for q in self.Q), "Q", f"entries must be ≥ 0 (got {list(self.Q)})")
+        check(all(r >= 0 for r in self.R), "R", f"entries must be ≥ 0 (got {list(self.R)})")
+        check(
+            self.collision_penalty >= 0,
+            "collision_penalty",
+            f"must be ≥ 0 (got {self.collision_penalty})",
+        )
+        check(self.K_x > 0, "K_x", f"must be > 0 (got {self.K_x})")
+        check(self.K_psi > 0, "K_psi", f"must be > 0 (got {self.K_psi})")
+        check(self.d_safe > 0, "d_safe", f"must be > 0 m (got {self.d_safe})")
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Evaluation settings: Eq. 29 weights, corner windows, steady-state window."""
+
+    error_weights: tuple[float, float, float]
+    collision_windows: tuple[tuple[float, float], ...]
+    steady_window: float
+
+    def __post_init__(self) -> None:
+        check(
+            all(w >= 0 for w in self.error_weights),
+            "error_weights",
+            f"entries must be ≥ 0 (got {list(self.error_weights)})",
+        )
+        for i, (lo, hi) in enumerate(self.collision_windows):
+            check(lo < hi, f"collision_windows[{i}]", f"needs start < end (got [{lo}, {hi}])")
+        check(self.steady_window > 0, "steady_window", f"must be > 0 s (got {self.steady_window})")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Backend name and its typed options (see :mod:`rhc_toolbox.options`)."""
+
+    name: str
+    options: Any
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Current-estimator name and its typed options."""
+
+    name: str
+    options: Any
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated scenario (DESIGN.md §4, §6)."""
+
+    name: str
+    duration: float
+    seed: int
+    vehicles: VehiclesConfig
+    reference: ReferenceConfig
+    formation: FormationConfig
+    current: CurrentConfig
+    measurement: MeasurementConfig
+    controller: ControllerConfig
+    metrics: MetricsConfig
+    solver: SolverConfig
+    estimator: EstimatorConfig
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps: duration / δt, rounded."""
+        return round(self.duration / self.controller.dt)
+
+    @property
+    def d_safe_formula(self) -> float:
+        """The paper's formula d_safe = 2(ρ + δt·u_max), shown beside the stated value."""
+        return 2.0 * (self.vehicles.radius + self.controller.dt * self.vehicles.u_max)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested data (TOML layout) that :func:`scenario_from_dict` reads back."""
+        data: dict[str, Any] = to_plain(self)
+        data["solver"] = {"name": self.solver.name, **to_plain(self.solver.options)}
+        data["estimator"] = {"name": self.estimator.name, **to_plain(self.estimator.options)}
+        return data
+
+
+_CORE_TABLES = {
+    "vehicles": VehiclesConfig,
+    "reference": ReferenceConfig,
+    "formation": FormationConfig,
+    "current": CurrentConfig,
+    "measurement": MeasurementConfig,
+    "controller": ControllerConfig,
+    "metrics": MetricsConfig,
+}
+_TOP_LEVEL = ("name", "duration", "seed", *_CORE_TABLES, "solver", "estimator")
+
+
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
+    """Validate plain nested data (parsed TOML) into a :class:`Scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first offending field and what is allowed.
+    """
+    unknown = sorted(set(data) - set(_TOP_LEVEL))
+    if unknown:
+        raise ScenarioError(unknown[0], f"unknown key; allowed: {', '.join(_TOP_LEVEL)}")
+    for key in _TOP_LEVEL:
+        if key not in data:
+            raise ScenarioError(key, "missing required field")
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        raise ScenarioError("name", "must be a non-empty string")
+    duration = data["duration"]
+    if isinstance(duration, bool) or not isinstance(duration, int | float):
+        raise ScenarioError("duration", f"must be a number of seconds (got {duration!r})")
+    if not math.isfinite(duration) or duration <= 0:
+        raise ScenarioError("duration", f"must be a finite number > 0 s (got {duration})")
+    seed = data["seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError("seed", f"must be an integer ≥ 0 (got {seed!r})")
+    tables = {key: from_mapping(cls, data[key], key) for key, cls in _CORE_TABLES.items()}
+    for key in ("solver", "estimator"):
+        if not isinstance(data[key], Mapping):
+            raise ScenarioError(key, "must be a table")
+    solver_name, solver_options = parse_named_options(data["solver"], SOLVER_OPTIONS, "solver")
+    est_name, est_options = parse_named_options(data["estimator"], ESTIMATOR_OPTIONS, "estimator")
+    scenario = Scenario(
+        name=name,
+        duration=float(duration),
+        seed=seed,
+        solver=SolverConfig(solver_name, solver_options),
+        estimator=EstimatorConfig(est_name, est_options),
+        **tables,
+    )
+    _check_consistency(scenario)
+    return scenario
+
+
+def _check_consistency(s: Scenario) -> None:
+    """Cross-table checks: shapes that depend on the vehicle count, graph sanity."""
+    n = s.vehicles.count
+    for name, offsets in s.formation.patterns.items():
+        check(
+            len(offsets) == n,
+            f"formation.patterns.{name}",
+            f"must give {n} offsets, one per vehicle in vehicles.initial (got {len(offsets)})",
+        )
+    graph = s.formation.graph
+    check(
+        len(graph.mu) == n,
+        "formation.graph.mu",
+        f"must have {n} entries, one per vehicle (got {len(graph.mu)})",
+    )
+    check(
+        len(graph.neighbors) == n,
+        "formation.graph.neighbors",
+        f"must have {n} lists, one per vehicle (got {len(graph.neighbors)})",
+    )
+    for j, mu in enumerate(graph.mu):
+        check(mu in (0, 1), f"formation.graph.mu[{j}]", f"must be 0 or 1 (got {mu})")
+    for j, nbrs in enumerate(graph.neighbors):
+        for i in nbrs:
+            check(
+                1 <= i <= n and i != j + 1,
+                f"formation.graph.neighbors[{j}]",
+                f"ids must be in 1..{n} and not the vehicle itself ({j + 1}) (got {i})",
+            )
+        check(
+            len(nbrs) + graph.mu[j] > 0,
+            f"formation.graph.neighbors[{j}]",
+            "vehicle has neither the reference (mu = 0) nor a neighbor; Eq. 2 is undefined",
+        )
+    dt = s.controller.dt
+    check(
+        s.duration >= dt,
+        "duration",
+        f"must be at least one step, controller.dt = {dt} s (got {s.duration})",
+    )

@@ -1,0 +1,383 @@
+"""Closed-loop distributed RHC simulation (Alg. 1) and its result type.
+
+At each step every vehicle builds its desired horizon from the reference and its
+neighbors' last broadcast predictions (shifted one step), solves its own RHC problem
+through the solver protocol, and applies the first input; then all vehicles broadcast
+their new predictions (a synchronous, Jacobi-style exchange). The plant integrates the
+true per-vehicle currents with RK4; an estimator supplies V̂_c to the controllers.
+
+A failed solve (status not ``ok`` or non-finite inputs) never reaches the plant: the
+controller applies the shifted previous plan, or the terminal controller of Eq. 19
+when there is none, and records the fallback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import time as wall_clock
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from tqdm import tqdm
+
+from rhc_toolbox import metrics, model
+from rhc_toolbox import solvers as solver_registry
+from rhc_toolbox.config import from_mapping, to_plain
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.currents import GaussMarkovCurrent
+from rhc_toolbox.estimators import Observation, make_estimator
+from rhc_toolbox.formation import Formation, shift_trajectory
+from rhc_toolbox.options import ESTIMATOR_OPTIONS, SOLVER_OPTIONS
+from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.reference import PolylineReference
+from rhc_toolbox.scenario import Scenario, scenario_from_dict
+from rhc_toolbox.solvers import SolveStatus, Solver
+
+FloatArray = npt.NDArray[np.float64]
+
+_ARRAYS = (
+    "time",
+    "states",
+    "inputs",
+    "current_true",
+    "current_estimate",
+    "errors",
+    "distances",
+    "solve_times",
+    "costs",
+    "statuses",
+    "fallbacks",
+)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Arrays and metadata of one closed-loop run.
+
+    Attributes
+    ----------
+    scenario
+        The validated scenario that was run.
+    solver, estimator
+        Backend and estimator names.
+    seed
+        The run's seed.
+    time
+        Sample times t_k, shape (K+1,).
+    states
+        True poses, shape (K+1, N, 3).
+    inputs
+        Applied inputs [u, ω], shape (K, N, 2).
+    current_true
+        True current velocities, shape (K+1, N, 2).
+    current_estimate
+        Estimates used by the controllers, shape (K, N, 2).
+    errors
+        e(t) of Eq. 29, shape (K+1,).
+    distances
+        Pairwise distances, shape (K+1, n_pairs), columns as :attr:`pairs`.
+    solve_times
+        Per-vehicle solve wall times (s), shape (K, N).
+    costs
+        Shared cost of the applied plan's solve, shape (K, N).
+    statuses
+        Solver status values, shape (K, N).
+    fallbacks
+        True where the fallback plan was applied, shape (K, N).
+    wall_time_s
+        Wall time of the whole run.
+    """
+
+    scenario: Scenario
+    solver: str
+    estimator: str
+    seed: int
+    time: FloatArray
+    states: FloatArray
+    inputs: FloatArray
+    current_true: FloatArray
+    current_estimate: FloatArray
+    errors: FloatArray
+    distances: FloatArray
+    solve_times: FloatArray
+    costs: FloatArray
+    statuses: npt.NDArray[np.str_]
+    fallbacks: npt.NDArray[np.bool_]
+    wall_time_s: float
+
+    @property
+    def pairs(self) -> tuple[tuple[int, int], ...]:
+        """Vehicle pairs (0-based) naming the columns of :attr:`distances`."""
+        return metrics.vehicle_pairs(self.states.shape[1])
+
+    @property
+    def collision_threshold(self) -> float:
+        """2ρ: a pairwise distance below it is a collision."""
+        return 2.0 * self.scenario.vehicles.radius
+
+    def collision_events(self) -> list[metrics.CollisionEvent]:
+        """All collision events of the run."""
+        return metrics.collision_events(
+            self.time, self.distances, self.collision_threshold, self.pairs
+        )
+
+    def collisions_per_window(self) -> tuple[int, ...]:
+        """0/1 collision observation per corner window (DESIGN.md §3)."""
+        return metrics.collisions_per_window(
+            self.time,
+            self.distances,
+            self.collision_threshold,
+            self.scenario.metrics.collision_windows,
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """The ``summary.json`` content (DESIGN.md §6)."""
+        s = self.scenario
+        return {
+            "scenario": s.name,
+            "solver": self.solver,
+            "estimator": self.estimator,
+            "seed": self.seed,
+            "duration": s.duration,
+            "mean_error": float(self.errors.mean()),
+            "steady_error": metrics.steady_error(
+                self.time, self.errors, s.metrics.steady_window
+            ),
+            "collisions_per_window": list(self.collisions_per_window()),
+            "collision_events": [e.to_dict() for e in self.collision_events()],
+            "min_distance": float(self.distances.min()) if self.distances.size else None,
+            "collision_threshold": self.collision_threshold,
+            "d_safe": s.controller.d_safe,
+            "d_safe_formula": s.d_safe_formula,
+            "solve_time_ms": metrics.solve_time_stats(self.solve_times),
+            "fallbacks": int(self.fallbacks.sum()),
+            "statuses": {
+                str(v): int(c) for v, c in zip(*np.unique(self.statuses, return_counts=True), strict=True)
+            },
+            "wall_time_s": self.wall_time_s,
+        }
+
+    def save(self, directory: str | Path) -> Path:
+        """Write ``result.npz`` and ``summary.json`` into ``directory``, each atomically."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        meta = {
+            "scenario": self.scenario.to_dict(),
+            "solver": self.solver,
+            "estimator": self.estimator,
+            "seed": self.seed,
+            "wall_time_s": self.wall_time_s,
+        }
+        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        _atomic_write(out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays))
+        text = json.dumps(self.summary(), indent=2) + "\n"
+        _atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
+        return out
+
+    @classmethod
+    def load(cls, directory: str | Path) -> SimulationResult:
+        """Read a result written by :meth:`save`."""
+        with np.load(Path(directory) / "result.npz", allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            arrays = {name: data[name] for name in _ARRAYS}
+        return cls(
+            scenario=scenario_from_dict(meta["scenario"]),
+            solver=meta["solver"],
+            estimator=meta["estimator"],
+            seed=meta["seed"],
+            wall_time_s=meta["wall_time_s"],
+            **arrays,
+        )
+
+
+def _atomic_write(path: Path, write: Any) -> None:
+    """Write through a temporary file in the same folder, then rename over ``path``."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _options_for(name: str, registry: dict[str, type[Any]] | Any, configured_name: str, configured: Any) -> Any:
+    """Options for ``name``: the configured ones, or the shared fields carried over."""
+    if name == configured_name:
+        return configured
+    cls = registry[name]
+    own = {f.name for f in dataclasses.fields(cls)}
+    shared = {k: v for k, v in to_plain(configured).items() if k in own}
+    return from_mapping(cls, shared, "solver")
+
+
+def _fallback_plan(
+    previous: FloatArray | None,
+    params: ProblemParameters,
+    problem: RHCProblem,
+) -> FloatArray:
+    """Shifted previous plan, or the Eq. 19 controller held over the horizon."""
+    M = problem.horizon
+    if previous is not None and np.isfinite(previous).all():
+        plan = np.vstack([previous[1:], previous[-1:]])
+    else:
+        s = problem.settings
+        control = model.terminal_control_function(s.K_x, s.K_psi)
+        first = np.asarray(
+            control(params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current)
+        ).ravel()
+        if not np.isfinite(first).all():
+            first = np.zeros(2)
+        plan = np.tile(first, (M, 1))
+    return np.clip(plan, problem.lower.reshape(2, M).T, problem.upper.reshape(2, M).T)
+
+
+def simulate(
+    scenario: Scenario,
+    solver: str | None = None,
+    estimator: str | None = None,
+    seed: int | None = None,
+    *,
+    progress: bool = False,
+) -> SimulationResult:
+    """Run the closed loop of Alg. 1 for ``scenario``.
+
+    Parameters
+    ----------
+    scenario
+        A validated :class:`~rhc_toolbox.scenario.Scenario`.
+    solver, estimator
+        Override the scenario's backend or estimator by name; options shared with the
+        scenario's configured backend carry over.
+    seed
+        Override the scenario's seed. Same seed → bit-identical run.
+    progress
+        Show a progress bar over the control steps.
+    """
+    start = wall_clock.perf_counter()
+    solver_name = solver or scenario.solver.name
+    estimator_name = estimator or scenario.estimator.name
+    seed = scenario.seed if seed is None else seed
+    if solver_name not in SOLVER_OPTIONS:
+        raise ScenarioError(
+            "solver.name",
+            f"unknown solver {solver_name!r}; available: {', '.join(solver_registry.available())}",
+        )
+    solver_options = _options_for(
+        solver_name, dict(SOLVER_OPTIONS), scenario.solver.name, scenario.solver.options
+    )
+    if estimator_name not in ESTIMATOR_OPTIONS:
+        raise ScenarioError(
+            "estimator.name",
+            f"unknown estimator {estimator_name!r}; available: {', '.join(ESTIMATOR_OPTIONS)}",
+        )
+    estimator_options = (
+        scenario.estimator.options
+        if estimator_name == scenario.estimator.name
+        else ESTIMATOR_OPTIONS[estimator_name]()
+    )
+
+    N = scenario.vehicles.count
+    M, dt = scenario.controller.horizon, scenario.controller.dt
+    K = scenario.steps
+    streams = np.random.SeedSequence(seed).spawn(2 + N)
+    current_rng, noise_rng = (np.random.default_rng(s) for s in streams[:2])
+    solver_rngs = [np.random.default_rng(s) for s in streams[2:]]
+
+    problem = RHCProblem.from_scenario(scenario)
+    backend: Solver = solver_registry.make(solver_name, problem, solver_options)
+    formation = Formation.from_config(scenario.formation, PolylineReference.from_config(scenario.reference))
+    plant_step = model.plant_step_function(dt, N)
+    currents = GaussMarkovCurrent(scenario.current, N, current_rng)
+    est = make_estimator(estimator_name, currents.velocity(), estimator_options)
+    meas = scenario.measurement
+    noise_scale = np.array([meas.position_std, meas.position_std, meas.heading_std])
+
+    def measure(eta: FloatArray) -> FloatArray:
+        if not noise_scale.any():
+            return eta.copy()
+        return np.asarray(eta + noise_scale * noise_rng.standard_normal(eta.shape), dtype=float)
+
+    eta = np.array(scenario.vehicles.initial, dtype=float)
+    states = np.zeros((K + 1, N, 3))
+    current_true = np.zeros((K + 1, N, 2))
+    inputs = np.zeros((K, N, 2))
+    estimates = np.zeros((K, N, 2))
+    solve_times = np.zeros((K, N))
+    costs = np.zeros((K, N))
+    statuses = np.empty((K, N), dtype="<U16")
+    fallbacks = np.zeros((K, N), dtype=bool)
+    states[0] = eta
+    current_true[0] = currents.velocity()
+    broadcasts = np.repeat(eta[:, None, :], M + 1, axis=1)  # stationary before t = 0
+    plans: list[FloatArray | None] = [None] * N
+    measured = measure(eta)
+
+    for k in tqdm(range(K), desc=f"{scenario.name} [{solver_name}]", disable=not progress, unit="step"):
+        t = k * dt
+        believed = np.stack([shift_trajectory(b, M + 2)[:, :2] for b in broadcasts])
+        new_broadcasts = np.empty_like(broadcasts)
+        estimates[k] = est.x
+        for j in range(N):
+            desired = formation.desired_horizon(j, t, dt, M, believed)
+            params = ProblemParameters(
+                eta0=measured[j],
+                eta_d=desired.eta_d,
+                u_d=desired.u_d,
+                omega_d=desired.omega_d,
+                current=est.x[j],
+                others=np.delete(believed, j, axis=0)[:, : M + 1],
+            )
+            warm = None if plans[j] is None else problem.join(np.vstack([plans[j][1:], plans[j][-1:]]))
+            result = backend.solve(params, warm, solver_rngs[j])
+            plan = result.inputs
+            if not (result.status.ok and np.isfinite(plan).all()):
+                plan = _fallback_plan(plans[j], params, problem)
+                fallbacks[k, j] = True
+            plans[j] = plan
+            inputs[k, j] = plan[0]
+            solve_times[k, j] = result.wall_time_s
+            costs[k, j] = result.cost
+            statuses[k, j] = result.status.value
+            predicted = problem.trajectory(problem.join(plan), problem.pack(params))
+            new_broadcasts[j] = predicted if np.isfinite(predicted).all() else np.repeat(
+                measured[j][None], M + 1, axis=0
+            )
+        broadcasts = new_broadcasts
+        eta = np.asarray(plant_step(eta.T, inputs[k].T, current_true[k].T)).T
+        currents.step()
+        states[k + 1] = eta
+        current_true[k + 1] = currents.velocity()
+        previous, measured = measured, measure(eta)
+        est.update(Observation(t + dt, dt, previous, measured, inputs[k], current_true[k + 1]))
+
+    time = dt * np.arange(K + 1)
+    errors = metrics.tracking_errors(formation, time, states, scenario.metrics.error_weights)
+    return SimulationResult(
+        scenario=scenario,
+        solver=solver_name,
+        estimator=estimator_name,
+        seed=seed,
+        time=time,
+        states=states,
+        inputs=inputs,
+        current_true=current_true,
+        current_estimate=estimates,
+        errors=errors,
+        distances=metrics.pairwise_distances(states),
+        solve_times=solve_times,
+        costs=costs,
+        statuses=statuses,
+        fallbacks=fallbacks,
+        wall_time_s=wall_clock.perf_counter() - start,
+    )
+
+
+__all__ = ["SimulationResult", "SolveStatus", "simulate"]

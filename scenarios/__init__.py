@@ -1,0 +1,109 @@
+"""Bundled scenario files and the loader (``rhc_toolbox.scenarios``).
+
+Scenario files are TOML (DESIGN.md §6). Bundled ones ship as package data and are
+addressed by name (``paper-square`` ↔ ``paper_square.toml``); anything else is a path.
+Overrides use dotted paths, ``solver.generations=100``, and reach every field.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.scenario import Scenario, scenario_from_dict
+
+__all__ = ["apply_overrides", "bundled", "load_scenario", "parse_assignment", "read_scenario"]
+
+
+def bundled() -> tuple[str, ...]:
+    """Names of the bundled scenarios (file stem with ``_`` shown as ``-``)."""
+    root = resources.files(__name__)
+    stems = (p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+    return tuple(sorted(stem.replace("_", "-") for stem in stems))
+
+
+def read_scenario(name_or_path: str | Path) -> dict[str, Any]:
+    """Read a bundled scenario by name, or a TOML file by path, into plain data.
+
+    Raises
+    ------
+    ScenarioError
+        If the name is neither bundled nor an existing file, or the TOML is malformed.
+    """
+    text = str(name_or_path)
+    root = resources.files(__name__)
+    candidate = root / f"{text.replace('-', '_')}.toml"
+    path = Path(text)
+    if not text.endswith(".toml") and candidate.is_file():
+        raw = candidate.read_text(encoding="utf-8")
+        origin = text
+    elif path.is_file():
+        raw = path.read_text(encoding="utf-8")
+        origin = str(path)
+    else:
+        raise ScenarioError(
+            "scenario",
+            f"no bundled scenario or file named {text!r}; bundled: {', '.join(bundled())}",
+        )
+    try:
+        return tomllib.loads(raw)
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError("scenario", f"{origin} is not valid TOML: {error}") from None
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """Parse ``key.path=value``; the value is read as TOML, else kept as a string."""
+    if "=" not in text:
+        raise ScenarioError("--set", f"expected key=value (got {text!r})")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    if not key:
+        raise ScenarioError("--set", f"empty key in {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Return a copy of ``data`` with dotted-path ``overrides`` applied.
+
+    ``a.b=value`` and ``a__b=value`` are equivalent. A path through a non-table is an
+    error; a new leaf key is left for validation to accept or reject.
+    """
+    result = copy.deepcopy(dict(data))
+    for dotted, value in overrides.items():
+        parts = dotted.replace("__", ".").split(".")
+        node: Any = result
+        for depth, part in enumerate(parts[:-1]):
+            child = node.get(part)
+            if not isinstance(child, dict):
+                where = ".".join(parts[: depth + 1])
+                raise ScenarioError(dotted, f"{where} is not a table that can be overridden")
+            node = child
+        node[parts[-1]] = value
+    return result
+
+
+def load_scenario(name_or_path: str | Path = "paper-square", **overrides: Any) -> Scenario:
+    """Load, override and validate a scenario.
+
+    Parameters
+    ----------
+    name_or_path
+        A bundled name (``"paper-square"``) or a path to a TOML file.
+    **overrides
+        Dotted-path overrides, e.g. ``load_scenario("paper-square",
+        **{"solver.generations": 100})`` or ``controller__horizon=15``.
+
+    Raises
+    ------
+    ScenarioError
+        On any invalid field, naming it and the allowed range.
+    """
+    return scenario_from_dict(apply_overrides(read_scenario(name_or_path), overrides))

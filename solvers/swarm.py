@@ -1,0 +1,86 @@
+"""The swarm core shared by the PSO-family backends: Eq. 13 with a linear inertia."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox.options import PSOOptions
+
+FloatArray = npt.NDArray[np.float64]
+Objective = Callable[[FloatArray], FloatArray]
+"""Maps particles (n × d) to costs (n,); may repair the particles in place."""
+
+
+@dataclass(frozen=True)
+class SwarmOutcome:
+    """Global best of a swarm run."""
+
+    best: FloatArray
+    best_cost: float
+    generations: int
+    evaluations: int
+
+
+def uniform_particles(
+    n: int, lower: FloatArray, upper: FloatArray, rng: np.random.Generator
+) -> FloatArray:
+    """``n`` particles drawn uniformly inside the box [lower, upper]."""
+    return lower + (upper - lower) * rng.random((n, lower.size))
+
+
+def run_swarm(
+    objective: Objective,
+    X: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    options: PSOOptions,
+    rng: np.random.Generator,
+) -> SwarmOutcome:
+    """Global-best PSO (Eq. 13) from initial particles ``X``.
+
+    v ← w_l v + c1 R1 (y − x) + c2 R2 (ŷ − x), x ← x + v, with
+    w_l = w_start − (w_start − w_end) l / L_max, velocities clamped to
+    ``velocity_clamp``·(upper − lower) and positions clipped to the bounds. Initial
+    velocities are zero. ``objective`` is called once per generation on all particles
+    (L_max + 1 calls in all). Non-finite costs count as +∞.
+
+    Parameters
+    ----------
+    objective
+        Swarm cost; it may modify its argument in place (collision repair).
+    X
+        Initial particles (n × d); modified in place.
+    lower, upper
+        Box bounds (d,).
+    options
+        :class:`~rhc_toolbox.options.PSOOptions`.
+    rng
+        Source of R1, R2.
+    """
+    n, d = X.shape
+    L = options.generations
+    v_max = options.velocity_clamp * (upper - lower)
+    V = np.zeros_like(X)
+    cost = np.nan_to_num(objective(X), nan=np.inf)
+    Y = X.copy()
+    y_cost = cost.copy()
+    g = int(np.argmin(y_cost))
+    for gen in range(L):
+        w = options.w_start - (options.w_start - options.w_end) * gen / L
+        r = rng.random((2, n, d))
+        V *= w
+        V += options.c1 * r[0] * (Y - X)
+        V += options.c2 * r[1] * (Y[g] - X)
+        np.clip(V, -v_max, v_max, out=V)
+        X += V
+        np.clip(X, lower, upper, out=X)
+        cost = np.nan_to_num(objective(X), nan=np.inf)
+        better = cost < y_cost
+        Y[better] = X[better]
+        y_cost[better] = cost[better]
+        g = int(np.argmin(y_cost))
+    return SwarmOutcome(Y[g].copy(), float(y_cost[g]), L, (L + 1) * n)
