@@ -36,7 +36,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from rhc_toolbox.simulate import simulate
 
     scenario = _scenario(args)
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{scenario.solver.name}-seed{scenario.seed}"
+    out = (
+        Path(args.out)
+        if args.out
+        else Path("runs") / f"{scenario.name}-{scenario.solver.name}-seed{scenario.seed}"
+    )
     result = simulate(scenario, progress=not args.quiet)
     result.save(out)
     written = [out / "result.npz", out / "summary.json"]
@@ -82,12 +86,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate one scenario and write results")
-    run.add_argument("scenario", nargs="?", default="paper-square", help="bundled name or TOML path")
+    run.add_argument(
+        "scenario", nargs="?", default="paper-square", help="bundled name or TOML path"
+    )
     run.add_argument("--solver", help=f"backend: {', '.join(solvers.available())}")
     run.add_argument("--estimator", help=f"current estimator: {', '.join(available_estimators())}")
     run.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     run.add_argument(
-        "--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. solver.generations=100"
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a field, e.g. solver.generations=100",
     )
     run.add_argument("--out", help="output folder (default: runs/<scenario>-<solver>-seed<N>)")
     run.add_argument("--plot", action="store_true", help="write PNG figures")

@@ -56,10 +56,10 @@ def _convert(value: object, annotation: Any, path: str) -> Any:
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
-            raise ScenarioError(
-                path, f"must have exactly {len(args)} entries (got {len(value)})"
-            )
-        return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+            raise ScenarioError(path, f"must have exactly {len(args)} entries (got {len(value)})")
+        return tuple(
+            _convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     if origin in (dict, Mapping):
         if not isinstance(value, Mapping):
             raise ScenarioError(path, f"must be a table (got {_describe(value)})")
@@ -96,9 +96,7 @@ def from_mapping(cls: type[T], data: object, path: str = "") -> T:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = f"{path}.{unknown[0]}" if path else unknown[0]
-        raise ScenarioError(
-            where, f"unknown key; allowed keys here: {', '.join(sorted(fields))}"
-        )
+        raise ScenarioError(where, f"unknown key; allowed keys here: {', '.join(sorted(fields))}")
     kwargs: dict[str, Any] = {}
     for name, field in fields.items():
         sub = f"{path}.{name}" if path else name

@@ -78,9 +78,7 @@ class Formation:
     @classmethod
     def from_config(cls, config: FormationConfig, reference: PolylineReference) -> Formation:
         """Build from the ``[formation]`` table (neighbor ids there are 1-based)."""
-        offsets = np.array(
-            [config.patterns[e.pattern] for e in config.schedule], dtype=float
-        )
+        offsets = np.array([config.patterns[e.pattern] for e in config.schedule], dtype=float)
         return cls(
             reference=reference,
             pattern_offsets=offsets,
@@ -104,9 +102,7 @@ class Formation:
         """Name of the pattern active at ``time``."""
         return self.pattern_names[int(self.entry_at(time)[0])]
 
-    def desired_positions(
-        self, j: int, times: npt.ArrayLike, positions: FloatArray
-    ) -> FloatArray:
+    def desired_positions(self, j: int, times: npt.ArrayLike, positions: FloatArray) -> FloatArray:
         """Desired positions of vehicle ``j`` (Eq. 2, positions only).
 
         Parameters
@@ -187,7 +183,9 @@ def shift_trajectory(trajectory: FloatArray, n_points: int) -> FloatArray:
         step's increment when more points are asked for (Alg. 1 lines 1, 17).
     """
     shifted = trajectory[1:]
-    step = trajectory[-1] - trajectory[-2] if len(trajectory) >= 2 else np.zeros_like(trajectory[-1])
+    step = (
+        trajectory[-1] - trajectory[-2] if len(trajectory) >= 2 else np.zeros_like(trajectory[-1])
+    )
     if len(shifted) >= n_points:
         return np.array(shifted[:n_points], dtype=float)
     extra = shifted[-1] + step * np.arange(1, n_points - len(shifted) + 1)[:, None]

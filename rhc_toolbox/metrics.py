@@ -100,7 +100,9 @@ def collision_events(
         edges = np.flatnonzero(np.diff(np.concatenate([[0], below.astype(int), [0]])))
         for a, b in zip(edges[::2], edges[1::2], strict=True):
             events.append(
-                CollisionEvent(pair, float(time[a]), float(time[b - 1]), float(distances[a:b, col].min()))
+                CollisionEvent(
+                    pair, float(time[a]), float(time[b - 1]), float(distances[a:b, col].min())
+                )
             )
     return sorted(events, key=lambda e: (e.start, e.pair))
 
@@ -112,7 +114,9 @@ def collisions_per_window(
     windows: Sequence[tuple[float, float]],
 ) -> tuple[int, ...]:
     """One 0/1 observation per window [a, b) (the last window is closed, [a, b])."""
-    below = (distances < threshold).any(axis=1) if distances.size else np.zeros(len(time), bool)
+    below = np.zeros(len(time), dtype=bool)
+    if distances.size:
+        below = np.asarray((distances < threshold).any(axis=1), dtype=bool)
     flags = []
     for n, (lo, hi) in enumerate(windows):
         upper = time <= hi if n == len(windows) - 1 else time < hi
@@ -126,7 +130,7 @@ def success_rate(n_collisions: int, n_observations: int) -> float:
 
 
 def steady_error(time: FloatArray, errors: FloatArray, window: float) -> float:
-    """Mean e(t) over the last ``window`` seconds."""
+    """Mean e(t) over the last ``window`` seconds, t ∈ (T − window, T]."""
     return float(errors[time >= time[-1] - window + 1e-9].mean())
 
 

@@ -95,7 +95,8 @@ def parse_named_options(
     name = table["name"]
     if not isinstance(name, str) or name not in registry:
         raise ScenarioError(
-            f"{path}.name", f"unknown {_describe_kind(path)} {name!r}; one of: {', '.join(registry)}"
+            f"{path}.name",
+            f"unknown {_describe_kind(path)} {name!r}; one of: {', '.join(registry)}",
         )
     rest = {k: v for k, v in table.items() if k != "name"}
     known = {f.name for cls in registry.values() for f in dataclasses.fields(cls)}

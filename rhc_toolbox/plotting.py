@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -132,7 +133,7 @@ def animate(result: SimulationResult, path: str | Path, fps: int = 10, every: fl
     stride = max(1, round(every / result.scenario.controller.dt))
     frames = list(range(0, len(result.time), stride))
 
-    def draw(k: int) -> list[object]:
+    def draw(k: int) -> list[Artist]:
         for j, line in enumerate(trails):
             line.set_data(states[: k + 1, j, 0], states[: k + 1, j, 1])
         dots.set_offsets(states[k, :, :2])

@@ -142,7 +142,9 @@ class RHCProblem:
         )
         for array, shape, name in parts:
             if np.shape(array) != shape:
-                raise ValueError(f"ProblemParameters.{name}: expected shape {shape}, got {np.shape(array)}")
+                raise ValueError(
+                    f"ProblemParameters.{name}: expected shape {shape}, got {np.shape(array)}"
+                )
         return np.concatenate([np.asarray(a, dtype=float).ravel() for a, _, _ in parts])
 
     def split(self, z: npt.ArrayLike) -> FloatArray:
@@ -192,12 +194,10 @@ class RHCProblem:
         tracking = 0.5 * s.gamma * ca.sumsqr(errors[M]) + dt * running
 
         d2 = s.d_safe**2
-        indicator = []
-        margins = []
+        indicator: list[ca.SX] = []
+        margins: list[ca.SX] = []
         for m in range(M + 1):
-            dist2 = [
-                ca.sumsqr(etas[m][:2] - others[:, i * (M + 1) + m]) for i in range(n_o)
-            ]
+            dist2 = [ca.sumsqr(etas[m][:2] - others[:, i * (M + 1) + m]) for i in range(n_o)]
             if m < M:
                 close = sum((ca.if_else(d < d2, 1, 0) for d in dist2), ca.SX(0))
                 indicator.append(ca.if_else(close > 0, 1, 0))
@@ -218,8 +218,11 @@ class RHCProblem:
         self.collision_indicator = ca.Function("collision_indicator", args, [h], names, ["h"])
         self.cost = ca.Function("cost", args, [cost], names, ["J"])
         self.collision_margins = ca.Function(
-            "collision_margins", args, [ca.vertcat(*margins) if margins else ca.SX(0, 1)],
-            names, ["g"],
+            "collision_margins",
+            args,
+            [ca.vertcat(*margins) if margins else ca.SX(0, 1)],
+            names,
+            ["g"],
         )
         self.terminal_residuals = ca.Function(
             "terminal_residuals", args, [ca.vertcat(errors[M][1], errors[M][0])], names, ["r"]
@@ -264,9 +267,9 @@ class BatchEvaluator:
         self._p = np.zeros(n_p)
         self._out = np.zeros(n)
         self._buffer, self._trigger = self._mapped.buffer()
-        self._buffer.set_arg(0, memoryview(self._z))
-        self._buffer.set_arg(1, memoryview(self._p))
-        self._buffer.set_res(0, memoryview(self._out))
+        self._buffer.set_arg(0, self._z.data, self._z.nbytes)
+        self._buffer.set_arg(1, self._p.data, self._p.nbytes)
+        self._buffer.set_res(0, self._out.data, self._out.nbytes)
         self.calls = 0
 
     def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:

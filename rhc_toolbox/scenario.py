@@ -299,7 +299,9 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     seed = data["seed"]
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError("seed", f"must be an integer ≥ 0 (got {seed!r})")
-    tables = {key: from_mapping(cls, data[key], key) for key, cls in _CORE_TABLES.items()}
+    tables: dict[str, Any] = {
+        key: from_mapping(cls, data[key], key) for key, cls in _CORE_TABLES.items()
+    }
     for key in ("solver", "estimator"):
         if not isinstance(data[key], Mapping):
             raise ScenarioError(key, "must be a table")
@@ -319,24 +321,25 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
 
 def _check_consistency(s: Scenario) -> None:
     """Cross-table checks: shapes that depend on the vehicle count, graph sanity."""
-    n = s.vehicles.count
-    for name, offsets in s.formation.patterns.items():
-        check(
-            len(offsets) == n,
-            f"formation.patterns.{name}",
-            f"must give {n} offsets, one per vehicle in vehicles.initial (got {len(offsets)})",
-        )
     graph = s.formation.graph
-    check(
-        len(graph.mu) == n,
-        "formation.graph.mu",
-        f"must have {n} entries, one per vehicle (got {len(graph.mu)})",
-    )
-    check(
-        len(graph.neighbors) == n,
-        "formation.graph.neighbors",
-        f"must have {n} lists, one per vehicle (got {len(graph.neighbors)})",
-    )
+    sized = {
+        "vehicles.initial": (len(s.vehicles.initial), "poses"),
+        "formation.graph.mu": (len(graph.mu), "entries"),
+        "formation.graph.neighbors": (len(graph.neighbors), "lists"),
+        **{
+            f"formation.patterns.{name}": (len(offsets), "offsets")
+            for name, offsets in s.formation.patterns.items()
+        },
+    }
+    counts = [size for size, _ in sized.values()]
+    n = max(set(counts), key=lambda c: (counts.count(c), c == s.vehicles.count))
+    for field, (size, what) in sized.items():
+        check(
+            size == n,
+            field,
+            f"must have {n} {what}, one per vehicle ({n} vehicles elsewhere in the scenario) "
+            f"(got {size})",
+        )
     for j, mu in enumerate(graph.mu):
         check(mu in (0, 1), f"formation.graph.mu[{j}]", f"must be 0 or 1 (got {mu})")
     for j, nbrs in enumerate(graph.neighbors):

@@ -18,6 +18,7 @@ import json
 import os
 import tempfile
 import time as wall_clock
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,15 +30,15 @@ from tqdm import tqdm
 from rhc_toolbox import metrics, model
 from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config import from_mapping, to_plain
-from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.currents import GaussMarkovCurrent
+from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimators import Observation, make_estimator
 from rhc_toolbox.formation import Formation, shift_trajectory
 from rhc_toolbox.options import ESTIMATOR_OPTIONS, SOLVER_OPTIONS
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.reference import PolylineReference
 from rhc_toolbox.scenario import Scenario, scenario_from_dict
-from rhc_toolbox.solvers import SolveStatus, Solver
+from rhc_toolbox.solvers import Solver, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -146,9 +147,7 @@ class SimulationResult:
             "seed": self.seed,
             "duration": s.duration,
             "mean_error": float(self.errors.mean()),
-            "steady_error": metrics.steady_error(
-                self.time, self.errors, s.metrics.steady_window
-            ),
+            "steady_error": metrics.steady_error(self.time, self.errors, s.metrics.steady_window),
             "collisions_per_window": list(self.collisions_per_window()),
             "collision_events": [e.to_dict() for e in self.collision_events()],
             "min_distance": float(self.distances.min()) if self.distances.size else None,
@@ -158,7 +157,8 @@ class SimulationResult:
             "solve_time_ms": metrics.solve_time_stats(self.solve_times),
             "fallbacks": int(self.fallbacks.sum()),
             "statuses": {
-                str(v): int(c) for v, c in zip(*np.unique(self.statuses, return_counts=True), strict=True)
+                str(v): int(c)
+                for v, c in zip(*np.unique(self.statuses, return_counts=True), strict=True)
             },
             "wall_time_s": self.wall_time_s,
         }
@@ -175,7 +175,9 @@ class SimulationResult:
             "wall_time_s": self.wall_time_s,
         }
         arrays = {name: getattr(self, name) for name in _ARRAYS}
-        _atomic_write(out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays))
+        _atomic_write(
+            out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays)
+        )
         text = json.dumps(self.summary(), indent=2) + "\n"
         _atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
         return out
@@ -208,14 +210,19 @@ def _atomic_write(path: Path, write: Any) -> None:
         raise
 
 
-def _options_for(name: str, registry: dict[str, type[Any]] | Any, configured_name: str, configured: Any) -> Any:
-    """Options for ``name``: the configured ones, or the shared fields carried over."""
+def _options_for(name: str, configured_name: str, configured: Any) -> Any:
+    """Options for backend ``name``: the configured ones, or the shared fields carried over."""
     if name == configured_name:
         return configured
-    cls = registry[name]
+    cls = SOLVER_OPTIONS[name]
     own = {f.name for f in dataclasses.fields(cls)}
     shared = {k: v for k, v in to_plain(configured).items() if k in own}
     return from_mapping(cls, shared, "solver")
+
+
+def _shifted(plan: FloatArray) -> FloatArray:
+    """A plan shifted one step, its last input repeated (the warm start of the next step)."""
+    return np.vstack([plan[1:], plan[-1:]])
 
 
 def _fallback_plan(
@@ -226,7 +233,7 @@ def _fallback_plan(
     """Shifted previous plan, or the Eq. 19 controller held over the horizon."""
     M = problem.horizon
     if previous is not None and np.isfinite(previous).all():
-        plan = np.vstack([previous[1:], previous[-1:]])
+        plan = _shifted(previous)
     else:
         s = problem.settings
         control = model.terminal_control_function(s.K_x, s.K_psi)
@@ -239,9 +246,12 @@ def _fallback_plan(
     return np.clip(plan, problem.lower.reshape(2, M).T, problem.upper.reshape(2, M).T)
 
 
+SolverFactory = Callable[[RHCProblem], Solver]
+
+
 def simulate(
     scenario: Scenario,
-    solver: str | None = None,
+    solver: str | SolverFactory | None = None,
     estimator: str | None = None,
     seed: int | None = None,
     *,
@@ -253,25 +263,34 @@ def simulate(
     ----------
     scenario
         A validated :class:`~rhc_toolbox.scenario.Scenario`.
-    solver, estimator
-        Override the scenario's backend or estimator by name; options shared with the
-        scenario's configured backend carry over.
+    solver
+        A backend name overriding the scenario's (options shared with the scenario's
+        configured backend carry over), or a callable ``problem -> Solver`` for a
+        custom backend.
+    estimator
+        Override the scenario's estimator by name.
     seed
         Override the scenario's seed. Same seed → bit-identical run.
     progress
         Show a progress bar over the control steps.
     """
     start = wall_clock.perf_counter()
-    solver_name = solver or scenario.solver.name
+    factory: SolverFactory | None = None
+    if callable(solver):
+        factory, solver_name = solver, ""
+    else:
+        solver_name = solver or scenario.solver.name
     estimator_name = estimator or scenario.estimator.name
     seed = scenario.seed if seed is None else seed
-    if solver_name not in SOLVER_OPTIONS:
+    if factory is None and solver_name not in SOLVER_OPTIONS:
         raise ScenarioError(
             "solver.name",
             f"unknown solver {solver_name!r}; available: {', '.join(solver_registry.available())}",
         )
-    solver_options = _options_for(
-        solver_name, dict(SOLVER_OPTIONS), scenario.solver.name, scenario.solver.options
+    solver_options = (
+        None
+        if factory is not None
+        else _options_for(solver_name, scenario.solver.name, scenario.solver.options)
     )
     if estimator_name not in ESTIMATOR_OPTIONS:
         raise ScenarioError(
@@ -292,8 +311,15 @@ def simulate(
     solver_rngs = [np.random.default_rng(s) for s in streams[2:]]
 
     problem = RHCProblem.from_scenario(scenario)
-    backend: Solver = solver_registry.make(solver_name, problem, solver_options)
-    formation = Formation.from_config(scenario.formation, PolylineReference.from_config(scenario.reference))
+    backend: Solver = (
+        factory(problem)
+        if factory is not None
+        else solver_registry.make(solver_name, problem, solver_options)
+    )
+    solver_name = solver_name or backend.name
+    formation = Formation.from_config(
+        scenario.formation, PolylineReference.from_config(scenario.reference)
+    )
     plant_step = model.plant_step_function(dt, N)
     currents = GaussMarkovCurrent(scenario.current, N, current_rng)
     est = make_estimator(estimator_name, currents.velocity(), estimator_options)
@@ -320,7 +346,9 @@ def simulate(
     plans: list[FloatArray | None] = [None] * N
     measured = measure(eta)
 
-    for k in tqdm(range(K), desc=f"{scenario.name} [{solver_name}]", disable=not progress, unit="step"):
+    for k in tqdm(
+        range(K), desc=f"{scenario.name} [{solver_name}]", disable=not progress, unit="step"
+    ):
         t = k * dt
         believed = np.stack([shift_trajectory(b, M + 2)[:, :2] for b in broadcasts])
         new_broadcasts = np.empty_like(broadcasts)
@@ -335,7 +363,8 @@ def simulate(
                 current=est.x[j],
                 others=np.delete(believed, j, axis=0)[:, : M + 1],
             )
-            warm = None if plans[j] is None else problem.join(np.vstack([plans[j][1:], plans[j][-1:]]))
+            previous_plan = plans[j]
+            warm = None if previous_plan is None else problem.join(_shifted(previous_plan))
             result = backend.solve(params, warm, solver_rngs[j])
             plan = result.inputs
             if not (result.status.ok and np.isfinite(plan).all()):
@@ -347,8 +376,10 @@ def simulate(
             costs[k, j] = result.cost
             statuses[k, j] = result.status.value
             predicted = problem.trajectory(problem.join(plan), problem.pack(params))
-            new_broadcasts[j] = predicted if np.isfinite(predicted).all() else np.repeat(
-                measured[j][None], M + 1, axis=0
+            new_broadcasts[j] = (
+                predicted
+                if np.isfinite(predicted).all()
+                else np.repeat(measured[j][None], M + 1, axis=0)
             )
         broadcasts = new_broadcasts
         eta = np.asarray(plant_step(eta.T, inputs[k].T, current_true[k].T)).T
@@ -358,7 +389,7 @@ def simulate(
         previous, measured = measured, measure(eta)
         est.update(Observation(t + dt, dt, previous, measured, inputs[k], current_true[k + 1]))
 
-    time = dt * np.arange(K + 1)
+    time = np.arange(K + 1, dtype=np.float64) * dt
     errors = metrics.tracking_errors(formation, time, states, scenario.metrics.error_weights)
     return SimulationResult(
         scenario=scenario,

@@ -18,7 +18,7 @@ from rhc_toolbox.config import from_mapping, to_plain
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.options import SOLVER_OPTIONS
 from rhc_toolbox.problem import RHCProblem
-from rhc_toolbox.solvers.base import SolveResult, SolveStatus, Solver
+from rhc_toolbox.solvers.base import Solver, SolveResult, SolveStatus
 from rhc_toolbox.solvers.pso import PSOSolver
 
 __all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make"]
@@ -53,7 +53,9 @@ def make(name: str, problem: RHCProblem, options: Any = None, **overrides: Any) 
         For an unknown name (listing the available ones) or invalid options.
     """
     if name not in _FACTORIES:
-        raise ScenarioError("solver.name", f"unknown solver {name!r}; available: {', '.join(available())}")
+        raise ScenarioError(
+            "solver.name", f"unknown solver {name!r}; available: {', '.join(available())}"
+        )
     cls = SOLVER_OPTIONS[name]
     base = options if options is not None else cls()
     if not isinstance(base, cls):

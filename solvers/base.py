@@ -62,9 +62,7 @@ class SolveResult:
     iterations: int
     evaluations: int
     wall_time_s: float
-    components_ms: Mapping[str, float] = field(
-        default_factory=lambda: types.MappingProxyType({})
-    )
+    components_ms: Mapping[str, float] = field(default_factory=lambda: types.MappingProxyType({}))
 
     @property
     def z(self) -> FloatArray:

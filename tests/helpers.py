@@ -1,0 +1,26 @@
+"""Helpers shared by several test modules."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rhc_toolbox.problem import ProblemParameters, RHCProblem
+
+
+def straight_params(problem: RHCProblem, others_far: bool = True) -> ProblemParameters:
+    """Vehicle at the origin heading +x, desired path 1 m ahead moving at 0.5 m/s."""
+    M, dt = problem.horizon, problem.settings.dt
+    steps = np.arange(M + 1)
+    eta_d = np.column_stack([1.0 + 0.5 * dt * steps, np.zeros(M + 1), np.zeros(M + 1)])
+    n_o = problem.settings.n_others
+    offsets = 50.0 + 10.0 * np.arange(n_o) if others_far else np.zeros(n_o)
+    others = np.zeros((n_o, M + 1, 2))
+    others[:, :, 1] = offsets[:, None]
+    return ProblemParameters(
+        eta0=np.zeros(3),
+        eta_d=eta_d,
+        u_d=np.full(M + 1, 0.5),
+        omega_d=np.zeros(M),
+        current=np.array([0.1, -0.05]),
+        others=others,
+    )

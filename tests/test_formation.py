@@ -1,0 +1,83 @@
+"""Reference path, Eq. 2 desired positions, desired horizon (Eq. 4), broadcast shifting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rhc_toolbox.formation import Formation, shift_trajectory
+from rhc_toolbox.reference import PolylineReference
+from rhc_toolbox.scenario import Scenario
+
+
+@pytest.fixture()
+def formation(paper: Scenario) -> Formation:
+    return Formation.from_config(paper.formation, PolylineReference.from_config(paper.reference))
+
+
+def test_square_reference_corners(formation: Formation) -> None:
+    pos, psi = formation.reference.pose([0.0, 20.0, 40.0, 60.0, 80.0, 120.0, 160.0, 200.0])
+    np.testing.assert_allclose(
+        pos, [[0, 0], [10, 0], [20, 0], [20, 10], [20, 20], [0, 20], [0, 0], [0, 0]], atol=1e-12
+    )
+    np.testing.assert_allclose(psi[:6], [0, 0, np.pi / 2, np.pi / 2, np.pi, -np.pi / 2])
+    assert formation.reference.length == pytest.approx(80.0)
+
+
+def test_schedule(formation: Formation) -> None:
+    assert [formation.pattern_at(t) for t in (0.0, 79.9, 80.0, 119.9, 120.0, 160.0)] == [
+        "P1",
+        "P1",
+        "P2",
+        "P2",
+        "P3",
+        "P3",
+    ]
+
+
+def test_eq2_reference_only_and_with_neighbor(formation: Formation) -> None:
+    t = 50.0  # second side: ψ_r = π/2, p_r = (20, 5), pattern P1
+    positions = np.zeros((4, 1, 2))
+    positions[0, 0] = [21.0, 7.0]  # vehicle 1 believed here
+    # vehicle 1: μ = 1, N = {} → p_r + R(ψ_r) p_1 = (20, 5) + R(π/2)(2.5, 0) = (20, 7.5)
+    np.testing.assert_allclose(
+        formation.desired_positions(0, [t], positions), [[20.0, 7.5]], atol=1e-12
+    )
+    # vehicle 2: μ = 1, N = {1}: ((p_1 + R p_21) + (p_r + R p_2)) / 2, p_21 = (−5, 0)
+    v2 = (
+        np.array([21.0, 7.0])
+        + np.array([0.0, -5.0])
+        + np.array([20.0, 5.0])
+        + np.array([0.0, -2.5])
+    ) / 2
+    np.testing.assert_allclose(formation.desired_positions(1, [t], positions), [v2], atol=1e-12)
+
+
+def test_desired_horizon_on_a_straight_side(formation: Formation) -> None:
+    M, dt = 10, 0.2
+    positions = np.zeros((4, M + 2, 2))
+    h = formation.desired_horizon(0, 10.0, dt, M, positions)
+    assert h.eta_d.shape == (M + 1, 3) and h.u_d.shape == (M + 1,) and h.omega_d.shape == (M,)
+    np.testing.assert_allclose(h.eta_d[:, 0], 10 * 0.5 + 2.5 + 0.5 * dt * np.arange(M + 1))
+    np.testing.assert_allclose(h.eta_d[:, 1:], 0.0, atol=1e-12)
+    np.testing.assert_allclose(h.u_d, 0.5)
+    np.testing.assert_allclose(h.omega_d, 0.0, atol=1e-12)
+
+
+def test_desired_heading_is_unwrapped_through_the_corner(formation: Formation) -> None:
+    h = formation.desired_horizon(0, 118.0, 0.2, 20, np.zeros((4, 22, 2)))
+    assert np.all(np.abs(np.diff(h.eta_d[:, 2])) <= np.pi + 1e-12)
+
+
+def test_desired_now_is_zero_error_for_exact_formation(formation: Formation) -> None:
+    t = 30.0
+    p_r, _ = formation.reference.pose([t])
+    exact = p_r + formation.pattern_offsets[0]
+    np.testing.assert_allclose(formation.desired_now(t, exact), exact, atol=1e-12)
+
+
+def test_shift_trajectory_extrapolates_linearly() -> None:
+    traj = np.column_stack([np.arange(4.0), 2 * np.arange(4.0)])
+    out = shift_trajectory(traj, 5)
+    np.testing.assert_allclose(out, np.column_stack([np.arange(1.0, 6.0), 2 * np.arange(1.0, 6.0)]))
+    np.testing.assert_allclose(shift_trajectory(traj, 2), traj[1:3])

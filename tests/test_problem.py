@@ -1,0 +1,113 @@
+"""The symbolic RHC problem: hand-computed cost, closed-form rollout, batching, residuals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rhc_toolbox.problem import ProblemParameters, ProblemSettings, RHCProblem
+from tests.helpers import straight_params
+
+
+def tiny(n_others: int = 0, d_safe: float = 1.4) -> RHCProblem:
+    return RHCProblem(
+        ProblemSettings(
+            horizon=1,
+            dt=0.5,
+            gamma=2.0,
+            Q=(0.2, 0.2, 0.02),
+            R=(0.04, 0.04),
+            collision_penalty=50.0,
+            d_safe=d_safe,
+            u_min=0.0,
+            u_max=2.0,
+            omega_max=1.0,
+            K_x=0.2,
+            K_psi=0.2,
+            n_others=n_others,
+        )
+    )
+
+
+def tiny_params(others: np.ndarray) -> ProblemParameters:
+    return ProblemParameters(
+        eta0=np.zeros(3),
+        eta_d=np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+        u_d=np.array([0.5, 0.5]),
+        omega_d=np.zeros(1),
+        current=np.zeros(2),
+        others=others,
+    )
+
+
+def test_cost_of_hand_computable_case() -> None:
+    # M = 1, δt = 0.5, z = [u0 = 1, ω0 = 0]: η¹ = [0.5, 0, 0]
+    # η_e⁰ = [1, 0, 0], η_e¹ = [0.5, 0, 0], u_e⁰ = 1 − 0.5·cos 0 + 0 = 0.5, ω_e⁰ = 0
+    # J = (2/2)·0.25 + 0.5·(0.2·1² + 0.04·0.5²) = 0.25 + 0.105 = 0.355
+    problem = tiny()
+    p = problem.pack(tiny_params(np.zeros((0, 2, 2))))
+    z = np.array([1.0, 0.0])
+    assert problem.evaluate_cost(z, p) == pytest.approx(0.355, abs=1e-12)
+    assert float(problem.tracking_cost(z, p)) == pytest.approx(0.355, abs=1e-12)
+    np.testing.assert_allclose(problem.trajectory(z, p), [[0, 0, 0], [0.5, 0, 0]])
+
+
+def test_collision_penalty_adds_dt_times_P_per_close_step() -> None:
+    problem = tiny(n_others=2)
+    close = np.array([[[0.5, 0.0], [9.0, 9.0]], [[0.0, 1.0], [9.0, 9.0]]])  # both near at m=0
+    p = problem.pack(tiny_params(close))
+    z = np.array([1.0, 0.0])
+    # one indicator per step even with two close vehicles: + δt·P = 25
+    assert problem.evaluate_cost(z, p) == pytest.approx(0.355 + 25.0, abs=1e-12)
+    np.testing.assert_array_equal(np.asarray(problem.collision_indicator(z, p)).ravel(), [1.0])
+    # margins at step 1: |η¹ − o¹|² − d_safe²
+    margins = np.asarray(problem.collision_margins(z, p)).ravel()
+    expected = [np.sum((np.array([0.5, 0.0]) - o) ** 2) - 1.4**2 for o in close[:, 1]]
+    np.testing.assert_allclose(margins, expected)
+
+
+def test_straight_line_rollout_closed_form(problem: RHCProblem) -> None:
+    params = straight_params(problem)
+    M, dt = problem.horizon, problem.settings.dt
+    u = np.full(M, 1.2)
+    z = problem.join(np.column_stack([u, np.zeros(M)]))
+    traj = problem.trajectory(z, problem.pack(params))
+    m = np.arange(M + 1)[:, None]
+    expected = m * dt * (np.array([1.2, 0.0]) + params.current)
+    np.testing.assert_allclose(traj[:, :2], expected, atol=1e-12)
+    np.testing.assert_allclose(traj[:, 2], 0.0)
+
+
+def test_terminal_residuals_are_y_and_x_errors(problem: RHCProblem) -> None:
+    params = straight_params(problem)
+    p = problem.pack(params)
+    z = problem.join(np.column_stack([np.full(problem.horizon, 0.5), np.zeros(problem.horizon)]))
+    E = np.asarray(problem.errors(z, p))
+    r = np.asarray(problem.terminal_residuals(z, p)).ravel()
+    np.testing.assert_allclose(r, [E[1, -1], E[0, -1]])
+
+
+def test_join_and_split_follow_eq17(problem: RHCProblem) -> None:
+    M = problem.horizon
+    inputs = np.column_stack([np.arange(M), -np.arange(M)])
+    z = problem.join(inputs)
+    np.testing.assert_array_equal(z[:M], np.arange(M))
+    np.testing.assert_array_equal(z[M:], -np.arange(M))
+    np.testing.assert_array_equal(problem.split(z), inputs)
+
+
+def test_batch_matches_single_evaluation(problem: RHCProblem) -> None:
+    rng = np.random.default_rng(3)
+    p = problem.pack(straight_params(problem, others_far=False))
+    Z = problem.lower + (problem.upper - problem.lower) * rng.random((7, problem.n_z))
+    batch = problem.batch("cost", 7)
+    assert problem.batch("cost", 7) is batch  # built once
+    values = batch(Z, p)
+    np.testing.assert_allclose(values, [problem.evaluate_cost(z, p) for z in Z], rtol=1e-13)
+
+
+def test_pack_rejects_wrong_shapes(problem: RHCProblem) -> None:
+    params = straight_params(problem)
+    bad = ProblemParameters(**{**params.__dict__, "others": np.zeros((1, 3, 2))})
+    with pytest.raises(ValueError, match="others"):
+        problem.pack(bad)
