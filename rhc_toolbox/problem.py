@@ -21,6 +21,7 @@ solver.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -266,10 +267,14 @@ class BatchEvaluator:
         self._z = np.zeros(n * n_z)
         self._p = np.zeros(n_p)
         self._out = np.zeros(n)
-        self._buffer, self._trigger = self._mapped.buffer()
-        self._buffer.set_arg(0, self._z.data, self._z.nbytes)
-        self._buffer.set_arg(1, self._p.data, self._p.nbytes)
-        self._buffer.set_res(0, self._out.data, self._out.nbytes)
+        # casadi's stub declares set_arg(i, buffer, size); the SWIG binding takes
+        # (i, memoryview) and derives the size itself, so bind through ``Any``.
+        buffer: Any
+        buffer, self._trigger = self._mapped.buffer()
+        buffer.set_arg(0, self._z.data)
+        buffer.set_arg(1, self._p.data)
+        buffer.set_res(0, self._out.data)
+        self._buffer = buffer
         self.calls = 0
 
     def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:
