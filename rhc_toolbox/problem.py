@@ -9,6 +9,8 @@ rollout over M Euler steps and the cost terms of Eq. 10 as separate
 - ``tracking_cost``: (γ/2)|η_e^M|² + Σ_m δt(η_e^mᵀQη_e^m + u_e^mᵀRu_e^m);
 - ``collision_indicator``: h^m, m = 0..M−1 (1 when closer than d_safe to any other
   vehicle's broadcast position at step m);
+- ``collision_count``: the number of predicted steps m = 1..M that are closer than
+  d_safe to another vehicle (the steps the inputs can change);
 - ``cost``: tracking_cost + Σ_m δt·P·h^m — the one cost every backend reports;
 - ``collision_margins``: |p^m − o_i^m|² − d_safe² for m = 1..M (smooth, for IPOPT);
 - ``terminal_residuals``: [y_e^M, x_e^M] of the terminal region Ω (Eq. 22).
@@ -100,6 +102,45 @@ class ProblemParameters:
     others: FloatArray
 
 
+@dataclass(frozen=True)
+class ProblemSymbols:
+    """The symbolic pieces of a problem, for backends that build their own Functions.
+
+    Backends compose these expressions (and call the problem's Functions on symbolic
+    arguments) instead of writing a second rollout or cost.
+
+    Attributes
+    ----------
+    z, p
+        Decision and parameter symbols.
+    etas
+        Predicted poses η^0..η^M as expressions of (z, p), each 3 × 1.
+    eta_d
+        Desired poses (3 × (M+1)); column m is step m.
+    u_d, omega_d
+        Desired speeds (M+1) and yaw rates (M).
+    current
+        V̂_c (2 × 1).
+    others
+        Other vehicles' broadcast positions, 2 × (n_others·(M+1)); vehicle i at step m
+        is column i·(M+1) + m.
+    """
+
+    z: ca.SX
+    p: ca.SX
+    etas: tuple[ca.SX, ...]
+    eta_d: ca.SX
+    u_d: ca.SX
+    omega_d: ca.SX
+    current: ca.SX
+    others: ca.SX
+
+    def other(self, i: int, m: int) -> ca.SX:
+        """Broadcast position (2 × 1) of other vehicle ``i`` at step ``m``."""
+        M = len(self.etas) - 1
+        return self.others[:, i * (M + 1) + m]
+
+
 class RHCProblem:
     """One vehicle's RHC problem (Eq. 10–12), built once from :class:`ProblemSettings`.
 
@@ -116,7 +157,7 @@ class RHCProblem:
         self.n_p = 3 + 3 * (M + 1) + (M + 1) + M + 2 + 2 * settings.n_others * (M + 1)
         self.lower = np.concatenate([np.full(M, settings.u_min), np.full(M, -settings.omega_max)])
         self.upper = np.concatenate([np.full(M, settings.u_max), np.full(M, settings.omega_max)])
-        self._batches: dict[tuple[str, int], BatchEvaluator] = {}
+        self._batches: dict[tuple[str, int, int], BatchEvaluator] = {}
         self._build()
 
     @classmethod
@@ -197,8 +238,11 @@ class RHCProblem:
         d2 = s.d_safe**2
         indicator: list[ca.SX] = []
         margins: list[ca.SX] = []
+        count = ca.SX(0)
         for m in range(M + 1):
             dist2 = [ca.sumsqr(etas[m][:2] - others[:, i * (M + 1) + m]) for i in range(n_o)]
+            if m >= 1 and dist2:
+                count += ca.if_else(ca.mmin(ca.vertcat(*dist2)) < d2, 1, 0)
             if m < M:
                 close = sum((ca.if_else(d < d2, 1, 0) for d in dist2), ca.SX(0))
                 indicator.append(ca.if_else(close > 0, 1, 0))
@@ -207,6 +251,7 @@ class RHCProblem:
         h = ca.vertcat(*indicator)
         cost = tracking + dt * s.collision_penalty * ca.sum1(h)
 
+        self.symbols = ProblemSymbols(z, p, tuple(etas), eta_d, u_d, omega_d, current, others)
         X = ca.horzcat(*etas)
         E = ca.horzcat(*errors)
         args, names = [z, p], ["z", "p"]
@@ -217,6 +262,7 @@ class RHCProblem:
         )
         self.tracking_cost = ca.Function("tracking_cost", args, [tracking], names, ["J"])
         self.collision_indicator = ca.Function("collision_indicator", args, [h], names, ["h"])
+        self.collision_count = ca.Function("collision_count", args, [count], names, ["n"])
         self.cost = ca.Function("cost", args, [cost], names, ["J"])
         self.collision_margins = ca.Function(
             "collision_margins",
@@ -242,45 +288,61 @@ class RHCProblem:
         """Project decision vectors onto the input bounds of Eq. 12b–c."""
         return np.clip(z, self.lower, self.upper)
 
-    def batch(self, function: str, n: int) -> BatchEvaluator:
-        """A zero-copy evaluator of ``function`` ('cost', 'tracking_cost', …) over n particles.
+    def batch(self, function: str | ca.Function, n: int) -> BatchEvaluator:
+        """A zero-copy evaluator of a ``(z, p)`` Function over ``n`` particles.
 
-        Built once per (function, n) and reused on every later call.
+        ``function`` is the name of one of the problem's Functions ('cost',
+        'tracking_cost', …) or any Function of ``(z, p)``. Built once per
+        (function, n) and reused on every later call.
         """
-        key = (function, n)
+        fun = getattr(self, function) if isinstance(function, str) else function
+        key = (fun.name(), id(fun), n)
         if key not in self._batches:
-            self._batches[key] = BatchEvaluator(getattr(self, function), n, self.n_z, self.n_p)
+            self._batches[key] = BatchEvaluator(fun, n)
         return self._batches[key]
 
 
 class BatchEvaluator:
-    """Evaluate a scalar ``(z, p)`` Function over many particles with bound buffers.
+    """Evaluate a ``(z, p)`` Function over many particles with bound buffers.
 
     The Function is mapped over ``n`` particles with ``p`` shared (not repeated), and
     evaluated through :meth:`casadi.Function.buffer` on preallocated float64 arrays, so
     no per-element conversion happens on a call (DESIGN.md §5 performance facts).
+    Output ``i`` of size s_i per particle comes back as an array (n × s_i); scalar
+    outputs as (n,).
     """
 
-    def __init__(self, function: ca.Function, n: int, n_z: int, n_p: int) -> None:
+    def __init__(self, function: ca.Function, n: int) -> None:
         self.n = n
+        self.function = function
         self._mapped = function.map(f"{function.name()}_x{n}", "serial", n, [1], [])
+        n_z, n_p = function.nnz_in(0), function.nnz_in(1)
         self._z = np.zeros(n * n_z)
         self._p = np.zeros(n_p)
-        self._out = np.zeros(n)
+        self._out = [np.zeros(n * function.nnz_out(i)) for i in range(function.n_out())]
         # casadi's stub declares set_arg(i, buffer, size); the SWIG binding takes
         # (i, memoryview) and derives the size itself, so bind through ``Any``.
         buffer: Any
         buffer, self._trigger = self._mapped.buffer()
         buffer.set_arg(0, self._z.data)
         buffer.set_arg(1, self._p.data)
-        buffer.set_res(0, self._out.data)
+        for i, out in enumerate(self._out):
+            buffer.set_res(i, out.data)
         self._buffer = buffer
+        self._shapes = [
+            (n,) if function.nnz_out(i) == 1 else (n, function.nnz_out(i))
+            for i in range(function.n_out())
+        ]
         self.calls = 0
 
-    def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:
-        """Values for particles ``Z`` (n × n_z) at parameters ``p``; a fresh array (n,)."""
+    def evaluate(self, Z: FloatArray, p: FloatArray) -> list[FloatArray]:
+        """All outputs for particles ``Z`` (n × n_z) at ``p``, as fresh arrays."""
         np.copyto(self._z.reshape(Z.shape), Z)
         np.copyto(self._p, p)
         self._trigger()
         self.calls += 1
-        return self._out.copy()
+        return [out.reshape(shape).copy() for out, shape in zip(self._out, self._shapes, strict=True)]
+
+    def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:
+        """The first output for particles ``Z`` (n × n_z) at ``p``."""
+        return self.evaluate(Z, p)[0]
