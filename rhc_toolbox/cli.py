@@ -1,4 +1,4 @@
-"""Command line: ``rhc-toolbox run`` and ``rhc-toolbox list`` (DESIGN.md §6).
+"""Command line: ``rhc-toolbox run``, ``summarize`` and ``list`` (DESIGN.md §6).
 
 Bad input (an invalid scenario field, an unknown name) is reported in one line naming
 the field and what is allowed, with exit code 2 and nothing written.
@@ -70,6 +70,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_summarize(args: argparse.Namespace) -> int:
+    from rhc_toolbox.report import aggregate, load_summaries, markdown_table
+
+    summaries = load_summaries(args.paths)
+    if not summaries:
+        raise ScenarioError("paths", f"no summary.json found below {', '.join(args.paths)}")
+    print(markdown_table(aggregate(summaries)))
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     print("scenarios:  " + ", ".join(bundled()))
     print("solvers:    " + ", ".join(solvers.available()))
@@ -103,6 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--animate", action="store_true", help="write animation.gif")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
+
+    summ = sub.add_parser(
+        "summarize", help="aggregate summary.json files of many runs into a table per solver"
+    )
+    summ.add_argument("paths", nargs="+", help="run folders, parent folders or summary.json files")
+    summ.set_defaults(func=_cmd_summarize)
 
     lst = sub.add_parser("list", help="list bundled scenarios, solvers and estimators")
     lst.set_defaults(func=_cmd_list)

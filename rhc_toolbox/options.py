@@ -64,11 +64,84 @@ class PSOOptions:
 
 
 @dataclass(frozen=True)
+class RHPSOOptions(PSOOptions):
+    """Options of RHPSO (Lee & Myung 2015, as the paper describes it).
+
+    Attributes
+    ----------
+    heading_repair
+        Repair each particle's yaw rates so the terminal heading error vanishes.
+    """
+
+    heading_repair: bool = True
+
+
+@dataclass(frozen=True)
+class SMCPSOOptions(PSOOptions):
+    """Options of the paper's SMC-PSO (Alg. 1–3, Eq. 26–28).
+
+    Attributes
+    ----------
+    candidates
+        Number of SMC candidates sampled and carried through the rounds; the last
+        resampling draws the swarm (``particles``) from them. Must be ≥ particles.
+    smc_iterations
+        Weight–resample–jitter rounds of the SMC initialisation (Alg. 2); 0 gives
+        uniform initial particles (with the Eq. 19 last input).
+    kernel_sigma
+        Standard deviation σ (m) of the Gaussian kernel of Eq. 26.
+    jitter
+        Standard deviation of the Gaussian jitter after resampling, as a fraction of
+        each input's range.
+    violation_weight
+        Factor applied to the kernel weight of a candidate violating Eq. 27, in [0, 1].
+    repair
+        Apply the collision repair of Alg. 3 / Eq. 28 at every generation.
+    repair_margin
+        Extra distance (m) beyond d_safe to which a repaired waypoint is moved, so that
+        rounding cannot leave it a hair inside d_safe.
+    """
+
+    candidates: int = 100
+    smc_iterations: int = 3
+    kernel_sigma: float = 0.5
+    jitter: float = 0.05
+    violation_weight: float = 1e-3
+    repair: bool = True
+    repair_margin: float = 1e-6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check(
+            self.candidates >= self.particles,
+            "candidates",
+            f"must be ≥ particles = {self.particles} (got {self.candidates})",
+        )
+        check(
+            self.smc_iterations >= 0, "smc_iterations", f"must be ≥ 0 (got {self.smc_iterations})"
+        )
+        check(self.kernel_sigma > 0, "kernel_sigma", f"must be > 0 m (got {self.kernel_sigma})")
+        check(0 <= self.jitter <= 1, "jitter", f"must be in [0, 1] (got {self.jitter})")
+        check(
+            0 <= self.violation_weight <= 1,
+            "violation_weight",
+            f"must be in [0, 1] (got {self.violation_weight})",
+        )
+        check(
+            0 <= self.repair_margin < 1,
+            "repair_margin",
+            f"must be in [0, 1) m (got {self.repair_margin})",
+        )
+
+
+@dataclass(frozen=True)
 class TruthOptions:
     """The ``truth`` estimator has no options: it returns the true current."""
 
 
-SOLVER_OPTIONS: Mapping[str, type[Any]] = types.MappingProxyType({"pso": PSOOptions})
+SOLVER_OPTIONS: Mapping[str, type[Any]] = types.MappingProxyType(
+    {"pso": PSOOptions, "rhpso": RHPSOOptions, "smc-pso": SMCPSOOptions}
+)
 """Backend name → options dataclass (read-only)."""
 
 ESTIMATOR_OPTIONS: Mapping[str, type[Any]] = types.MappingProxyType({"truth": TruthOptions})

@@ -341,7 +341,9 @@ class BatchEvaluator:
         np.copyto(self._p, p)
         self._trigger()
         self.calls += 1
-        return [out.reshape(shape).copy() for out, shape in zip(self._out, self._shapes, strict=True)]
+        return [
+            out.reshape(shape).copy() for out, shape in zip(self._out, self._shapes, strict=True)
+        ]
 
     def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:
         """The first output for particles ``Z`` (n × n_z) at ``p``."""

@@ -18,7 +18,8 @@ import json
 import os
 import tempfile
 import time as wall_clock
-from collections.abc import Callable
+import types
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,7 @@ _ARRAYS = (
     "statuses",
     "fallbacks",
 )
+_COMPONENT = "component__"
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,10 @@ class SimulationResult:
         Solver status values, shape (K, N).
     fallbacks
         True where the fallback plan was applied, shape (K, N).
+    components
+        Per-component solve wall times (ms) by name, each shape (K, N), for backends
+        that report them (smc-pso: initialisation, collision_check, repair,
+        optimisation); empty otherwise.
     wall_time_s
         Wall time of the whole run.
     """
@@ -110,6 +116,7 @@ class SimulationResult:
     costs: FloatArray
     statuses: npt.NDArray[np.str_]
     fallbacks: npt.NDArray[np.bool_]
+    components: Mapping[str, FloatArray]
     wall_time_s: float
 
     @property
@@ -155,6 +162,9 @@ class SimulationResult:
             "d_safe": s.controller.d_safe,
             "d_safe_formula": s.d_safe_formula,
             "solve_time_ms": metrics.solve_time_stats(self.solve_times),
+            "solve_components_ms": {
+                name: float(np.median(values)) for name, values in self.components.items()
+            },
             "fallbacks": int(self.fallbacks.sum()),
             "statuses": {
                 str(v): int(c)
@@ -175,6 +185,7 @@ class SimulationResult:
             "wall_time_s": self.wall_time_s,
         }
         arrays = {name: getattr(self, name) for name in _ARRAYS}
+        arrays.update({f"{_COMPONENT}{k}": v for k, v in self.components.items()})
         _atomic_write(
             out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays)
         )
@@ -188,12 +199,16 @@ class SimulationResult:
         with np.load(Path(directory) / "result.npz", allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
             arrays = {name: data[name] for name in _ARRAYS}
+            components = {
+                k[len(_COMPONENT) :]: data[k] for k in data.files if k.startswith(_COMPONENT)
+            }
         return cls(
             scenario=scenario_from_dict(meta["scenario"]),
             solver=meta["solver"],
             estimator=meta["estimator"],
             seed=meta["seed"],
             wall_time_s=meta["wall_time_s"],
+            components=types.MappingProxyType(components),
             **arrays,
         )
 
@@ -340,6 +355,7 @@ def simulate(
     costs = np.zeros((K, N))
     statuses = np.empty((K, N), dtype="<U16")
     fallbacks = np.zeros((K, N), dtype=bool)
+    components: dict[str, FloatArray] = {}
     states[0] = eta
     current_true[0] = currents.velocity()
     broadcasts = np.repeat(eta[:, None, :], M + 1, axis=1)  # stationary before t = 0
@@ -375,6 +391,8 @@ def simulate(
             solve_times[k, j] = result.wall_time_s
             costs[k, j] = result.cost
             statuses[k, j] = result.status.value
+            for name, ms in result.components_ms.items():
+                components.setdefault(name, np.zeros((K, N)))[k, j] = ms
             predicted = problem.trajectory(problem.join(plan), problem.pack(params))
             new_broadcasts[j] = (
                 predicted
@@ -407,6 +425,7 @@ def simulate(
         costs=costs,
         statuses=statuses,
         fallbacks=fallbacks,
+        components=types.MappingProxyType(components),
         wall_time_s=wall_clock.perf_counter() - start,
     )
 

@@ -20,11 +20,13 @@ from rhc_toolbox.options import SOLVER_OPTIONS
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.solvers.base import Solver, SolveResult, SolveStatus
 from rhc_toolbox.solvers.pso import PSOSolver
+from rhc_toolbox.solvers.rhpso import RHPSOSolver
+from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
 
 __all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make"]
 
 _FACTORIES: Mapping[str, Callable[[RHCProblem, Any], Solver]] = types.MappingProxyType(
-    {"pso": PSOSolver}
+    {"pso": PSOSolver, "rhpso": RHPSOSolver, "smc-pso": SMCPSOSolver}
 )
 
 

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import time
+import types
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.options import PSOOptions
+from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.solvers.base import SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
 Objective = Callable[[FloatArray], FloatArray]
@@ -89,3 +94,83 @@ def run_swarm(
         y_cost[better] = cost[better]
         g = int(np.argmin(y_cost))
     return SwarmOutcome(Y[g].copy(), float(y_cost[g]), L, (L + 1) * n)
+
+
+class SwarmBackend:
+    """Common frame of the PSO-family backends: timing, warm start, result.
+
+    Subclasses set :attr:`name`, build their evaluators in ``__init__`` and override
+    :meth:`initial_particles` and :meth:`objective`. Component wall times recorded in
+    the ``clock`` mapping end up in :attr:`SolveResult.components_ms`, with
+    ``optimisation`` the remainder of the solve.
+    """
+
+    name = "swarm"
+
+    def __init__(self, problem: RHCProblem, options: PSOOptions) -> None:
+        self.problem = problem
+        self.options = options
+
+    def initial_particles(
+        self, params: ProblemParameters, p: FloatArray, rng: np.random.Generator, clock: Clock
+    ) -> FloatArray:
+        """Uniform random particles inside the input bounds."""
+        return uniform_particles(
+            self.options.particles, self.problem.lower, self.problem.upper, rng
+        )
+
+    def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
+        """Swarm costs of particles ``X`` (may modify ``X`` in place)."""
+        raise NotImplementedError
+
+    def solve(
+        self,
+        params: ProblemParameters,
+        warm_start: FloatArray | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> SolveResult:
+        """Initialise, run L_max generations of Eq. 13, return the global best."""
+        start = time.perf_counter()
+        rng = rng if rng is not None else np.random.default_rng()
+        problem = self.problem
+        p = problem.pack(params)
+        clock = Clock()
+        X = self.initial_particles(params, p, rng, clock)
+        if warm_start is not None and self.options.warm_start:
+            X[0] = problem.clip(np.asarray(warm_start, dtype=float))
+        outcome = run_swarm(
+            lambda Z: self.objective(Z, p, clock),
+            X,
+            problem.lower,
+            problem.upper,
+            self.options,
+            rng,
+        )
+        cost = problem.evaluate_cost(outcome.best, p)
+        status = SolveStatus.SUCCESS if np.isfinite(cost) else SolveStatus.NUMERICAL_ERROR
+        wall = time.perf_counter() - start
+        components = {k: 1e3 * v for k, v in clock.items()}
+        if components:
+            components["optimisation"] = 1e3 * wall - sum(components.values())
+        return SolveResult(
+            inputs=problem.split(outcome.best),
+            cost=cost,
+            status=status,
+            iterations=outcome.generations,
+            evaluations=outcome.evaluations,
+            wall_time_s=wall,
+            components_ms=types.MappingProxyType(components),
+        )
+
+
+class Clock(dict[str, float]):
+    """Accumulated wall time (s) per named component of one solve."""
+
+    @contextlib.contextmanager
+    def time(self, component: str) -> Iterator[None]:
+        """Add the wall time of the ``with`` block to ``component``."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self[component] = self.get(component, 0.0) + time.perf_counter() - start

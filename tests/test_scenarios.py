@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rhc_toolbox import ScenarioError, load_scenario
-from rhc_toolbox.options import PSOOptions
+from rhc_toolbox.options import PSOOptions, SMCPSOOptions
 from rhc_toolbox.scenario import Scenario, scenario_from_dict
 from rhc_toolbox.scenarios import bundled, parse_assignment, read_scenario
 
@@ -27,9 +27,15 @@ def test_paper_scenario_matches_design(paper: Scenario) -> None:
         0.2,
     )
     assert c.d_safe == 1.4 and paper.d_safe_formula == pytest.approx(1.8)
-    assert paper.solver.name == "pso"
+    assert paper.solver.name == "smc-pso"
     opts = paper.solver.options
-    assert isinstance(opts, PSOOptions)
+    assert isinstance(opts, SMCPSOOptions)
+    assert (opts.candidates, opts.smc_iterations, opts.kernel_sigma, opts.repair) == (
+        100,
+        3,
+        0.5,
+        True,
+    )
     assert (opts.particles, opts.generations, opts.c1, opts.c2, opts.w_start, opts.w_end) == (
         50,
         50,
@@ -52,6 +58,11 @@ def test_overrides_reach_nested_fields() -> None:
     assert parse_assignment("solver.c1 = 1.5") == ("solver.c1", 1.5)
     assert parse_assignment("name=abc") == ("name", "abc")
     assert parse_assignment("vehicles.initial=[[0,0,0]]") == ("vehicles.initial", [[0, 0, 0]])
+
+
+def test_solver_switch_carries_shared_options() -> None:
+    s = load_scenario("paper-square", **{"solver.name": "pso", "solver.generations": 7})
+    assert type(s.solver.options) is PSOOptions and s.solver.options.generations == 7
 
 
 def test_round_trip_through_plain_data(paper: Scenario) -> None:
@@ -94,6 +105,8 @@ BAD = [
     ({"metrics.collision_windows": [[80.0, 40.0]]}, "metrics.collision_windows[0]", "start < end"),
     ({"solver.name": "nope"}, "solver.name", "pso"),
     ({"solver.particles": 1}, "solver.particles", "≥ 2"),
+    ({"solver.candidates": 10}, "solver.candidates", "≥ particles = 50"),
+    ({"solver.kernel_sigma": 0.0}, "solver.kernel_sigma", "> 0"),
     ({"estimator.name": "oracle"}, "estimator.name", "truth"),
     ({"seed": -1}, "seed", "≥ 0"),
     ({"duration": 0.1}, "duration", "at least one step"),

@@ -106,6 +106,26 @@ def test_unknown_solver_and_estimator_names(short: Scenario) -> None:
         simulate(short, estimator="nope")
 
 
+def test_components_are_recorded_and_saved(tmp_path: Path, run0: SimulationResult) -> None:
+    assert run0.solver == "smc-pso"
+    assert {"initialisation", "collision_check", "optimisation"} <= set(run0.components)
+    assert all(v.shape == run0.solve_times.shape for v in run0.components.values())
+    total = sum(run0.components.values())
+    np.testing.assert_allclose(total, 1e3 * run0.solve_times, rtol=1e-6)
+    run0.save(tmp_path)
+    loaded = SimulationResult.load(tmp_path)
+    assert set(loaded.components) == set(run0.components)
+    assert (
+        "initialisation"
+        in json.loads((tmp_path / "summary.json").read_text())["solve_components_ms"]
+    )
+
+
+def test_solver_override_by_name(short: Scenario) -> None:
+    result = simulate(short, solver="pso", seed=0)
+    assert result.solver == "pso" and not result.components
+
+
 def test_truth_estimator_reports_true_current(run0: SimulationResult) -> None:
     np.testing.assert_array_equal(run0.current_estimate[1:], run0.current_true[1:-1])
 

@@ -1,0 +1,107 @@
+"""Collision handling shared by the collision-aware backends, built on the problem's symbols.
+
+- :func:`penalised_cost_function`: the swarm objective of RHPSO and SMC-PSO, the
+  tracking cost plus P for every predicted step m = 1..M closer than d_safe to another
+  vehicle's broadcast position (a rejected particle costs at least P more).
+- :func:`collision_repair_function`: Alg. 3 / Eq. 28, as one CasADi Function of
+  ``(z, p)`` (mapped over particles and evaluated like the cost).
+
+Repair in the toolbox's discretisation. The prediction is forward Euler with the
+heading at the *start* of a step (DESIGN.md §3): p^{k+1} = p^k + δt(u_k[cos ψ_k,
+sin ψ_k] + V̂_c), ψ_{k+1} = ψ_k + δt ω_k. When waypoint p^m is closer than d_safe to
+another vehicle's broadcast position o^m, it is moved away from o^m out to d_safe (plus
+``margin``), Eq. 28 applied to the vehicle's own waypoint. The two adjacent segments are
+then re-fitted exactly: the water-relative displacement a = p^m' − p^{m−1} − δtV̂_c
+gives ψ'_{m−1} = ∠a and u'_{m−1} = |a|/δt, and likewise for p^m' → p^{m+1}; yaw rates
+ω'_{m−2}, ω'_{m−1}, ω'_m are recomputed so that the headings before and after are kept,
+hence every other waypoint stays where it was. (The paper's Alg. 3 writes the same with
+the heading of the step's *end*, which shifts its ω indices by one.) If any recomputed
+input violates Eq. 12b–c the particle keeps its inputs and is flagged; a waypoint at
+m = 1 cannot move sideways (ψ_0 is measured) and is flagged when close. A final check
+flags the particle when a repaired waypoint ends up close to a third vehicle.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from rhc_toolbox import model
+from rhc_toolbox.problem import RHCProblem
+
+
+def penalised_cost_function(problem: RHCProblem) -> ca.Function:
+    """(z, p) → tracking cost + P · (number of predicted steps closer than d_safe)."""
+    sym = problem.symbols
+    P = problem.settings.collision_penalty
+    J = problem.tracking_cost(sym.z, sym.p) + P * problem.collision_count(sym.z, sym.p)
+    return ca.Function("penalised_cost", [sym.z, sym.p], [J], ["z", "p"], ["J"])
+
+
+def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function:
+    """(z, p) → (z', flag): Alg. 3 / Eq. 28 repair (see the module docstring).
+
+    ``flag`` is 1 when the particle could not be repaired within Eq. 12b–c (it then
+    keeps colliding steps, which the penalised cost charges), else 0.
+    """
+    sym, s = problem.symbols, problem.settings
+    M, dt, n_o = s.horizon, s.dt, s.n_others
+    drift = dt * sym.current
+    d_safe = s.d_safe
+    P = [eta[:2] for eta in sym.etas]
+    psi = [eta[2] for eta in sym.etas]
+    u = [sym.z[k] for k in range(M)]
+    w = [sym.z[M + k] for k in range(M)]
+    flag = ca.SX(0)
+
+    def fit(a: ca.SX, psi_old: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Heading (nearest to psi_old) and speed that cover displacement a in δt."""
+        return psi_old + model.wrap_angle(ca.atan2(a[1], a[0]) - psi_old), ca.norm_2(a) / dt
+
+    def speed_ok(v: ca.SX) -> ca.SX:
+        return ca.logic_and(v >= s.u_min, v <= s.u_max)
+
+    def rate_ok(r: ca.SX) -> ca.SX:
+        return ca.fabs(r) <= s.omega_max
+
+    for m in range(1, M + 1):
+        for i in range(n_o):
+            d = sym.other(i, m) - P[m]
+            dist = ca.norm_2(d)
+            close = dist < d_safe
+            if m == 1:
+                continue  # judged by the final check below
+            side = ca.vertcat(-ca.sin(psi[m]), ca.cos(psi[m]))
+            direction = ca.if_else(dist > 1e-12, d / ca.fmax(dist, 1e-12), side)
+            moved = P[m] - (d_safe + margin - dist) * direction
+            psi_prev, u_prev = fit(moved - P[m - 1] - drift, psi[m - 1])
+            w_before = (psi_prev - psi[m - 2]) / dt
+            ok = ca.logic_and(speed_ok(u_prev), rate_ok(w_before))
+            if m < M:
+                psi_m, u_m = fit(P[m + 1] - moved - drift, psi[m])
+                w_at = (psi_m - psi_prev) / dt
+                w_after = (psi[m + 1] - psi_m) / dt
+                ok = ca.logic_and(ok, ca.logic_and(speed_ok(u_m), rate_ok(w_at)))
+                ok = ca.logic_and(ok, rate_ok(w_after))
+            apply = ca.logic_and(close, ok)
+            flag = ca.logic_or(flag, ca.logic_and(close, ca.logic_not(ok)))
+            P[m] = ca.if_else(apply, moved, P[m])
+            psi[m - 1] = ca.if_else(apply, psi_prev, psi[m - 1])
+            u[m - 1] = ca.if_else(apply, u_prev, u[m - 1])
+            w[m - 2] = ca.if_else(apply, w_before, w[m - 2])
+            if m < M:
+                psi[m] = ca.if_else(apply, psi_m, psi[m])
+                u[m] = ca.if_else(apply, u_m, u[m])
+                w[m - 1] = ca.if_else(apply, w_at, w[m - 1])
+                w[m] = ca.if_else(apply, w_after, w[m])
+            else:
+                psi[M] = psi[M - 1] + dt * w[M - 1]
+        for i in range(n_o):
+            flag = ca.logic_or(flag, ca.norm_2(sym.other(i, m) - P[m]) < d_safe)
+    z_new = ca.vertcat(*u, *w)
+    return ca.Function(
+        "collision_repair",
+        [sym.z, sym.p],
+        [z_new, ca.if_else(flag, 1, 0)],
+        ["z", "p"],
+        ["z_repaired", "flag"],
+    )

@@ -1,0 +1,63 @@
+"""The paper's SMC-PSO backend (Alg. 1 with Alg. 2 initialisation and Alg. 3 repair).
+
+Per solve: the SMC initialisation of :mod:`rhc_toolbox.solvers.smc` (Eq. 26–27 and the
+Eq. 19 last input) builds the initial swarm; at every generation the collision check
+finds particles with predicted steps closer than d_safe to another vehicle's broadcast
+position, the repair of :mod:`rhc_toolbox.solvers.collision` (Eq. 28) moves those
+waypoints out and re-fits the inputs, and the swarm cost is the tracking cost plus P per
+remaining colliding step — so a particle is charged the collision penalty only when its
+repaired inputs would violate Eq. 12b–c. Repaired particles replace the originals.
+
+Component wall times (ms) in the result: ``initialisation``, ``collision_check``,
+``repair`` and ``optimisation`` (the rest), as in the paper's Fig. 9.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rhc_toolbox.options import SMCPSOOptions
+from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.solvers.base import FloatArray
+from rhc_toolbox.solvers.collision import collision_repair_function, penalised_cost_function
+from rhc_toolbox.solvers.smc import SMCInitialiser
+from rhc_toolbox.solvers.swarm import Clock, SwarmBackend
+
+
+class SMCPSOSolver(SwarmBackend):
+    """SMC-initialised, collision-repairing PSO (see module doc)."""
+
+    name = "smc-pso"
+
+    def __init__(self, problem: RHCProblem, options: SMCPSOOptions | None = None) -> None:
+        opts = options or SMCPSOOptions()
+        super().__init__(problem, opts)
+        self.smc_options = opts
+        n = opts.particles
+        self._smc = SMCInitialiser(problem, opts)
+        self._check = problem.batch("collision_count", n)
+        self._repair = problem.batch(collision_repair_function(problem, opts.repair_margin), n)
+        self._cost = problem.batch(penalised_cost_function(problem), n)
+
+    def initial_particles(
+        self, params: ProblemParameters, p: FloatArray, rng: np.random.Generator, clock: Clock
+    ) -> FloatArray:
+        """Alg. 2: SMC-initialised particles."""
+        with clock.time("initialisation"):
+            return self._smc(params, p, rng)
+
+    def repair(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Alg. 3 on particles ``X``: (repaired copies, 1 where unrepairable)."""
+        repaired, flag = self._repair.evaluate(X, p)
+        return repaired, flag
+
+    def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
+        """Check, repair colliding particles in place, then the penalised cost."""
+        if self.smc_options.repair and self.problem.settings.n_others:
+            with clock.time("collision_check"):
+                colliding = self._check(X, p) > 0
+            if colliding.any():
+                with clock.time("repair"):
+                    repaired, _ = self.repair(X, p)
+                    X[colliding] = repaired[colliding]
+        return self._cost(X, p)

@@ -1,0 +1,61 @@
+"""One contract suite run against every registered backend (pyswarms-style)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rhc_toolbox import solvers
+from rhc_toolbox.problem import RHCProblem
+from tests.helpers import straight_params
+
+SMALL = {"particles": 16, "generations": 12}
+
+
+@pytest.fixture(params=solvers.available())
+def backend(request: pytest.FixtureRequest, problem: RHCProblem) -> solvers.Solver:
+    return solvers.make(request.param, problem, **SMALL)
+
+
+@pytest.mark.parametrize("close", [False, True], ids=["free", "crowded"])
+def test_result_contract(backend: solvers.Solver, problem: RHCProblem, close: bool) -> None:
+    params = straight_params(problem, others_far=not close)
+    p = problem.pack(params)
+    result = backend.solve(params, None, np.random.default_rng(7))
+    M = problem.horizon
+    assert result.inputs.shape == (M, 2) and result.z.shape == (2 * M,)
+    assert np.all(result.z >= problem.lower) and np.all(result.z <= problem.upper)
+    assert result.status.ok
+    assert result.iterations == SMALL["generations"]
+    assert result.evaluations >= SMALL["particles"] * SMALL["generations"]
+    assert result.wall_time_s > 0
+    assert result.cost == pytest.approx(problem.evaluate_cost(result.z, p), rel=1e-12, abs=1e-12)
+
+
+def test_seed_determinism(backend: solvers.Solver, problem: RHCProblem) -> None:
+    params = straight_params(problem, others_far=False)
+    a = backend.solve(params, None, np.random.default_rng(11))
+    b = backend.solve(params, None, np.random.default_rng(11))
+    c = backend.solve(params, None, np.random.default_rng(12))
+    np.testing.assert_array_equal(a.inputs, b.inputs)
+    assert a.cost == b.cost
+    assert not np.array_equal(a.inputs, c.inputs)
+
+
+def test_warm_start_is_respected(backend: solvers.Solver, problem: RHCProblem) -> None:
+    params = straight_params(problem)
+    M = problem.horizon
+    warm = problem.join(np.column_stack([np.full(M, 0.9), np.zeros(M)]))
+    result = backend.solve(params, warm, np.random.default_rng(0))
+    p = problem.pack(params)
+    # the swarm objective of every backend equals the shared cost when nothing is close
+    assert result.cost <= problem.evaluate_cost(warm, p) + 1e-9
+
+
+def test_non_finite_parameters_give_a_failed_status(
+    backend: solvers.Solver, problem: RHCProblem
+) -> None:
+    params = straight_params(problem)
+    bad = type(params)(**{**params.__dict__, "current": np.array([np.nan, 0.0])})
+    result = backend.solve(bad, None, np.random.default_rng(0))
+    assert not result.status.ok
