@@ -81,11 +81,11 @@ def test_last_input_is_the_terminal_controller(problem: RHCProblem) -> None:
 
 def test_legacy_generator_is_restored() -> None:
     legacy = np.random  # the global legacy generator filterpy draws from
-    legacy.seed(123)  # noqa: NPY002
-    before = legacy.random()  # noqa: NPY002
-    legacy.seed(123)  # noqa: NPY002
+    legacy.seed(123)
+    before = legacy.random()
+    legacy.seed(123)
     with legacy_random_from(np.random.default_rng(0)):
-        inside = legacy.random()  # noqa: NPY002
-    assert legacy.random() == before  # noqa: NPY002
+        inside = legacy.random()
+    assert legacy.random() == before
     with legacy_random_from(np.random.default_rng(0)):
-        assert legacy.random() == inside  # noqa: NPY002
+        assert legacy.random() == inside
