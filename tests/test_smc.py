@@ -80,12 +80,12 @@ def test_last_input_is_the_terminal_controller(problem: RHCProblem) -> None:
 
 
 def test_legacy_generator_is_restored() -> None:
-    legacy = np.random  # the global legacy generator filterpy draws from
-    legacy.seed(123)
-    before = legacy.random()
-    legacy.seed(123)
+    # deliberately the legacy global generator: it is what filterpy's resamplers use
+    np.random.seed(123)  # noqa: NPY002
+    before = np.random.random()  # noqa: NPY002
+    np.random.seed(123)  # noqa: NPY002
     with legacy_random_from(np.random.default_rng(0)):
-        inside = legacy.random()
-    assert legacy.random() == before
+        inside = np.random.random()  # noqa: NPY002
+    assert np.random.random() == before  # noqa: NPY002
     with legacy_random_from(np.random.default_rng(0)):
-        assert legacy.random() == inside
+        assert np.random.random() == inside  # noqa: NPY002
