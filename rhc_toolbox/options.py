@@ -37,6 +37,10 @@ class PSOOptions:
         Per-coordinate velocity limit as a fraction of the input range (0, 1].
     warm_start
         Put the shifted previous plan into the initial swarm as one particle.
+    compiled
+        Generate C for the swarm's functions and its generation loop and compile it
+        with the system compiler (cached on disk); without a compiler, or with
+        ``false``, the CasADi virtual machine and a numpy loop are used.
     """
 
     particles: int = 50
@@ -47,6 +51,7 @@ class PSOOptions:
     w_end: float = 0.4
     velocity_clamp: float = 0.5
     warm_start: bool = True
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         check(self.particles >= 2, "particles", f"must be ≥ 2 (got {self.particles})")

@@ -298,28 +298,32 @@ class RHCProblem:
         fun = getattr(self, function) if isinstance(function, str) else function
         key = (fun.name(), id(fun), n)
         if key not in self._batches:
-            self._batches[key] = BatchEvaluator(fun, n)
+            self._batches[key] = BatchEvaluator(map_particles(fun, n), n)
         return self._batches[key]
+
+
+def map_particles(function: ca.Function, n: int) -> ca.Function:
+    """``function`` of (z, p) mapped over ``n`` particles with ``p`` shared: name ``f_xn``."""
+    return function.map(f"{function.name()}_x{n}", "serial", n, [1], [])
 
 
 class BatchEvaluator:
     """Evaluate a ``(z, p)`` Function over many particles with bound buffers.
 
-    The Function is mapped over ``n`` particles with ``p`` shared (not repeated), and
-    evaluated through :meth:`casadi.Function.buffer` on preallocated float64 arrays, so
+    ``mapped`` is the Function mapped over ``n`` particles with ``p`` shared (see
+    :func:`map_particles`; it may be a compiled :func:`casadi.external`), evaluated
+    through :meth:`casadi.Function.buffer` on preallocated float64 arrays, so
     no per-element conversion happens on a call (DESIGN.md §5 performance facts).
     Output ``i`` of size s_i per particle comes back as an array (n × s_i); scalar
     outputs as (n,).
     """
 
-    def __init__(self, function: ca.Function, n: int) -> None:
+    def __init__(self, mapped: ca.Function, n: int) -> None:
         self.n = n
-        self.function = function
-        self._mapped = function.map(f"{function.name()}_x{n}", "serial", n, [1], [])
-        n_z, n_p = function.nnz_in(0), function.nnz_in(1)
-        self._z = np.zeros(n * n_z)
-        self._p = np.zeros(n_p)
-        self._out = [np.zeros(n * function.nnz_out(i)) for i in range(function.n_out())]
+        self._mapped = mapped
+        self._z = np.zeros(mapped.nnz_in(0))
+        self._p = np.zeros(mapped.nnz_in(1))
+        self._out = [np.zeros(mapped.nnz_out(i)) for i in range(mapped.n_out())]
         # casadi's stub declares set_arg(i, buffer, size); the SWIG binding takes
         # (i, memoryview) and derives the size itself, so bind through ``Any``.
         buffer: Any
@@ -330,8 +334,8 @@ class BatchEvaluator:
             buffer.set_res(i, out.data)
         self._buffer = buffer
         self._shapes = [
-            (n,) if function.nnz_out(i) == 1 else (n, function.nnz_out(i))
-            for i in range(function.n_out())
+            (n,) if mapped.nnz_out(i) == n else (n, mapped.nnz_out(i) // n)
+            for i in range(mapped.n_out())
         ]
         self.calls = 0
 

@@ -23,7 +23,7 @@ from rhc_toolbox.solvers.pso import PSOSolver
 from rhc_toolbox.solvers.rhpso import RHPSOSolver
 from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
 
-__all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make"]
+__all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make", "swarm"]
 
 _FACTORIES: Mapping[str, Callable[[RHCProblem, Any], Solver]] = types.MappingProxyType(
     {"pso": PSOSolver, "rhpso": RHPSOSolver, "smc-pso": SMCPSOSolver}

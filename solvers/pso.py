@@ -11,19 +11,15 @@ from __future__ import annotations
 
 from rhc_toolbox.options import PSOOptions
 from rhc_toolbox.problem import RHCProblem
-from rhc_toolbox.solvers.base import FloatArray
-from rhc_toolbox.solvers.swarm import Clock, SwarmBackend
+from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
 
 
 class PSOSolver(SwarmBackend):
-    """Global-best PSO on the problem's batched tracking cost."""
+    """Global-best PSO on the problem's tracking cost."""
 
     name = "pso"
 
     def __init__(self, problem: RHCProblem, options: PSOOptions | None = None) -> None:
-        super().__init__(problem, options or PSOOptions())
-        self._cost = problem.batch("tracking_cost", self.options.particles)
-
-    def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
-        """Tracking cost of Eq. 10 without the collision term."""
-        return self._cost(X, p)
+        super().__init__(
+            problem, options or PSOOptions(), SwarmFunctions(Mode.PLAIN, problem.tracking_cost)
+        )

@@ -28,7 +28,7 @@ from rhc_toolbox.options import RHPSOOptions
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.collision import penalised_cost_function
-from rhc_toolbox.solvers.swarm import Clock, SwarmBackend
+from rhc_toolbox.solvers.swarm import Clock, Mode, SwarmBackend, SwarmFunctions
 
 
 def heading_repair_function(problem: RHCProblem) -> ca.Function:
@@ -50,20 +50,14 @@ class RHPSOSolver(SwarmBackend):
 
     def __init__(self, problem: RHCProblem, options: RHPSOOptions | None = None) -> None:
         opts = options or RHPSOOptions()
-        super().__init__(problem, opts)
-        self.heading_repair = opts.heading_repair
-        n = opts.particles
-        self._repair = problem.batch(heading_repair_function(problem), n)
-        self._cost = problem.batch(penalised_cost_function(problem), n)
-
-    def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
-        """Repair yaw rates in place, then tracking cost + P per colliding step."""
-        if self.heading_repair:
-            with clock.time("repair"):
-                X[:] = self._repair(X, p)
-        return self._cost(X, p)
+        functions = SwarmFunctions(
+            Mode.REPAIR_ALL,
+            penalised_cost_function(problem),
+            repair=heading_repair_function(problem),
+        )
+        self.use_repair = opts.heading_repair
+        super().__init__(problem, opts, functions)
 
     def particle_costs(self, X: FloatArray, p: FloatArray) -> FloatArray:
         """Swarm costs of ``X`` (a copy is repaired) — the quantity RHPSO minimises."""
-        Z = X.copy()
-        return self.objective(Z, p, Clock())
+        return self.objective(X.copy(), p, Clock())

@@ -34,7 +34,7 @@ from filterpy.monte_carlo import systematic_resample
 
 from rhc_toolbox import model
 from rhc_toolbox.options import SMCPSOOptions
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.swarm import uniform_particles
 
@@ -77,14 +77,25 @@ def kernel_centre(params: ProblemParameters, dt: float) -> FloatArray:
 
 
 class SMCInitialiser:
-    """Alg. 2 for one problem structure and swarm size (evaluators built once)."""
+    """Alg. 2 for one problem structure and swarm size (evaluators built once).
 
-    def __init__(self, problem: RHCProblem, options: SMCPSOOptions) -> None:
+    ``candidates`` and ``swarm`` are evaluators of :func:`penultimate_function` over
+    ``options.candidates`` and ``options.particles`` (compiled ones from the backend);
+    by default the problem's virtual-machine evaluators.
+    """
+
+    def __init__(
+        self,
+        problem: RHCProblem,
+        options: SMCPSOOptions,
+        candidates: BatchEvaluator | None = None,
+        swarm: BatchEvaluator | None = None,
+    ) -> None:
         self.problem = problem
         self.options = options
         function = penultimate_function(problem)
-        self._candidates = problem.batch(function, options.candidates)
-        self._swarm = problem.batch(function, options.particles)
+        self._candidates = candidates or problem.batch(function, options.candidates)
+        self._swarm = swarm or problem.batch(function, options.particles)
 
     def weights(self, out: FloatArray, centre: FloatArray) -> FloatArray:
         """Normalised kernel weights (Eq. 26) with the Eq. 27 violation factor."""

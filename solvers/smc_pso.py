@@ -17,11 +17,11 @@ from __future__ import annotations
 import numpy as np
 
 from rhc_toolbox.options import SMCPSOOptions
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.collision import collision_repair_function, penalised_cost_function
-from rhc_toolbox.solvers.smc import SMCInitialiser
-from rhc_toolbox.solvers.swarm import Clock, SwarmBackend
+from rhc_toolbox.solvers.smc import SMCInitialiser, penultimate_function
+from rhc_toolbox.solvers.swarm import Clock, Mode, SwarmBackend, SwarmFunctions
 
 
 class SMCPSOSolver(SwarmBackend):
@@ -31,13 +31,22 @@ class SMCPSOSolver(SwarmBackend):
 
     def __init__(self, problem: RHCProblem, options: SMCPSOOptions | None = None) -> None:
         opts = options or SMCPSOOptions()
-        super().__init__(problem, opts)
-        self.smc_options = opts
-        n = opts.particles
-        self._smc = SMCInitialiser(problem, opts)
-        self._check = problem.batch("collision_count", n)
-        self._repair = problem.batch(collision_repair_function(problem, opts.repair_margin), n)
-        self._cost = problem.batch(penalised_cost_function(problem), n)
+        penultimate = penultimate_function(problem)
+        functions = SwarmFunctions(
+            Mode.REPAIR_COLLIDING,
+            penalised_cost_function(problem),
+            check=problem.collision_count,
+            repair=collision_repair_function(problem, opts.repair_margin),
+            extra=((penultimate, opts.candidates), (penultimate, opts.particles)),
+        )
+        self.use_repair = opts.repair and problem.settings.n_others > 0
+        super().__init__(problem, opts, functions)
+        self._smc = SMCInitialiser(
+            problem,
+            opts,
+            self.evaluator(penultimate, opts.candidates),
+            self.evaluator(penultimate, opts.particles),
+        )
 
     def initial_particles(
         self, params: ProblemParameters, p: FloatArray, rng: np.random.Generator, clock: Clock
@@ -48,16 +57,11 @@ class SMCPSOSolver(SwarmBackend):
 
     def repair(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Alg. 3 on particles ``X``: (repaired copies, 1 where unrepairable)."""
+        assert self._repair is not None
         repaired, flag = self._repair.evaluate(X, p)
         return repaired, flag
 
-    def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
-        """Check, repair colliding particles in place, then the penalised cost."""
-        if self.smc_options.repair and self.problem.settings.n_others:
-            with clock.time("collision_check"):
-                colliding = self._check(X, p) > 0
-            if colliding.any():
-                with clock.time("repair"):
-                    repaired, _ = self.repair(X, p)
-                    X[colliding] = repaired[colliding]
-        return self._cost(X, p)
+    @property
+    def penalised_cost(self) -> BatchEvaluator:
+        """The swarm objective over the swarm (tracking + P per colliding step)."""
+        return self._cost

@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import enum
 import time
 import types
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from importlib import resources
 
+import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
+from rhc_toolbox.codegen import CompiledLibrary, compile_library
 from rhc_toolbox.options import PSOOptions
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem, map_particles
 from rhc_toolbox.solvers.base import SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
@@ -37,6 +42,11 @@ def uniform_particles(
     return lower + (upper - lower) * rng.random((n, lower.size))
 
 
+def _finite_or_inf(cost: FloatArray) -> FloatArray:
+    """NaN costs count as +∞ (as in the compiled driver)."""
+    return np.where(np.isnan(cost), np.inf, cost)
+
+
 def run_swarm(
     objective: Objective,
     X: FloatArray,
@@ -44,6 +54,7 @@ def run_swarm(
     upper: FloatArray,
     options: PSOOptions,
     rng: np.random.Generator,
+    randoms: FloatArray | None = None,
 ) -> SwarmOutcome:
     """Global-best PSO (Eq. 13) from initial particles ``X``.
 
@@ -67,19 +78,22 @@ def run_swarm(
     options
         :class:`~rhc_toolbox.options.PSOOptions`.
     rng
-        Source of R1, R2.
+        Source of R1, R2 (``rng.random((2, n, d))`` once per generation).
+    randoms
+        Optional pre-drawn R1, R2 for all generations, shape (L, 2, n, d), instead of
+        ``rng`` (used to check the compiled driver against this loop).
     """
     n, d = X.shape
     L = options.generations
     v_max = options.velocity_clamp * (upper - lower)
     V = np.zeros_like(X)
-    cost = np.nan_to_num(objective(X), nan=np.inf)
+    cost = _finite_or_inf(objective(X))
     Y = X.copy()
     y_cost = cost.copy()
     g = int(np.argmin(y_cost))
     for gen in range(L):
         w = options.w_start - (options.w_start - options.w_end) * gen / L
-        r = rng.random((2, n, d))
+        r = rng.random((2, n, d)) if randoms is None else randoms[gen]
         V *= w
         V += options.c1 * r[0] * (Y - X)
         V += options.c2 * r[1] * (Y[g] - X)
@@ -88,7 +102,7 @@ def run_swarm(
         outside = (lower > X) | (upper < X)
         np.clip(X, lower, upper, out=X)
         V[outside] *= -0.5
-        cost = np.nan_to_num(objective(X), nan=np.inf)
+        cost = _finite_or_inf(objective(X))
         better = cost < y_cost
         Y[better] = X[better]
         y_cost[better] = cost[better]
@@ -96,20 +110,147 @@ def run_swarm(
     return SwarmOutcome(Y[g].copy(), float(y_cost[g]), L, (L + 1) * n)
 
 
-class SwarmBackend:
-    """Common frame of the PSO-family backends: timing, warm start, result.
+class Mode(enum.IntEnum):
+    """How a swarm evaluates its particles (the driver's RHC_MODE)."""
 
-    Subclasses set :attr:`name`, build their evaluators in ``__init__`` and override
-    :meth:`initial_particles` and :meth:`objective`. Component wall times recorded in
-    the ``clock`` mapping end up in :attr:`SolveResult.components_ms`, with
-    ``optimisation`` the remainder of the solve.
+    PLAIN = 0  # J = cost(z)
+    REPAIR_ALL = 1  # z ← repair(z); J = cost(z)
+    REPAIR_COLLIDING = 2  # if check(z) > 0: z ← repair(z); J = cost(z)
+
+
+@dataclass(frozen=True)
+class SwarmFunctions:
+    """The (z, p) Functions one PSO-family backend evaluates per particle.
+
+    ``extra`` lists further Functions with the particle counts they are evaluated at
+    from Python (e.g. the SMC initialisation), compiled alongside.
+    """
+
+    mode: Mode
+    cost: ca.Function
+    check: ca.Function | None = None
+    repair: ca.Function | None = None
+    extra: tuple[tuple[ca.Function, int], ...] = ()
+
+
+class Clock(dict[str, float]):
+    """Accumulated wall time (s) per named component of one solve."""
+
+    @contextlib.contextmanager
+    def time(self, component: str) -> Iterator[None]:
+        """Add the wall time of the ``with`` block to ``component``."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self[component] = self.get(component, 0.0) + time.perf_counter() - start
+
+
+class CompiledSwarm:
+    """ctypes front of ``rhc_swarm_run`` (``swarm_driver.c``) in a compiled library."""
+
+    def __init__(self, library: CompiledLibrary, d: int) -> None:
+        run = library.cdll.rhc_swarm_run
+        ptr, c_int, c_double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+        run.argtypes = [c_int, c_int, c_int, ptr, ptr, *[c_double] * 5, c_int, ptr, ptr]
+        run.argtypes += [ctypes.c_ulonglong, ptr, ptr, ptr, ptr]
+        run.restype = c_int
+        self._run = run
+        self._best = np.zeros(d)
+        self._best_cost = np.zeros(1)
+        self._seconds = np.zeros(2)
+
+    def run(
+        self,
+        X: FloatArray,
+        p: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        options: PSOOptions,
+        seed: int,
+        use_repair: bool,
+        randoms: FloatArray | None = None,
+    ) -> tuple[SwarmOutcome, FloatArray]:
+        """Run the generation loop in C; returns the outcome and [check, repair] seconds."""
+        n, d = X.shape
+        L = options.generations
+        self._seconds[:] = 0.0
+        status = self._run(
+            n, d, L, lower.ctypes.data, upper.ctypes.data,
+            options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
+            int(use_repair), X.ctypes.data, p.ctypes.data, seed,
+            None if randoms is None else randoms.ctypes.data,
+            self._best.ctypes.data, self._best_cost.ctypes.data, self._seconds.ctypes.data,
+        )  # fmt: skip
+        if status != 0:
+            raise RuntimeError(f"rhc_swarm_run failed with status {status}")
+        outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
+        return outcome, self._seconds.copy()
+
+
+def _driver_source(functions: SwarmFunctions) -> str:
+    defines = [
+        f"#define RHC_MODE {int(functions.mode)}",
+        f"#define RHC_COST {functions.cost.name()}",
+    ]
+    if functions.check is not None:
+        defines.append(f"#define RHC_CHECK {functions.check.name()}")
+    if functions.repair is not None:
+        defines.append(f"#define RHC_REPAIR {functions.repair.name()}")
+    driver = resources.files("rhc_toolbox.solvers").joinpath("swarm_driver.c").read_text("utf-8")
+    return "\n".join([*defines, driver])
+
+
+class SwarmBackend:
+    """Common frame of the PSO-family backends: evaluation, timing, warm start, result.
+
+    Subclasses pass their :class:`SwarmFunctions` and may override
+    :meth:`initial_particles`. With ``options.compiled`` and a working C compiler, the
+    functions and the generation loop (``swarm_driver.c``) are compiled into one cached
+    library and a solve is one C call after initialisation; otherwise the same loop
+    runs in numpy on the CasADi virtual machine. Component wall times recorded in the
+    ``clock`` end up in :attr:`SolveResult.components_ms`, with ``optimisation`` the
+    remainder of the solve.
     """
 
     name = "swarm"
+    use_repair = True
 
-    def __init__(self, problem: RHCProblem, options: PSOOptions) -> None:
+    def __init__(self, problem: RHCProblem, options: PSOOptions, functions: SwarmFunctions) -> None:
         self.problem = problem
         self.options = options
+        self.functions = functions
+        n = options.particles
+        own = [f for f in (functions.cost, functions.check, functions.repair) if f is not None]
+        batches = list(
+            {
+                (f.name(), k): (f, k) for f, k in [(f, n) for f in own] + list(functions.extra)
+            }.values()
+        )
+        self.library = (
+            compile_library(
+                [*own, *(map_particles(f, k) for f, k in batches)],
+                f"rhc_{self.name.replace('-', '_')}",
+                _driver_source(functions),
+            )
+            if options.compiled
+            else None
+        )
+        self.driver = CompiledSwarm(self.library, problem.n_z) if self.library else None
+        self._cost = self.evaluator(functions.cost, n)
+        self._check = self.evaluator(functions.check, n) if functions.check else None
+        self._repair = self.evaluator(functions.repair, n) if functions.repair else None
+
+    @property
+    def compiled(self) -> bool:
+        """True when solves run in generated, compiled C."""
+        return self.driver is not None
+
+    def evaluator(self, function: ca.Function, n: int) -> BatchEvaluator:
+        """Batch evaluator of ``function`` over ``n`` particles: compiled if available."""
+        if self.library is not None:
+            return BatchEvaluator(self.library.function(f"{function.name()}_x{n}"), n)
+        return self.problem.batch(function, n)
 
     def initial_particles(
         self, params: ProblemParameters, p: FloatArray, rng: np.random.Generator, clock: Clock
@@ -120,8 +261,18 @@ class SwarmBackend:
         )
 
     def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
-        """Swarm costs of particles ``X`` (may modify ``X`` in place)."""
-        raise NotImplementedError
+        """Swarm costs of particles ``X``, repaired in place as the mode says."""
+        mode = self.functions.mode
+        if mode is Mode.REPAIR_ALL and self.use_repair and self._repair is not None:
+            with clock.time("repair"):
+                X[:] = self._repair(X, p)
+        elif mode is Mode.REPAIR_COLLIDING and self.use_repair and self._check is not None:
+            with clock.time("collision_check"):
+                colliding = self._check(X, p) > 0
+            if colliding.any() and self._repair is not None:
+                with clock.time("repair"):
+                    X[colliding] = self._repair(X, p)[colliding]
+        return self._cost(X, p)
 
     def solve(
         self,
@@ -138,14 +289,20 @@ class SwarmBackend:
         X = self.initial_particles(params, p, rng, clock)
         if warm_start is not None and self.options.warm_start:
             X[0] = problem.clip(np.asarray(warm_start, dtype=float))
-        outcome = run_swarm(
-            lambda Z: self.objective(Z, p, clock),
-            X,
-            problem.lower,
-            problem.upper,
-            self.options,
-            rng,
-        )
+        if self.driver is not None:
+            outcome, seconds = self.driver.run(
+                X, p, problem.lower, problem.upper, self.options,
+                int(rng.integers(2**63)), self.use_repair,
+            )  # fmt: skip
+            if self.functions.mode is Mode.REPAIR_COLLIDING and self.use_repair:
+                clock["collision_check"] = clock.get("collision_check", 0.0) + seconds[0]
+            if self.functions.mode is not Mode.PLAIN and self.use_repair:
+                clock["repair"] = clock.get("repair", 0.0) + seconds[1]
+        else:
+            outcome = run_swarm(
+                lambda Z: self.objective(Z, p, clock), X, problem.lower, problem.upper,
+                self.options, rng,
+            )  # fmt: skip
         cost = problem.evaluate_cost(outcome.best, p)
         status = SolveStatus.SUCCESS if np.isfinite(cost) else SolveStatus.NUMERICAL_ERROR
         wall = time.perf_counter() - start
@@ -161,16 +318,3 @@ class SwarmBackend:
             wall_time_s=wall,
             components_ms=types.MappingProxyType(components),
         )
-
-
-class Clock(dict[str, float]):
-    """Accumulated wall time (s) per named component of one solve."""
-
-    @contextlib.contextmanager
-    def time(self, component: str) -> Iterator[None]:
-        """Add the wall time of the ``with`` block to ``component``."""
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            self[component] = self.get(component, 0.0) + time.perf_counter() - start

@@ -1,0 +1,189 @@
+/* Global-best PSO generation loop (Eq. 13), appended to CasADi-generated C.
+ *
+ * The including code defines, before this file:
+ *   RHC_MODE   0: J = COST(z)                      (pso)
+ *              1: z = REPAIR(z); J = COST(z)       (rhpso, yaw-rate repair)
+ *              2: if CHECK(z) > 0: z = REPAIR(z);  J = COST(z)  (smc-pso)
+ *   RHC_COST, RHC_CHECK, RHC_REPAIR  names of generated functions of (z, p).
+ * Semantics match rhc_toolbox.solvers.swarm.run_swarm operation for operation, so with
+ * the same random numbers both give the same swarm (compile with -ffp-contract=off).
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#define RHC_CAT2(a, b) a##b
+#define RHC_CAT(a, b) RHC_CAT2(a, b)
+
+typedef struct { uint64_t s[4]; } rhc_rng;
+
+static uint64_t rhc_splitmix(uint64_t* x) {
+  uint64_t z = (*x += 0x9e3779b97f4a7c15ULL);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+static uint64_t rhc_rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+
+static double rhc_uniform(rhc_rng* r) { /* xoshiro256**, 53-bit uniform in [0, 1) */
+  uint64_t* s = r->s;
+  uint64_t out = rhc_rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
+  s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3]; s[2] ^= t; s[3] = rhc_rotl(s[3], 45);
+  return (double)(out >> 11) * 0x1.0p-53;
+}
+
+static double rhc_now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+typedef struct {
+  const casadi_real** arg;
+  casadi_real** res;
+  casadi_int* iw;
+  casadi_real* w;
+} rhc_work;
+
+static int rhc_work_alloc(rhc_work* wk) {
+  casadi_int a = 0, r = 0, i = 0, w = 0, a1, r1, i1, w1;
+  RHC_CAT(RHC_COST, _work)(&a1, &r1, &i1, &w1);
+  a = a1; r = r1; i = i1; w = w1;
+#if RHC_MODE > 0
+  RHC_CAT(RHC_REPAIR, _work)(&a1, &r1, &i1, &w1);
+  if (a1 > a) a = a1; if (r1 > r) r = r1; if (i1 > i) i = i1; if (w1 > w) w = w1;
+#endif
+#if RHC_MODE == 2
+  RHC_CAT(RHC_CHECK, _work)(&a1, &r1, &i1, &w1);
+  if (a1 > a) a = a1; if (r1 > r) r = r1; if (i1 > i) i = i1; if (w1 > w) w = w1;
+#endif
+  wk->arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
+  wk->res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
+  wk->iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
+  wk->w = malloc(sizeof(casadi_real) * (size_t)(w + 1));
+  return wk->arg && wk->res && wk->iw && wk->w ? 0 : 1;
+}
+
+static void rhc_work_free(rhc_work* wk) {
+  free(wk->arg); free(wk->res); free(wk->iw); free(wk->w);
+}
+
+/* Objective of all n particles; z rows may be repaired in place. */
+static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p, double* J,
+                         double* tmp, int use_repair, double* seconds) {
+  int i;
+  (void)tmp; (void)use_repair; (void)seconds;
+#if RHC_MODE == 2
+  if (use_repair) {
+    double t0 = rhc_now(), count;
+    for (i = 0; i < n; ++i) {
+      wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = &count;
+      if (RHC_CHECK(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+      J[i] = count; /* reuse J as the flag store */
+    }
+    double t1 = rhc_now();
+    for (i = 0; i < n; ++i) {
+      if (J[i] > 0) {
+        double flag;
+        wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = tmp; wk->res[1] = &flag;
+        if (RHC_REPAIR(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+        memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
+      }
+    }
+    double t2 = rhc_now();
+    seconds[0] += t1 - t0;
+    seconds[1] += t2 - t1;
+  }
+#elif RHC_MODE == 1
+  if (use_repair) {
+    double t0 = rhc_now();
+    for (i = 0; i < n; ++i) {
+      wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = tmp;
+      if (RHC_REPAIR(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+      memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
+    }
+    seconds[1] += rhc_now() - t0;
+  }
+#endif
+  for (i = 0; i < n; ++i) {
+    wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = J + i;
+    if (RHC_COST(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+    if (isnan(J[i])) J[i] = INFINITY;
+  }
+  return 0;
+}
+
+/* Run L generations from particles X (n x d, row-major, modified in place).
+ * randoms: NULL (xoshiro256** seeded with `seed`) or L*2*n*d uniforms laid out as
+ * numpy's rng.random((2, n, d)) drawn once per generation.
+ * seconds[0..1]: accumulated collision-check and repair time.  Returns 0 on success. */
+CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
+                                       const double* upper, double c1, double c2,
+                                       double w_start, double w_end, double vclamp,
+                                       int use_repair, double* X, const double* p,
+                                       unsigned long long seed, const double* randoms,
+                                       double* best, double* best_cost, double* seconds) {
+  size_t nd = (size_t)n * (size_t)d, k;
+  int i, j, gen, g, status = 1;
+  rhc_rng rng;
+  uint64_t sm = (uint64_t)seed;
+  rhc_work wk;
+  double *V = calloc(nd, sizeof(double)), *Y = malloc(nd * sizeof(double));
+  double *J = malloc((size_t)n * sizeof(double)), *yJ = malloc((size_t)n * sizeof(double));
+  double *tmp = malloc((size_t)d * sizeof(double)), *vmax = malloc((size_t)d * sizeof(double));
+  double *r = randoms ? NULL : malloc(2 * nd * sizeof(double));
+  for (i = 0; i < 4; ++i) rng.s[i] = rhc_splitmix(&sm);
+  if (rhc_work_alloc(&wk) || !V || !Y || !J || !yJ || !tmp || !vmax || (!randoms && !r)) goto done;
+  for (j = 0; j < d; ++j) vmax[j] = vclamp * (upper[j] - lower[j]);
+  if ((status = rhc_objective(&wk, n, d, X, p, J, tmp, use_repair, seconds))) goto done;
+  memcpy(Y, X, nd * sizeof(double));
+  memcpy(yJ, J, (size_t)n * sizeof(double));
+  for (g = 0, i = 1; i < n; ++i) if (yJ[i] < yJ[g]) g = i;
+  for (gen = 0; gen < L; ++gen) {
+    double w = w_start - (w_start - w_end) * (double)gen / (double)L;
+    const double *r0, *r1, *yg;
+    if (randoms) {
+      r0 = randoms + (size_t)gen * 2 * nd;
+    } else {
+      for (k = 0; k < 2 * nd; ++k) r[k] = rhc_uniform(&rng);
+      r0 = r;
+    }
+    r1 = r0 + nd;
+    yg = Y + (size_t)g * d;
+    for (i = 0; i < n; ++i) {
+      for (j = 0; j < d; ++j) {
+        k = (size_t)i * d + j;
+        double v = V[k] * w;
+        v = v + (c1 * r0[k]) * (Y[k] - X[k]);
+        v = v + (c2 * r1[k]) * (yg[j] - X[k]);
+        if (v < -vmax[j]) v = -vmax[j];
+        if (v > vmax[j]) v = vmax[j];
+        double x = X[k] + v;
+        if (x < lower[j] || x > upper[j]) {
+          x = x < lower[j] ? lower[j] : upper[j];
+          v *= -0.5;
+        }
+        X[k] = x;
+        V[k] = v;
+      }
+    }
+    if ((status = rhc_objective(&wk, n, d, X, p, J, tmp, use_repair, seconds))) goto done;
+    for (i = 0; i < n; ++i) {
+      if (J[i] < yJ[i]) {
+        yJ[i] = J[i];
+        memcpy(Y + (size_t)i * d, X + (size_t)i * d, (size_t)d * sizeof(double));
+      }
+    }
+    for (g = 0, i = 1; i < n; ++i) if (yJ[i] < yJ[g]) g = i;
+  }
+  memcpy(best, Y + (size_t)g * d, (size_t)d * sizeof(double));
+  *best_cost = yJ[g];
+  status = 0;
+done:
+  rhc_work_free(&wk);
+  free(V); free(Y); free(J); free(yJ); free(tmp); free(vmax); free(r);
+  return status;
+}
