@@ -31,7 +31,7 @@ from pathlib import Path
 
 import casadi as ca
 
-CFLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared")
+CFLAGS = ("-O3", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared")
 
 
 class CompilerMissingWarning(RuntimeWarning):

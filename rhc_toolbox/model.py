@@ -30,8 +30,8 @@ def rotation(psi: Expr) -> Expr:
 
 
 def wrap_angle(angle: Expr) -> Expr:
-    """Wrap an angle to (−π, π] via atan2(sin a, cos a)."""
-    return ca.atan2(ca.sin(angle), ca.cos(angle))
+    """Wrap an angle to (−π, π]: a − 2π⌈(a − π)/2π⌉ (no trigonometry, cheap in C)."""
+    return angle - 2 * ca.pi * ca.ceil((angle - ca.pi) / (2 * ca.pi))
 
 
 def kinematics(eta: Expr, inputs: Expr, current: Expr) -> Expr:

@@ -255,15 +255,16 @@ class RHCProblem:
         X = ca.horzcat(*etas)
         E = ca.horzcat(*errors)
         args, names = [z, p], ["z", "p"]
-        self.rollout = ca.Function("rollout", args, [X], names, ["eta"])
-        self.errors = ca.Function("errors", args, [E], names, ["eta_e"])
+        opts = {"cse": True}
+        self.rollout = ca.Function("rollout", args, [X], names, ["eta"], opts)
+        self.errors = ca.Function("errors", args, [E], names, ["eta_e"], opts)
         self.input_errors = ca.Function(
             "input_errors", args, [ca.horzcat(*input_errors)], names, ["u_e"]
         )
-        self.tracking_cost = ca.Function("tracking_cost", args, [tracking], names, ["J"])
-        self.collision_indicator = ca.Function("collision_indicator", args, [h], names, ["h"])
-        self.collision_count = ca.Function("collision_count", args, [count], names, ["n"])
-        self.cost = ca.Function("cost", args, [cost], names, ["J"])
+        self.tracking_cost = ca.Function("tracking_cost", args, [tracking], names, ["J"], opts)
+        self.collision_indicator = ca.Function("collision_indicator", args, [h], names, ["h"], opts)
+        self.collision_count = ca.Function("collision_count", args, [count], names, ["n"], opts)
+        self.cost = ca.Function("cost", args, [cost], names, ["J"], opts)
         self.collision_margins = ca.Function(
             "collision_margins",
             args,

@@ -2,7 +2,8 @@
 
 - :func:`penalised_cost_function`: the swarm objective of RHPSO and SMC-PSO, the
   tracking cost plus P for every predicted step m = 1..M closer than d_safe to another
-  vehicle's broadcast position (a rejected particle costs at least P more).
+  vehicle's broadcast position (a rejected particle costs at least P more), and that
+  count of colliding steps (the collision check).
 - :func:`collision_repair_function`: Alg. 3 / Eq. 28, as one CasADi Function of
   ``(z, p)`` (mapped over particles and evaluated like the cost).
 
@@ -30,11 +31,18 @@ from rhc_toolbox.problem import RHCProblem
 
 
 def penalised_cost_function(problem: RHCProblem) -> ca.Function:
-    """(z, p) → tracking cost + P · (number of predicted steps closer than d_safe)."""
+    """(z, p) → (J, n): J = tracking cost + P·n, n = predicted steps closer than d_safe.
+
+    The count comes out of the same rollout as the cost, so the collision check of a
+    generation costs nothing beyond its evaluation.
+    """
     sym = problem.symbols
     P = problem.settings.collision_penalty
-    J = problem.tracking_cost(sym.z, sym.p) + P * problem.collision_count(sym.z, sym.p)
-    return ca.Function("penalised_cost", [sym.z, sym.p], [J], ["z", "p"], ["J"])
+    count = problem.collision_count(sym.z, sym.p)
+    J = problem.tracking_cost(sym.z, sym.p) + P * count
+    return ca.Function(
+        "penalised_cost", [sym.z, sym.p], [J, count], ["z", "p"], ["J", "n"], {"cse": True}
+    )
 
 
 def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function:

@@ -18,15 +18,15 @@ u_max, and a heading change |ψ_jd(T) − ψ^{M−1}|/δt below ω_max.
 
 filterpy's resampling draws from numpy's legacy global generator. To keep runs
 bit-identical per seed and leave no global state changed, it is seeded from the
-solver's generator inside :func:`legacy_random_from`, which restores the previous
-global state afterwards (not thread-safe; the toolbox runs solvers in one thread per
-process).
+solver's generator before every resampling inside :func:`legacy_random_from`, which
+restores the previous global state afterwards (not thread-safe; the toolbox runs
+solvers in one thread per process).
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import casadi as ca
 import numpy as np
@@ -40,13 +40,21 @@ from rhc_toolbox.solvers.swarm import uniform_particles
 
 
 @contextlib.contextmanager
-def legacy_random_from(rng: np.random.Generator) -> Iterator[None]:
-    """Seed numpy's legacy global generator from ``rng``; restore it on exit."""
+def legacy_random_from(rng: np.random.Generator) -> Iterator[Callable[[], None]]:
+    """Seed numpy's legacy global generator from ``rng``; restore it on exit.
+
+    Yields a function that reseeds the legacy generator from ``rng`` again (2 µs),
+    so several resamplings share one save/restore of the global state (~120 µs).
+    """
+
+    def reseed() -> None:
+        np.random.seed(int(rng.integers(2**32)))  # noqa: NPY002
+
     # the legacy API is the point here: filterpy's resamplers draw from it
     saved = np.random.get_state()  # noqa: NPY002
-    np.random.seed(int(rng.integers(2**32)))  # noqa: NPY002
+    reseed()
     try:
-        yield
+        yield reseed
     finally:
         np.random.set_state(saved)  # noqa: NPY002
 
@@ -66,7 +74,7 @@ def penultimate_function(problem: RHCProblem) -> ca.Function:
     need_speed = ca.norm_2(step) / dt
     need_turn = ca.fabs(model.wrap_angle(sym.eta_d[2, M] - eta[2])) / dt
     out = ca.vertcat(eta, u, w, need_speed, need_turn)
-    return ca.Function("smc_penultimate", [sym.z, sym.p], [out], ["z", "p"], ["out"])
+    return ca.Function("smc_penultimate", [sym.z, sym.p], [out], ["z", "p"], ["out"], {"cse": True})
 
 
 def kernel_centre(params: ProblemParameters, dt: float) -> FloatArray:
@@ -123,15 +131,17 @@ class SMCInitialiser:
         centre = kernel_centre(params, dt)
         free = np.r_[0 : M - 1, M : 2 * M - 1]  # inputs 0..M−2; the last comes from Eq. 19
         scale = o.jitter * (upper - lower)[free]
-        for round_ in range(o.smc_iterations):
-            weights = self.weights(self._candidates(X, p), centre)
-            with legacy_random_from(rng):
+        with legacy_random_from(rng) as reseed:
+            for round_ in range(o.smc_iterations):
+                weights = self.weights(self._candidates(X, p), centre)
+                if round_:
+                    reseed()
                 index = systematic_resample(weights)
-            if round_ == o.smc_iterations - 1:
-                index = index[np.sort(rng.choice(len(index), o.particles, replace=False))]
-            X = X[index]
-            X[:, free] += scale * rng.standard_normal((len(X), free.size))
-            np.clip(X, lower, upper, out=X)
+                if round_ == o.smc_iterations - 1:
+                    index = index[np.sort(rng.choice(len(index), o.particles, replace=False))]
+                X = X[index]
+                X[:, free] += scale * rng.standard_normal((len(X), free.size))
+                np.clip(X, lower, upper, out=X)
         X = X[: o.particles]
         out = self._swarm(X, p)
         X[:, M - 1] = out[:, 3]

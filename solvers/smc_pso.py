@@ -8,8 +8,14 @@ waypoints out and re-fits the inputs, and the swarm cost is the tracking cost pl
 remaining colliding step — so a particle is charged the collision penalty only when its
 repaired inputs would violate Eq. 12b–c. Repaired particles replace the originals.
 
-Component wall times (ms) in the result: ``initialisation``, ``collision_check``,
-``repair`` and ``optimisation`` (the rest), as in the paper's Fig. 9.
+Component wall times (ms) in the result, for the paper's Fig. 9:
+
+- ``initialisation``: the SMC initialisation (Alg. 2);
+- ``collision_check``: every generation's pass that evaluates each particle's cost and,
+  from the same rollout, counts its predicted collisions (fused: the check itself costs
+  next to nothing, so this component is mostly cost evaluation);
+- ``repair``: Alg. 3 on the colliding particles and their re-evaluation;
+- ``optimisation``: the rest, i.e. the PSO updates of Eq. 13 and bookkeeping.
 """
 
 from __future__ import annotations
@@ -35,7 +41,6 @@ class SMCPSOSolver(SwarmBackend):
         functions = SwarmFunctions(
             Mode.REPAIR_COLLIDING,
             penalised_cost_function(problem),
-            check=problem.collision_count,
             repair=collision_repair_function(problem, opts.repair_margin),
             extra=((penultimate, opts.candidates), (penultimate, opts.particles)),
         )

@@ -115,20 +115,21 @@ class Mode(enum.IntEnum):
 
     PLAIN = 0  # J = cost(z)
     REPAIR_ALL = 1  # z ← repair(z); J = cost(z)
-    REPAIR_COLLIDING = 2  # if check(z) > 0: z ← repair(z); J = cost(z)
+    REPAIR_COLLIDING = 2  # (J, n) = cost(z); if n > 0: z ← repair(z), J = cost(z)
 
 
 @dataclass(frozen=True)
 class SwarmFunctions:
     """The (z, p) Functions one PSO-family backend evaluates per particle.
 
-    ``extra`` lists further Functions with the particle counts they are evaluated at
-    from Python (e.g. the SMC initialisation), compiled alongside.
+    In the repairing modes ``cost`` has a second output, the number of colliding
+    predicted steps: the collision check, fused with the evaluation. ``extra`` lists
+    further Functions with the particle counts they are evaluated at from Python (e.g.
+    the SMC initialisation), compiled alongside.
     """
 
     mode: Mode
     cost: ca.Function
-    check: ca.Function | None = None
     repair: ca.Function | None = None
     extra: tuple[tuple[ca.Function, int], ...] = ()
 
@@ -193,8 +194,6 @@ def _driver_source(functions: SwarmFunctions) -> str:
         f"#define RHC_MODE {int(functions.mode)}",
         f"#define RHC_COST {functions.cost.name()}",
     ]
-    if functions.check is not None:
-        defines.append(f"#define RHC_CHECK {functions.check.name()}")
     if functions.repair is not None:
         defines.append(f"#define RHC_REPAIR {functions.repair.name()}")
     driver = resources.files("rhc_toolbox.solvers").joinpath("swarm_driver.c").read_text("utf-8")
@@ -221,7 +220,7 @@ class SwarmBackend:
         self.options = options
         self.functions = functions
         n = options.particles
-        own = [f for f in (functions.cost, functions.check, functions.repair) if f is not None]
+        own = [f for f in (functions.cost, functions.repair) if f is not None]
         batches = list(
             {
                 (f.name(), k): (f, k) for f, k in [(f, n) for f in own] + list(functions.extra)
@@ -238,7 +237,6 @@ class SwarmBackend:
         )
         self.driver = CompiledSwarm(self.library, problem.n_z) if self.library else None
         self._cost = self.evaluator(functions.cost, n)
-        self._check = self.evaluator(functions.check, n) if functions.check else None
         self._repair = self.evaluator(functions.repair, n) if functions.repair else None
 
     @property
@@ -266,13 +264,16 @@ class SwarmBackend:
         if mode is Mode.REPAIR_ALL and self.use_repair and self._repair is not None:
             with clock.time("repair"):
                 X[:] = self._repair(X, p)
-        elif mode is Mode.REPAIR_COLLIDING and self.use_repair and self._check is not None:
-            with clock.time("collision_check"):
-                colliding = self._check(X, p) > 0
-            if colliding.any() and self._repair is not None:
-                with clock.time("repair"):
-                    X[colliding] = self._repair(X, p)[colliding]
-        return self._cost(X, p)
+        if mode is not Mode.REPAIR_COLLIDING:
+            return self._cost(X, p)
+        with clock.time("collision_check"):
+            J, count = self._cost.evaluate(X, p)
+        colliding = count > 0
+        if self.use_repair and self._repair is not None and colliding.any():
+            with clock.time("repair"):
+                X[colliding] = self._repair(X, p)[colliding]
+                J[colliding] = self._cost(X, p)[colliding]
+        return J
 
     def solve(
         self,
@@ -294,7 +295,7 @@ class SwarmBackend:
                 X, p, problem.lower, problem.upper, self.options,
                 int(rng.integers(2**63)), self.use_repair,
             )  # fmt: skip
-            if self.functions.mode is Mode.REPAIR_COLLIDING and self.use_repair:
+            if self.functions.mode is Mode.REPAIR_COLLIDING:
                 clock["collision_check"] = clock.get("collision_check", 0.0) + seconds[0]
             if self.functions.mode is not Mode.PLAIN and self.use_repair:
                 clock["repair"] = clock.get("repair", 0.0) + seconds[1]

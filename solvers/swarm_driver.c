@@ -3,8 +3,9 @@
  * The including code defines, before this file:
  *   RHC_MODE   0: J = COST(z)                      (pso)
  *              1: z = REPAIR(z); J = COST(z)       (rhpso, yaw-rate repair)
- *              2: if CHECK(z) > 0: z = REPAIR(z);  J = COST(z)  (smc-pso)
- *   RHC_COST, RHC_CHECK, RHC_REPAIR  names of generated functions of (z, p).
+ *              2: (J, n) = COST(z); if n > 0: z = REPAIR(z), J = COST(z)  (smc-pso)
+ *   RHC_COST, RHC_REPAIR  names of generated functions of (z, p); in modes 1 and 2
+ *   COST has a second output, the number of colliding steps (the collision check).
  * Semantics match rhc_toolbox.solvers.swarm.run_swarm operation for operation, so with
  * the same random numbers both give the same swarm (compile with -ffp-contract=off).
  */
@@ -56,10 +57,6 @@ static int rhc_work_alloc(rhc_work* wk) {
   RHC_CAT(RHC_REPAIR, _work)(&a1, &r1, &i1, &w1);
   if (a1 > a) a = a1; if (r1 > r) r = r1; if (i1 > i) i = i1; if (w1 > w) w = w1;
 #endif
-#if RHC_MODE == 2
-  RHC_CAT(RHC_CHECK, _work)(&a1, &r1, &i1, &w1);
-  if (a1 > a) a = a1; if (r1 > r) r = r1; if (i1 > i) i = i1; if (w1 > w) w = w1;
-#endif
   wk->arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
   wk->res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
   wk->iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
@@ -71,55 +68,56 @@ static void rhc_work_free(rhc_work* wk) {
   free(wk->arg); free(wk->res); free(wk->iw); free(wk->w);
 }
 
-/* Objective of all n particles; z rows may be repaired in place. */
+/* Objective of all n particles; z rows may be repaired in place.
+ * seconds[0]: evaluation with the fused collision check (mode 2), seconds[1]: repair. */
 static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p, double* J,
-                         double* tmp, int use_repair, double* seconds) {
+                         double* count, double* tmp, int use_repair, double* seconds) {
   int i;
-  (void)tmp; (void)use_repair; (void)seconds;
-#if RHC_MODE == 2
+  double flag, t0 = rhc_now(), t1;
+  (void)tmp; (void)use_repair; (void)flag; (void)t1;
+#if RHC_MODE == 1
   if (use_repair) {
-    double t0 = rhc_now(), count;
-    for (i = 0; i < n; ++i) {
-      wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = &count;
-      if (RHC_CHECK(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
-      J[i] = count; /* reuse J as the flag store */
-    }
-    double t1 = rhc_now();
-    for (i = 0; i < n; ++i) {
-      if (J[i] > 0) {
-        double flag;
-        wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = tmp; wk->res[1] = &flag;
-        if (RHC_REPAIR(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
-        memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
-      }
-    }
-    double t2 = rhc_now();
-    seconds[0] += t1 - t0;
-    seconds[1] += t2 - t1;
-  }
-#elif RHC_MODE == 1
-  if (use_repair) {
-    double t0 = rhc_now();
     for (i = 0; i < n; ++i) {
       wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = tmp;
       if (RHC_REPAIR(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
       memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
     }
-    seconds[1] += rhc_now() - t0;
+    t1 = rhc_now();
+    seconds[1] += t1 - t0;
   }
 #endif
   for (i = 0; i < n; ++i) {
     wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = J + i;
+#if RHC_MODE > 0
+    wk->res[1] = count + i;
+#endif
     if (RHC_COST(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
-    if (isnan(J[i])) J[i] = INFINITY;
   }
+#if RHC_MODE == 2
+  t1 = rhc_now();
+  seconds[0] += t1 - t0;
+  if (use_repair) {
+    for (i = 0; i < n; ++i) {
+      if (count[i] > 0) {
+        wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = tmp; wk->res[1] = &flag;
+        if (RHC_REPAIR(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+        memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
+        wk->arg[0] = X + (size_t)i * d; wk->res[0] = J + i; wk->res[1] = count + i;
+        if (RHC_COST(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+      }
+    }
+    seconds[1] += rhc_now() - t1;
+  }
+#endif
+  for (i = 0; i < n; ++i) if (isnan(J[i])) J[i] = INFINITY;
   return 0;
 }
 
 /* Run L generations from particles X (n x d, row-major, modified in place).
  * randoms: NULL (xoshiro256** seeded with `seed`) or L*2*n*d uniforms laid out as
  * numpy's rng.random((2, n, d)) drawn once per generation.
- * seconds[0..1]: accumulated collision-check and repair time.  Returns 0 on success. */
+ * seconds[0..1]: accumulated evaluation-with-check (mode 2) and repair time.
+ * Returns 0 on success. */
 CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
                                        const double* upper, double c1, double c2,
                                        double w_start, double w_end, double vclamp,
@@ -133,12 +131,13 @@ CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
   rhc_work wk;
   double *V = calloc(nd, sizeof(double)), *Y = malloc(nd * sizeof(double));
   double *J = malloc((size_t)n * sizeof(double)), *yJ = malloc((size_t)n * sizeof(double));
+  double *count = malloc((size_t)n * sizeof(double));
   double *tmp = malloc((size_t)d * sizeof(double)), *vmax = malloc((size_t)d * sizeof(double));
   double *r = randoms ? NULL : malloc(2 * nd * sizeof(double));
   for (i = 0; i < 4; ++i) rng.s[i] = rhc_splitmix(&sm);
-  if (rhc_work_alloc(&wk) || !V || !Y || !J || !yJ || !tmp || !vmax || (!randoms && !r)) goto done;
+  if (rhc_work_alloc(&wk) || !V || !Y || !J || !yJ || !count || !tmp || !vmax || (!randoms && !r)) goto done;
   for (j = 0; j < d; ++j) vmax[j] = vclamp * (upper[j] - lower[j]);
-  if ((status = rhc_objective(&wk, n, d, X, p, J, tmp, use_repair, seconds))) goto done;
+  if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds))) goto done;
   memcpy(Y, X, nd * sizeof(double));
   memcpy(yJ, J, (size_t)n * sizeof(double));
   for (g = 0, i = 1; i < n; ++i) if (yJ[i] < yJ[g]) g = i;
@@ -170,7 +169,7 @@ CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
         V[k] = v;
       }
     }
-    if ((status = rhc_objective(&wk, n, d, X, p, J, tmp, use_repair, seconds))) goto done;
+    if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds))) goto done;
     for (i = 0; i < n; ++i) {
       if (J[i] < yJ[i]) {
         yJ[i] = J[i];
@@ -184,6 +183,6 @@ CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
   status = 0;
 done:
   rhc_work_free(&wk);
-  free(V); free(Y); free(J); free(yJ); free(tmp); free(vmax); free(r);
+  free(V); free(Y); free(J); free(yJ); free(count); free(tmp); free(vmax); free(r);
   return status;
 }

@@ -84,8 +84,12 @@ def test_legacy_generator_is_restored() -> None:
     np.random.seed(123)  # noqa: NPY002
     before = np.random.random()  # noqa: NPY002
     np.random.seed(123)  # noqa: NPY002
-    with legacy_random_from(np.random.default_rng(0)):
+    with legacy_random_from(np.random.default_rng(0)) as reseed:
         inside = np.random.random()  # noqa: NPY002
+        reseed()
+        second = np.random.random()  # noqa: NPY002
     assert np.random.random() == before  # noqa: NPY002
-    with legacy_random_from(np.random.default_rng(0)):
+    with legacy_random_from(np.random.default_rng(0)) as reseed:
         assert np.random.random() == inside  # noqa: NPY002
+        reseed()
+        assert np.random.random() == second  # noqa: NPY002
