@@ -1,4 +1,4 @@
-"""Command line: ``rhc-toolbox run``, ``summarize`` and ``list`` (DESIGN.md §6).
+"""Command line: ``rhc-toolbox run``, ``summarize``, ``bench`` and ``list`` (DESIGN.md §6).
 
 Bad input (an invalid scenario field, an unknown name) is reported in one line naming
 the field and what is allowed, with exit code 2 and nothing written.
@@ -80,6 +80,28 @@ def _cmd_summarize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from rhc_toolbox.bench import format_table, run_bench
+
+    try:
+        horizons = tuple(int(h) for h in args.horizons.split(","))
+    except ValueError:
+        raise ScenarioError(
+            "--horizons", f"expected integers like 10,15,20 (got {args.horizons!r})"
+        ) from None
+    if any(h < 1 for h in horizons):
+        raise ScenarioError("--horizons", f"every horizon must be ≥ 1 (got {args.horizons})")
+    backends = tuple(args.solvers.split(","))
+    unknown = [b for b in backends if b not in solvers.available()]
+    if unknown:
+        raise ScenarioError(
+            "--solvers", f"unknown {unknown[0]!r}; available: {', '.join(solvers.available())}"
+        )
+    report = run_bench(horizons, backends, quick=args.quick, progress=not args.json)
+    print(json.dumps(report, indent=2) if args.json else format_table(report))
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     print("scenarios:  " + ", ".join(bundled()))
     print("solvers:    " + ", ".join(solvers.available()))
@@ -119,6 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     summ.add_argument("paths", nargs="+", help="run folders, parent folders or summary.json files")
     summ.set_defaults(func=_cmd_summarize)
+
+    bench = sub.add_parser("bench", help="per-vehicle solve times, full-run time, memory")
+    bench.add_argument("--horizons", default="10,15,20,25,30", help="comma-separated M values")
+    bench.add_argument("--solvers", default="pso,rhpso,smc-pso", help="comma-separated backends")
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument("--quick", action="store_true", help="10 s scenario, small counts")
+    bench.set_defaults(func=_cmd_bench)
 
     lst = sub.add_parser("list", help="list bundled scenarios, solvers and estimators")
     lst.set_defaults(func=_cmd_list)

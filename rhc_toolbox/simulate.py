@@ -235,6 +235,70 @@ def _options_for(name: str, configured_name: str, configured: Any) -> Any:
     return from_mapping(cls, shared, "solver")
 
 
+def believed_positions(broadcasts: FloatArray, horizon: int) -> FloatArray:
+    """Positions every vehicle is believed to have at steps 0..M+1 (Alg. 1 line 1).
+
+    ``broadcasts`` are the last broadcast predictions (N, M+1, 3), made one step ago;
+    each is shifted one step and extended at constant velocity. Shape (N, M+2, 2).
+    """
+    return np.stack([shift_trajectory(b, horizon + 2)[:, :2] for b in broadcasts])
+
+
+def vehicle_parameters(
+    formation: Formation,
+    j: int,
+    t: float,
+    dt: float,
+    horizon: int,
+    eta: FloatArray,
+    believed: FloatArray,
+    current: FloatArray,
+) -> ProblemParameters:
+    """Vehicle ``j``'s RHC problem data at time ``t`` (Eq. 2–4 desired horizon).
+
+    Parameters
+    ----------
+    formation
+        Patterns, graph and reference.
+    j
+        0-based vehicle index.
+    t, dt, horizon
+        Time t_k, step δt and M.
+    eta
+        Vehicle ``j``'s measured pose.
+    believed
+        Believed positions of all vehicles, (N, M+2, 2) (:func:`believed_positions`).
+    current
+        Vehicle ``j``'s current estimate V̂_c.
+    """
+    desired = formation.desired_horizon(j, t, dt, horizon, believed)
+    return ProblemParameters(
+        eta0=np.asarray(eta, dtype=float),
+        eta_d=desired.eta_d,
+        u_d=desired.u_d,
+        omega_d=desired.omega_d,
+        current=np.asarray(current, dtype=float),
+        others=np.delete(believed, j, axis=0)[:, : horizon + 1],
+    )
+
+
+def initial_snapshot(scenario: Scenario, j: int = 0) -> ProblemParameters:
+    """Vehicle ``j``'s problem at t = 0 of ``scenario`` (true initial current), as the
+    simulator builds it: a realistic single-solve instance for benchmarks."""
+    M, dt = scenario.controller.horizon, scenario.controller.dt
+    formation = Formation.from_config(
+        scenario.formation, PolylineReference.from_config(scenario.reference)
+    )
+    eta = np.array(scenario.vehicles.initial, dtype=float)
+    broadcasts = np.repeat(eta[:, None, :], M + 1, axis=1)
+    current = GaussMarkovCurrent(
+        scenario.current, len(eta), np.random.default_rng(scenario.seed)
+    ).velocity()
+    return vehicle_parameters(
+        formation, j, 0.0, dt, M, eta[j], believed_positions(broadcasts, M), current[j]
+    )
+
+
 def _shifted(plan: FloatArray) -> FloatArray:
     """A plan shifted one step, its last input repeated (the warm start of the next step)."""
     return np.vstack([plan[1:], plan[-1:]])
@@ -366,19 +430,11 @@ def simulate(
         range(K), desc=f"{scenario.name} [{solver_name}]", disable=not progress, unit="step"
     ):
         t = k * dt
-        believed = np.stack([shift_trajectory(b, M + 2)[:, :2] for b in broadcasts])
+        believed = believed_positions(broadcasts, M)
         new_broadcasts = np.empty_like(broadcasts)
         estimates[k] = est.x
         for j in range(N):
-            desired = formation.desired_horizon(j, t, dt, M, believed)
-            params = ProblemParameters(
-                eta0=measured[j],
-                eta_d=desired.eta_d,
-                u_d=desired.u_d,
-                omega_d=desired.omega_d,
-                current=est.x[j],
-                others=np.delete(believed, j, axis=0)[:, : M + 1],
-            )
+            params = vehicle_parameters(formation, j, t, dt, M, measured[j], believed, est.x[j])
             previous_plan = plans[j]
             warm = None if previous_plan is None else problem.join(_shifted(previous_plan))
             result = backend.solve(params, warm, solver_rngs[j])
@@ -430,4 +486,11 @@ def simulate(
     )
 
 
-__all__ = ["SimulationResult", "SolveStatus", "simulate"]
+__all__ = [
+    "SimulationResult",
+    "SolveStatus",
+    "believed_positions",
+    "initial_snapshot",
+    "simulate",
+    "vehicle_parameters",
+]

@@ -1,0 +1,43 @@
+"""The benchmark harness in --quick mode: shape of its JSON (no timing assertions)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from rhc_toolbox.cli import main
+
+
+def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "--quick", "--json", "--horizons", "10", "--solvers", "pso,smc-pso"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report) >= {"machine", "results", "full_run_s", "memory", "pyswarms"}
+    assert report["quick"] is True and report["full_run_s"] is None and report["run_s"] > 0
+    assert report["machine"]["cores"] >= 1 and report["machine"]["casadi"]
+    rows = {(r["solver"], r["horizon"]): r for r in report["results"]}
+    assert set(rows) == {("pso", 10), ("smc-pso", 10)}
+    for row in rows.values():
+        assert 0 < row["median_ms"] <= row["p95_ms"] <= row["max_ms"]
+        assert row["solves"] == 50 * 4
+    assert set(rows["smc-pso", 10]["components_ms"]) >= {
+        "initialisation",
+        "collision_check",
+        "optimisation",
+    }
+    assert report["memory"]["solves"] == 100
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--horizons", "10,x"], "--horizons"),
+        (["--horizons", "0"], "≥ 1"),
+        (["--solvers", "nope"], "nope"),
+    ],
+)
+def test_bench_bad_arguments(
+    args: list[str], words: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["bench", "--quick", *args]) == 2
+    assert words in capsys.readouterr().err
