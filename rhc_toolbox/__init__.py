@@ -9,6 +9,7 @@ One symbolic RHC problem (CasADi), interchangeable backends, the paper scenario.
 
 from __future__ import annotations
 
+from rhc_toolbox.compare import Comparison, compare_solvers
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.scenario import Scenario
@@ -18,12 +19,14 @@ from rhc_toolbox.simulate import SimulationResult, simulate
 __version__ = "0.1.0"
 
 __all__ = [
+    "Comparison",
     "ProblemParameters",
     "RHCProblem",
     "Scenario",
     "ScenarioError",
     "SimulationResult",
     "__version__",
+    "compare_solvers",
     "load_scenario",
     "simulate",
 ]

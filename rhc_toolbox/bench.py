@@ -28,10 +28,11 @@ from rhc_toolbox.codegen import find_compiler
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
-from rhc_toolbox.simulate import initial_snapshot, simulate
+from rhc_toolbox.simulate import initial_snapshot, simulate, solver_options_for
 
 DEFAULT_HORIZONS = (10, 15, 20, 25, 30)
-SWARM_BACKENDS = ("pso", "rhpso", "smc-pso")
+DEFAULT_BACKENDS = solvers.available()
+"""Every registered backend, the IPOPT reference included."""
 
 
 def machine_info() -> dict[str, Any]:
@@ -95,9 +96,7 @@ def load_scenario_like(scenario: Scenario, horizon: int) -> Scenario:
 def bench_memory(scenario: Scenario, solver: str, solves: int) -> dict[str, Any]:
     """Resident-memory growth over ``solves`` consecutive solves of one built solver."""
     problem = RHCProblem.from_scenario(scenario)
-    backend = solvers.make(
-        solver, problem, scenario.solver.options if solver == scenario.solver.name else None
-    )
+    backend = solvers.make(solver, problem, solver_options_for(scenario, solver))
     params = initial_snapshot(scenario)
     rng = np.random.default_rng(0)
     for _ in range(50):
@@ -159,7 +158,7 @@ def bench_pyswarms(scenario: Scenario, repeats: int) -> dict[str, Any] | None:
 
 def run_bench(
     horizons: Sequence[int] = DEFAULT_HORIZONS,
-    backends: Sequence[str] = SWARM_BACKENDS,
+    backends: Sequence[str] = DEFAULT_BACKENDS,
     quick: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:

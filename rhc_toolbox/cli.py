@@ -1,4 +1,5 @@
-"""Command line: ``rhc-toolbox run``, ``summarize``, ``bench`` and ``list`` (DESIGN.md §6).
+"""Command line: ``rhc-toolbox run``, ``summarize``, ``compare-solvers``, ``bench`` and
+``list`` (DESIGN.md §6).
 
 Bad input (an invalid scenario field, an unknown name) is reported in one line naming
 the field and what is allowed, with exit code 2 and nothing written.
@@ -80,6 +81,41 @@ def _cmd_summarize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _solver_list(text: str, flag: str) -> tuple[str, ...]:
+    """Comma-separated backend names, each checked against the registry."""
+    names = tuple(n for n in text.split(",") if n)
+    unknown = [n for n in names if n not in solvers.available()]
+    if unknown or not names:
+        raise ScenarioError(
+            flag,
+            f"unknown {unknown[0]!r}; available: {', '.join(solvers.available())}"
+            if unknown
+            else f"name at least one of {', '.join(solvers.available())}",
+        )
+    return names
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from rhc_toolbox.compare import compare_solvers, snapshot_steps
+
+    names = _solver_list(args.solvers, "--solvers")
+    source = _solver_list(args.source, "--source")[0]
+    scenario = _scenario(args)
+    snapshot_steps(scenario.steps, args.snapshots)  # validate before any solver is built
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-compare-{source}"
+    comparison = compare_solvers(
+        scenario, names, args.snapshots, source, scenario.seed, progress=not args.quiet
+    )
+    written = [comparison.to_csv(out / "compare.csv")]
+    figure = out / "compare.png"
+    comparison.plot().savefig(figure, dpi=120)
+    written.append(figure)
+    print(comparison.table())
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from rhc_toolbox.bench import format_table, run_bench
 
@@ -91,12 +127,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         ) from None
     if any(h < 1 for h in horizons):
         raise ScenarioError("--horizons", f"every horizon must be ≥ 1 (got {args.horizons})")
-    backends = tuple(args.solvers.split(","))
-    unknown = [b for b in backends if b not in solvers.available()]
-    if unknown:
-        raise ScenarioError(
-            "--solvers", f"unknown {unknown[0]!r}; available: {', '.join(solvers.available())}"
-        )
+    backends = _solver_list(args.solvers, "--solvers")
     report = run_bench(horizons, backends, quick=args.quick, progress=not args.json)
     print(json.dumps(report, indent=2) if args.json else format_table(report))
     return 0
@@ -142,9 +173,30 @@ def build_parser() -> argparse.ArgumentParser:
     summ.add_argument("paths", nargs="+", help="run folders, parent folders or summary.json files")
     summ.set_defaults(func=_cmd_summarize)
 
+    comp = sub.add_parser(
+        "compare-solvers", help="solve the same recorded snapshots with several backends"
+    )
+    comp.add_argument(
+        "scenario", nargs="?", default="paper-square", help="bundled name or TOML path"
+    )
+    comp.add_argument(
+        "--solvers", default=",".join(solvers.available()), help="comma-separated backends"
+    )
+    comp.add_argument("--snapshots", type=int, default=50, help="K, snapshots to compare")
+    comp.add_argument("--source", default="smc-pso", help="backend of the recording run")
+    comp.add_argument("--seed", type=int, help="seed of the recording run")
+    comp.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
+    )
+    comp.add_argument("--out", help="output folder (default: runs/<scenario>-compare-<source>)")
+    comp.add_argument("--quiet", action="store_true", help="no progress bars")
+    comp.set_defaults(func=_cmd_compare)
+
     bench = sub.add_parser("bench", help="per-vehicle solve times, full-run time, memory")
     bench.add_argument("--horizons", default="10,15,20,25,30", help="comma-separated M values")
-    bench.add_argument("--solvers", default="pso,rhpso,smc-pso", help="comma-separated backends")
+    bench.add_argument(
+        "--solvers", default=",".join(solvers.available()), help="comma-separated backends"
+    )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--quick", action="store_true", help="10 s scenario, small counts")
     bench.set_defaults(func=_cmd_bench)

@@ -199,6 +199,17 @@ class RHCProblem:
         """Inputs (M × 2) → decision vector (2M,) of Eq. 17."""
         return np.asarray(inputs, dtype=float).T.ravel().copy()
 
+    @staticmethod
+    def shift(z: npt.ArrayLike, blocks: int = 2) -> FloatArray:
+        """Shift a stacked vector one step, repeating its last step (the warm start).
+
+        ``z`` is ``blocks`` equal blocks of per-step values — (2M,) decision vectors
+        [u; ω] of Eq. 17 by default; each block drops its first entry and repeats its
+        last.
+        """
+        parts = np.asarray(z, dtype=float).reshape(blocks, -1)
+        return np.concatenate([parts[:, 1:], parts[:, -1:]], axis=1).ravel()
+
     # -- symbolic construction ------------------------------------------------------
     def _unpack(self, p: ca.SX) -> tuple[ca.SX, ...]:
         M, n_o = self.horizon, self.settings.n_others

@@ -19,7 +19,7 @@ import os
 import tempfile
 import time as wall_clock
 import types
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,6 +57,30 @@ _ARRAYS = (
     "fallbacks",
 )
 _COMPONENT = "component__"
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One vehicle's RHC problem at one step of a run, as its solver saw it.
+
+    Attributes
+    ----------
+    step
+        Control step k (t = k·δt).
+    vehicle
+        0-based vehicle index j.
+    params
+        The problem data: measured pose, desired horizon, current estimate and the
+        others' believed positions.
+    warm_start
+        The decision vector (2M,) the solver was given (the shifted previous plan), or
+        ``None`` at the first step.
+    """
+
+    step: int
+    vehicle: int
+    params: ProblemParameters
+    warm_start: FloatArray | None
 
 
 @dataclass(frozen=True)
@@ -99,6 +123,9 @@ class SimulationResult:
         optimisation); empty otherwise.
     wall_time_s
         Wall time of the whole run.
+    snapshots
+        The problems recorded at the steps asked for with ``simulate(...,
+        snapshot_steps=...)``, every vehicle's (in memory only; not saved).
     """
 
     scenario: Scenario
@@ -118,6 +145,7 @@ class SimulationResult:
     fallbacks: npt.NDArray[np.bool_]
     components: Mapping[str, FloatArray]
     wall_time_s: float
+    snapshots: tuple[Snapshot, ...] = ()
 
     @property
     def pairs(self) -> tuple[tuple[int, int], ...]:
@@ -225,9 +253,12 @@ def _atomic_write(path: Path, write: Any) -> None:
         raise
 
 
-def _options_for(name: str, configured_name: str, configured: Any) -> Any:
-    """Options for backend ``name``: the configured ones, or the shared fields carried over."""
-    if name == configured_name:
+def solver_options_for(scenario: Scenario, name: str) -> Any:
+    """Options for backend ``name`` in ``scenario``: the scenario's ``[solver]`` options
+    when it configures that backend, else the defaults with the shared fields (e.g.
+    ``particles``, ``generations``) carried over."""
+    configured = scenario.solver.options
+    if name == scenario.solver.name:
         return configured
     cls = SOLVER_OPTIONS[name]
     own = {f.name for f in dataclasses.fields(cls)}
@@ -299,11 +330,6 @@ def initial_snapshot(scenario: Scenario, j: int = 0) -> ProblemParameters:
     )
 
 
-def _shifted(plan: FloatArray) -> FloatArray:
-    """A plan shifted one step, its last input repeated (the warm start of the next step)."""
-    return np.vstack([plan[1:], plan[-1:]])
-
-
 def _fallback_plan(
     previous: FloatArray | None,
     params: ProblemParameters,
@@ -312,7 +338,7 @@ def _fallback_plan(
     """Shifted previous plan, or the Eq. 19 controller held over the horizon."""
     M = problem.horizon
     if previous is not None and np.isfinite(previous).all():
-        plan = _shifted(previous)
+        plan = problem.split(problem.shift(problem.join(previous)))
     else:
         s = problem.settings
         control = model.terminal_control_function(s.K_x, s.K_psi)
@@ -335,6 +361,7 @@ def simulate(
     seed: int | None = None,
     *,
     progress: bool = False,
+    snapshot_steps: Collection[int] = (),
 ) -> SimulationResult:
     """Run the closed loop of Alg. 1 for ``scenario``.
 
@@ -352,6 +379,9 @@ def simulate(
         Override the scenario's seed. Same seed → bit-identical run.
     progress
         Show a progress bar over the control steps.
+    snapshot_steps
+        Control steps k at which every vehicle's problem is recorded in
+        :attr:`SimulationResult.snapshots` (for :func:`rhc_toolbox.compare_solvers`).
     """
     start = wall_clock.perf_counter()
     factory: SolverFactory | None = None
@@ -366,11 +396,7 @@ def simulate(
             "solver.name",
             f"unknown solver {solver_name!r}; available: {', '.join(solver_registry.available())}",
         )
-    solver_options = (
-        None
-        if factory is not None
-        else _options_for(solver_name, scenario.solver.name, scenario.solver.options)
-    )
+    solver_options = None if factory is not None else solver_options_for(scenario, solver_name)
     if estimator_name not in ESTIMATOR_OPTIONS:
         raise ScenarioError(
             "estimator.name",
@@ -385,6 +411,9 @@ def simulate(
     N = scenario.vehicles.count
     M, dt = scenario.controller.horizon, scenario.controller.dt
     K = scenario.steps
+    outside = sorted(k for k in set(snapshot_steps) if not 0 <= k < K)
+    if outside:
+        raise ScenarioError("snapshot_steps", f"must be control steps 0..{K - 1} (got {outside})")
     streams = np.random.SeedSequence(seed).spawn(2 + N)
     current_rng, noise_rng = (np.random.default_rng(s) for s in streams[:2])
     solver_rngs = [np.random.default_rng(s) for s in streams[2:]]
@@ -424,6 +453,8 @@ def simulate(
     current_true[0] = currents.velocity()
     broadcasts = np.repeat(eta[:, None, :], M + 1, axis=1)  # stationary before t = 0
     plans: list[FloatArray | None] = [None] * N
+    record = frozenset(snapshot_steps)
+    snapshots: list[Snapshot] = []
     measured = measure(eta)
 
     for k in tqdm(
@@ -436,7 +467,9 @@ def simulate(
         for j in range(N):
             params = vehicle_parameters(formation, j, t, dt, M, measured[j], believed, est.x[j])
             previous_plan = plans[j]
-            warm = None if previous_plan is None else problem.join(_shifted(previous_plan))
+            warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
+            if k in record:
+                snapshots.append(Snapshot(k, j, params, warm))
             result = backend.solve(params, warm, solver_rngs[j])
             plan = result.inputs
             if not (result.status.ok and np.isfinite(plan).all()):
@@ -483,14 +516,17 @@ def simulate(
         fallbacks=fallbacks,
         components=types.MappingProxyType(components),
         wall_time_s=wall_clock.perf_counter() - start,
+        snapshots=tuple(snapshots),
     )
 
 
 __all__ = [
     "SimulationResult",
+    "Snapshot",
     "SolveStatus",
     "believed_positions",
     "initial_snapshot",
     "simulate",
+    "solver_options_for",
     "vehicle_parameters",
 ]

@@ -19,6 +19,7 @@ from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.options import SOLVER_OPTIONS
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.solvers.base import Solver, SolveResult, SolveStatus
+from rhc_toolbox.solvers.ipopt import IpoptSolver
 from rhc_toolbox.solvers.pso import PSOSolver
 from rhc_toolbox.solvers.rhpso import RHPSOSolver
 from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
@@ -26,7 +27,7 @@ from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
 __all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make", "swarm"]
 
 _FACTORIES: Mapping[str, Callable[[RHCProblem, Any], Solver]] = types.MappingProxyType(
-    {"pso": PSOSolver, "rhpso": RHPSOSolver, "smc-pso": SMCPSOSolver}
+    {"pso": PSOSolver, "rhpso": RHPSOSolver, "smc-pso": SMCPSOSolver, "ipopt": IpoptSolver}
 )
 
 

@@ -10,11 +10,16 @@ from rhc_toolbox.problem import RHCProblem
 from tests.helpers import straight_params
 
 SMALL = {"particles": 16, "generations": 12}
+SWARMS = ("pso", "rhpso", "smc-pso")
+
+
+def options_for(name: str) -> dict[str, int]:
+    return SMALL if name in SWARMS else {}
 
 
 @pytest.fixture(params=solvers.available())
 def backend(request: pytest.FixtureRequest, problem: RHCProblem) -> solvers.Solver:
-    return solvers.make(request.param, problem, **SMALL)
+    return solvers.make(request.param, problem, **options_for(request.param))
 
 
 @pytest.mark.parametrize("close", [False, True], ids=["free", "crowded"])
@@ -25,9 +30,15 @@ def test_result_contract(backend: solvers.Solver, problem: RHCProblem, close: bo
     M = problem.horizon
     assert result.inputs.shape == (M, 2) and result.z.shape == (2 * M,)
     assert np.all(result.z >= problem.lower) and np.all(result.z <= problem.upper)
-    assert result.status.ok
-    assert result.iterations == SMALL["generations"]
-    assert result.evaluations >= SMALL["particles"] * SMALL["generations"]
+    if backend.name in SWARMS or not close:
+        assert result.status.ok
+    else:  # the others sit on the vehicle: the hard collision constraints cannot hold
+        assert result.status is solvers.SolveStatus.INFEASIBLE
+    if backend.name in SWARMS:
+        assert result.iterations == SMALL["generations"]
+        assert result.evaluations >= SMALL["particles"] * SMALL["generations"]
+    else:
+        assert result.iterations >= 1 and result.evaluations >= 1
     assert result.wall_time_s > 0
     assert result.cost == pytest.approx(problem.evaluate_cost(result.z, p), rel=1e-12, abs=1e-12)
 
@@ -39,7 +50,8 @@ def test_seed_determinism(backend: solvers.Solver, problem: RHCProblem) -> None:
     c = backend.solve(params, None, np.random.default_rng(12))
     np.testing.assert_array_equal(a.inputs, b.inputs)
     assert a.cost == b.cost
-    assert not np.array_equal(a.inputs, c.inputs)
+    if backend.name in SWARMS:  # stochastic backends: another seed, another swarm
+        assert not np.array_equal(a.inputs, c.inputs)
 
 
 def test_warm_start_is_respected(backend: solvers.Solver, problem: RHCProblem) -> None:
