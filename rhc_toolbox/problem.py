@@ -296,6 +296,22 @@ class RHCProblem:
         """Predicted poses η^0..η^M for decision vector ``z``, shape (M+1, 3)."""
         return np.asarray(self.rollout(np.asarray(z, dtype=float), p)).T
 
+    def terminal_plan(self, params: ProblemParameters) -> FloatArray:
+        """The terminal controller of Eq. 19 (with the current compensation of Eq. 5) at
+        the current pose, held over the horizon and clipped: decision vector (2M,).
+
+        Used as IPOPT's cold start and as the simulator's fallback; zeros where the
+        controller is not finite (e.g. a NaN current estimate).
+        """
+        s = self.settings
+        control = model.terminal_control_function(s.K_x, s.K_psi)
+        first = np.asarray(
+            control(params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current)
+        ).ravel()
+        first = np.where(np.isfinite(first), first, 0.0)
+        M = self.horizon
+        return self.clip(np.concatenate([np.full(M, first[0]), np.full(M, first[1])]))
+
     def clip(self, z: FloatArray) -> FloatArray:
         """Project decision vectors onto the input bounds of Eq. 12b–c."""
         return np.clip(z, self.lower, self.upper)

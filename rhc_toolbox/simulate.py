@@ -336,19 +336,9 @@ def _fallback_plan(
     problem: RHCProblem,
 ) -> FloatArray:
     """Shifted previous plan, or the Eq. 19 controller held over the horizon."""
-    M = problem.horizon
     if previous is not None and np.isfinite(previous).all():
-        plan = problem.split(problem.shift(problem.join(previous)))
-    else:
-        s = problem.settings
-        control = model.terminal_control_function(s.K_x, s.K_psi)
-        first = np.asarray(
-            control(params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current)
-        ).ravel()
-        if not np.isfinite(first).all():
-            first = np.zeros(2)
-        plan = np.tile(first, (M, 1))
-    return np.clip(plan, problem.lower.reshape(2, M).T, problem.upper.reshape(2, M).T)
+        return problem.split(problem.clip(problem.shift(problem.join(previous))))
+    return problem.split(problem.terminal_plan(params))
 
 
 SolverFactory = Callable[[RHCProblem], Solver]

@@ -30,7 +30,6 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from rhc_toolbox import model
 from rhc_toolbox.options import IpoptOptions
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray, SolveResult, SolveStatus
@@ -98,7 +97,6 @@ class IpoptSolver:
             {"x": z, "p": p, "f": f, "g": ca.vertcat(*g)},
             {"ipopt": ipopt, "print_time": False, "error_on_fail": False},
         )
-        self._terminal = model.terminal_control_function(s.K_x, s.K_psi)
         self.builds += 1
 
     def _remember_duals(self, z: FloatArray, lam_x: ca.DM, lam_g: ca.DM) -> None:
@@ -113,16 +111,6 @@ class IpoptSolver:
         while len(self._duals) > self.DUAL_MEMORY:
             self._duals.popitem(last=False)
 
-    def initial_guess(self, params: ProblemParameters) -> FloatArray:
-        """Eq. 19 controller at the current pose, held over the horizon, clipped."""
-        first = np.asarray(
-            self._terminal(
-                params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current
-            )
-        ).ravel()
-        M = self.problem.horizon
-        return self.problem.clip(np.concatenate([np.full(M, first[0]), np.full(M, first[1])]))
-
     def solve(
         self,
         params: ProblemParameters,
@@ -135,7 +123,7 @@ class IpoptSolver:
         p = problem.pack(params)
         x0 = problem.clip(np.asarray(warm_start, dtype=float)) if warm_start is not None else None
         if x0 is None or not np.isfinite(x0).all():
-            x0 = self.initial_guess(params)
+            x0 = problem.terminal_plan(params)
         args: dict[str, ca.DM] = {
             "x0": ca.DM(np.nan_to_num(x0)),
             "p": ca.DM(p),
