@@ -251,7 +251,7 @@ def compare_solvers(
     snapshots: int = 50,
     source: str = "smc-pso",
     seed: int | None = None,
-    active_tol: float = 1e-3,
+    active_tol: float = 1e-2,
     progress: bool = False,
 ) -> Comparison:
     """Solve the same recorded snapshots with every backend in ``solver_names``.

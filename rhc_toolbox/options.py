@@ -165,6 +165,9 @@ class IpoptOptions:
         x_e(T) ≥ 0 as constraints).
     terminal_weight
         Weight of the soft terminal-region penalty.
+    collision_margin
+        ε (m): the collision constraints ask for d_safe + ε, so that a solution on the
+        boundary stays outside d_safe despite IPOPT's constraint tolerance.
     warm_start_duals
         Also warm-start the multipliers from the same vehicle's previous solve (shifted).
         On the paper run it lowers the median IPOPT solve from 3.2 to 2.6 ms.
@@ -177,6 +180,7 @@ class IpoptOptions:
     linear_solver: str = "mumps"
     terminal_region: str = "off"
     terminal_weight: float = 10.0
+    collision_margin: float = 1e-3
     warm_start_duals: bool = True
 
     def __post_init__(self) -> None:
@@ -195,6 +199,11 @@ class IpoptOptions:
             self.terminal_region in ("off", "soft", "hard"),
             "terminal_region",
             f"must be 'off', 'soft' or 'hard' (got {self.terminal_region!r})",
+        )
+        check(
+            0 <= self.collision_margin <= 1,
+            "collision_margin",
+            f"must be in [0, 1] m (got {self.collision_margin})",
         )
         check(
             self.terminal_weight >= 0,

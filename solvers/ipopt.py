@@ -5,8 +5,10 @@ Built once per problem structure from the problem's own Functions (no rewritten 
 - objective: the smooth tracking cost of Eq. 10 (the collision indicator h is not
   differentiable; collisions enter as constraints instead), plus the soft
   terminal-region penalty when ``terminal_region = "soft"``;
-- constraints: the collision margins |p^m − o_i^m|² − d_safe² ≥ 0 for m = 1..M and
-  every other vehicle (DESIGN.md §5), and with ``terminal_region = "hard"`` Eq. 22
+- constraints: the collision margins |p^m − o_i^m|² − d_safe² ≥ (d_safe + ε)² − d_safe²
+  for m = 1..M and every other vehicle (DESIGN.md §5, ε = ``collision_margin``, so
+  that a solution on the constraint's boundary is not inside d_safe by IPOPT's
+  tolerance and charged the shared cost's penalty), and with ``terminal_region = "hard"`` Eq. 22
   (y_e(T) = 0, x_e(T) ≥ 0);
 - bounds: Eq. 12b–c on the decision vector of Eq. 17.
 
@@ -71,7 +73,8 @@ class IpoptSolver:
         f = self.problem.tracking_cost(z, p)
         residual = self.problem.terminal_residuals(z, p)  # [y_e(T), x_e(T)]
         g = [self.problem.collision_margins(z, p)]
-        lbg = [np.zeros(s.n_others * s.horizon)]
+        clearance = (s.d_safe + o.collision_margin) ** 2 - s.d_safe**2
+        lbg = [np.full(s.n_others * s.horizon, clearance)]
         ubg = [np.full(s.n_others * s.horizon, np.inf)]
         if o.terminal_region == "soft":
             f = f + o.terminal_weight * (residual[0] ** 2 + ca.fmin(0, residual[1]) ** 2)

@@ -32,10 +32,16 @@ def test_collision_constraints_hold_at_the_solution(problem: RHCProblem) -> None
     others = params.others.copy()
     others[0] = [2.5, 0.3]  # a neighbour parked next to where the path ends: active
     params = dataclasses.replace(params, others=others)
-    result = solvers.make("ipopt", problem).solve(params)
+    solver = solvers.make("ipopt", problem)
+    result = solver.solve(params)
     assert result.status.ok
-    margins = np.asarray(problem.collision_margins(result.z, problem.pack(params))).ravel()
-    assert margins.min() >= -1e-6 and margins.min() <= 1e-3  # active, and held
+    p = problem.pack(params)
+    margins = np.asarray(problem.collision_margins(result.z, p)).ravel()
+    d = problem.settings.d_safe
+    clearance = (d + solver.options.collision_margin) ** 2 - d**2
+    assert clearance - 1e-6 <= margins.min() <= clearance + 1e-3  # active, and held
+    # on the boundary, yet outside d_safe: the shared cost charges no collision penalty
+    assert result.cost == pytest.approx(float(problem.tracking_cost(result.z, p)), abs=1e-12)
 
 
 @pytest.mark.parametrize("region", ["soft", "hard"])

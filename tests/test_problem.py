@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rhc_toolbox import model
 from rhc_toolbox.problem import ProblemParameters, ProblemSettings, RHCProblem
 from tests.helpers import straight_params
 
@@ -111,3 +112,32 @@ def test_pack_rejects_wrong_shapes(problem: RHCProblem) -> None:
     bad = ProblemParameters(**{**params.__dict__, "others": np.zeros((1, 3, 2))})
     with pytest.raises(ValueError, match="others"):
         problem.pack(bad)
+
+
+def test_shift_drops_the_first_step_of_each_block(problem: RHCProblem) -> None:
+    M = problem.horizon
+    z = np.arange(2.0 * M)
+    shifted = problem.shift(z)
+    np.testing.assert_array_equal(shifted[: M - 1], z[1:M])
+    np.testing.assert_array_equal(shifted[M - 1 : M + 1], [z[M - 1], z[M + 1]])
+    assert shifted[-1] == z[-1]
+
+
+def test_terminal_plan_holds_eq19_and_stays_finite(problem: RHCProblem) -> None:
+    params = straight_params(problem)
+    plan = problem.split(problem.terminal_plan(params))
+    s = problem.settings
+    first = np.asarray(
+        model.terminal_control_function(s.K_x, s.K_psi)(
+            params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current
+        )
+    ).ravel()
+    np.testing.assert_allclose(
+        plan,
+        np.tile(
+            np.clip(first, problem.lower[[0, -1]], problem.upper[[0, -1]]), (problem.horizon, 1)
+        ),
+    )
+    broken = ProblemParameters(**{**params.__dict__, "current": np.array([np.nan, 0.0])})
+    z = problem.terminal_plan(broken)
+    assert np.isfinite(z).all() and np.all(z >= problem.lower) and np.all(z <= problem.upper)
