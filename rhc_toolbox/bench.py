@@ -177,6 +177,8 @@ def run_bench(
         (r["run_wall_s"] for r in results if r["solver"] == "smc-pso" and r["horizon"] == 10),
         None,
     )
+    if full is None:  # the headline run is not among the jobs: measure it on its own
+        full = bench_closed_loop(scenario, "smc-pso", 10)["run_wall_s"]
     out: dict[str, Any] = {
         "machine": machine_info(),
         "quick": quick,

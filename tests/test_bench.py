@@ -28,6 +28,14 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert report["memory"]["solves"] == 100
 
 
+def test_bench_without_smc_pso_still_times_the_paper_run(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["bench", "--quick", "--horizons", "10", "--solvers", "ipopt"]) == 0
+    out = capsys.readouterr().out
+    assert "| ipopt | 10 |" in out and "smc-pso closed-loop run (10 s scenario)" in out
+
+
 @pytest.mark.parametrize(
     ("args", "words"),
     [
