@@ -102,6 +102,21 @@ class IpoptSolver:
         )
         self.builds += 1
 
+    def _run(self, args: dict[str, ca.DM]) -> tuple[SolveStatus, int, int, FloatArray]:
+        """Call IPOPT: (status, iterations, objective evaluations, primal solution)."""
+        try:
+            out = self._solver(**args)
+        except RuntimeError:
+            return SolveStatus.FAILED, 0, 0, np.asarray(args["x0"], dtype=float).ravel()
+        stats = self._solver.stats()
+        status = STATUS.get(str(stats.get("return_status")), SolveStatus.FAILED)
+        iterations = int(stats.get("iter_count", 0))
+        evaluations = int(stats.get("n_call_nlp_f", iterations + 1))
+        z = np.asarray(out["x"], dtype=float).ravel()
+        if status.ok and self.options.warm_start_duals:
+            self._remember_duals(z, out["lam_x"], out["lam_g"])
+        return status, iterations, evaluations, z
+
     def _remember_duals(self, z: FloatArray, lam_x: ca.DM, lam_g: ca.DM) -> None:
         """Store the shifted multipliers under the shifted (clipped) solution."""
         problem, n_o = self.problem, self.problem.settings.n_others
@@ -139,19 +154,10 @@ class IpoptSolver:
         if self.options.warm_start_duals and duals is not None:
             args.update({"lam_x0": ca.DM(duals[0]), "lam_g0": ca.DM(duals[1])})
             self.dual_warm_starts += 1
-        iterations, evaluations, status = 0, 0, SolveStatus.FAILED
-        z = np.asarray(x0, dtype=float)
-        try:
-            out = self._solver(**args)
-            stats = self._solver.stats()
-            status = STATUS.get(str(stats.get("return_status")), SolveStatus.FAILED)
-            iterations = int(stats.get("iter_count", 0))
-            evaluations = int(stats.get("n_call_nlp_f", iterations + 1))
-            z = np.asarray(out["x"], dtype=float).ravel()
-            if status.ok and self.options.warm_start_duals:
-                self._remember_duals(z, out["lam_x"], out["lam_g"])
-        except RuntimeError:
-            status = SolveStatus.FAILED
+        if np.isfinite(p).all():
+            status, iterations, evaluations, z = self._run(args)
+        else:  # IPOPT would only report NaNs from deep inside; say it here, do not call it
+            status, iterations, evaluations, z = SolveStatus.NUMERICAL_ERROR, 0, 0, x0
         if not np.isfinite(z).all():
             status = SolveStatus.NUMERICAL_ERROR if status.ok else status
             z = np.nan_to_num(problem.clip(np.nan_to_num(x0)))

@@ -68,6 +68,21 @@ def test_max_iter_one_reports_iteration_limit(problem: RHCProblem) -> None:
     assert np.isfinite(result.inputs).all()
 
 
+def test_time_limit_is_a_status(problem: RHCProblem) -> None:
+    result = solvers.make("ipopt", problem, max_cpu_time=1e-6).solve(straight_params(problem))
+    assert result.status is SolveStatus.TIME_LIMIT and np.isfinite(result.inputs).all()
+
+
+def test_nan_parameters_are_caught_before_ipopt(
+    problem: RHCProblem, capfd: pytest.CaptureFixture[str]
+) -> None:
+    params = dataclasses.replace(straight_params(problem), current=np.array([np.nan, 0.0]))
+    result = solvers.make("ipopt", problem).solve(params)
+    assert result.status is SolveStatus.NUMERICAL_ERROR and result.iterations == 0
+    assert np.isfinite(result.inputs).all()
+    assert "NaN detected" not in capfd.readouterr().err
+
+
 def test_bad_options_are_named(problem: RHCProblem) -> None:
     with pytest.raises(ScenarioError, match=r"solver\.terminal_region"):
         solvers.make("ipopt", problem, terminal_region="sometimes")
