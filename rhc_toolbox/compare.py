@@ -192,7 +192,8 @@ class Comparison:
         ax_cost.set_title("Cost on identical snapshots")
         ax_cost.legend(fontsize=8)
         times = [[r.solve_ms for r in self.rows if r.solver == name] for name in self.solvers]
-        ax_time.boxplot(times, tick_labels=list(self.solvers))
+        ax_time.boxplot(times)
+        ax_time.set_xticks(range(1, len(self.solvers) + 1), list(self.solvers))
         ax_time.set_yscale("log")
         ax_time.set_ylabel("solve time (ms)")
         ax_time.set_title("Per-vehicle solve time")
