@@ -23,10 +23,9 @@ snapshots without.
 from __future__ import annotations
 
 import csv
+import io
 import math
-import os
 import statistics
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -37,6 +36,7 @@ from tqdm import tqdm
 
 from rhc_toolbox import solvers
 from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.files import atomic_write
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.simulate import Snapshot, simulate, solver_options_for
@@ -154,16 +154,11 @@ class Comparison:
         """Write every row to ``path`` atomically."""
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-        try:
-            with os.fdopen(fd, "w", newline="", encoding="utf-8") as handle:
-                writer = csv.DictWriter(handle, [f.name for f in fields(ComparisonRow)])
-                writer.writeheader()
-                writer.writerows(asdict(r) for r in self.rows)
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        buffer = io.StringIO(newline="")
+        writer = csv.DictWriter(buffer, [f.name for f in fields(ComparisonRow)])
+        writer.writeheader()
+        writer.writerows(asdict(r) for r in self.rows)
+        atomic_write(target, lambda f: f.write(buffer.getvalue().encode("utf-8")))
         return target
 
     def plot(self) -> Figure:

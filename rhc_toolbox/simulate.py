@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 import time as wall_clock
 import types
 from collections.abc import Callable, Collection, Mapping
@@ -34,6 +32,7 @@ from rhc_toolbox.config import from_mapping, to_plain
 from rhc_toolbox.currents import GaussMarkovCurrent
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimators import Observation, make_estimator
+from rhc_toolbox.files import atomic_write
 from rhc_toolbox.formation import Formation, shift_trajectory
 from rhc_toolbox.options import ESTIMATOR_OPTIONS, SOLVER_OPTIONS
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
@@ -214,11 +213,11 @@ class SimulationResult:
         }
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         arrays.update({f"{_COMPONENT}{k}": v for k, v in self.components.items()})
-        _atomic_write(
+        atomic_write(
             out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays)
         )
         text = json.dumps(self.summary(), indent=2) + "\n"
-        _atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
+        atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
         return out
 
     @classmethod
@@ -239,18 +238,6 @@ class SimulationResult:
             components=types.MappingProxyType(components),
             **arrays,
         )
-
-
-def _atomic_write(path: Path, write: Any) -> None:
-    """Write through a temporary file in the same folder, then rename over ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def solver_options_for(scenario: Scenario, name: str) -> Any:

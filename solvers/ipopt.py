@@ -8,8 +8,8 @@ Built once per problem structure from the problem's own Functions (no rewritten 
 - constraints: the collision margins |p^m − o_i^m|² − d_safe² ≥ (d_safe + ε)² − d_safe²
   for m = 1..M and every other vehicle (DESIGN.md §5, ε = ``collision_margin``, so
   that a solution on the constraint's boundary is not inside d_safe by IPOPT's
-  tolerance and charged the shared cost's penalty), and with ``terminal_region = "hard"`` Eq. 22
-  (y_e(T) = 0, x_e(T) ≥ 0);
+  tolerance and charged the shared cost's penalty), and with
+  ``terminal_region = "hard"`` Eq. 22 (y_e(T) = 0, x_e(T) ≥ 0);
 - bounds: Eq. 12b–c on the decision vector of Eq. 17.
 
 Warm start: the caller's shifted previous plan (the simulator passes one) or, without
@@ -141,9 +141,9 @@ class IpoptSolver:
         p = problem.pack(params)
         x0 = problem.clip(np.asarray(warm_start, dtype=float)) if warm_start is not None else None
         if x0 is None or not np.isfinite(x0).all():
-            x0 = problem.terminal_plan(params)
+            x0 = problem.terminal_plan(params)  # finite by construction
         args: dict[str, ca.DM] = {
-            "x0": ca.DM(np.nan_to_num(x0)),
+            "x0": ca.DM(x0),
             "p": ca.DM(p),
             "lbx": ca.DM(problem.lower),
             "ubx": ca.DM(problem.upper),
@@ -160,7 +160,7 @@ class IpoptSolver:
             status, iterations, evaluations, z = SolveStatus.NUMERICAL_ERROR, 0, 0, x0
         if not np.isfinite(z).all():
             status = SolveStatus.NUMERICAL_ERROR if status.ok else status
-            z = np.nan_to_num(problem.clip(np.nan_to_num(x0)))
+            z = x0
         z = problem.clip(z)
         cost = problem.evaluate_cost(z, p)
         if status.ok and not np.isfinite(cost):
