@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 from rhc_toolbox.reference import PolylineReference
 
 if TYPE_CHECKING:
-    from rhc_toolbox.simulate import SimulationResult
+    from rhc_toolbox.result import SimulationResult
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 

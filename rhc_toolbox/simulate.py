@@ -1,4 +1,4 @@
-"""Closed-loop distributed RHC simulation (Alg. 1) and its result type.
+"""Closed-loop distributed RHC simulation (Alg. 1): the loop object and ``simulate``.
 
 At each step every vehicle builds its desired horizon from the reference and its
 neighbors' last broadcast predictions (shifted one step), solves its own RHC problem
@@ -9,17 +9,21 @@ true per-vehicle currents with RK4; an estimator supplies V̂_c to the controlle
 A failed solve (status not ``ok`` or non-finite inputs) never reaches the plant: the
 controller applies the shifted previous plan, or the terminal controller of Eq. 19
 when there is none, and records the fallback.
+
+:class:`ClosedLoop` has Gymnasium's shape: it is built once from a scenario and a
+backend (the symbolic problem and the backend are built there, once), ``reset(seed)``
+starts a run and ``step()`` advances one control step and returns a :class:`StepRecord`.
+A :class:`Recorder` beside it collects the records into a
+:class:`~rhc_toolbox.result.SimulationResult`; :func:`simulate` is the two together.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import time as wall_clock
 import types
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,213 +35,16 @@ from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config import from_mapping, to_plain
 from rhc_toolbox.currents import GaussMarkovCurrent
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.estimators import Observation, make_estimator
-from rhc_toolbox.files import atomic_write
+from rhc_toolbox.estimators import Estimator, Observation, make_estimator
 from rhc_toolbox.formation import Formation, shift_trajectory
 from rhc_toolbox.options import ESTIMATOR_OPTIONS, SOLVER_OPTIONS
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.reference import PolylineReference
-from rhc_toolbox.scenario import Scenario, scenario_from_dict
-from rhc_toolbox.solvers import Solver, SolveStatus
+from rhc_toolbox.result import SimulationResult, Snapshot
+from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.solvers import Solver, SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
-
-_ARRAYS = (
-    "time",
-    "states",
-    "inputs",
-    "current_true",
-    "current_estimate",
-    "errors",
-    "distances",
-    "solve_times",
-    "costs",
-    "statuses",
-    "fallbacks",
-)
-_COMPONENT = "component__"
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """One vehicle's RHC problem at one step of a run, as its solver saw it.
-
-    Attributes
-    ----------
-    step
-        Control step k (t = k·δt).
-    vehicle
-        0-based vehicle index j.
-    params
-        The problem data: measured pose, desired horizon, current estimate and the
-        others' believed positions.
-    warm_start
-        The decision vector (2M,) the solver was given (the shifted previous plan), or
-        ``None`` at the first step.
-    """
-
-    step: int
-    vehicle: int
-    params: ProblemParameters
-    warm_start: FloatArray | None
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Arrays and metadata of one closed-loop run.
-
-    Attributes
-    ----------
-    scenario
-        The validated scenario that was run.
-    solver, estimator
-        Backend and estimator names.
-    seed
-        The run's seed.
-    time
-        Sample times t_k, shape (K+1,).
-    states
-        True poses, shape (K+1, N, 3).
-    inputs
-        Applied inputs [u, ω], shape (K, N, 2).
-    current_true
-        True current velocities, shape (K+1, N, 2).
-    current_estimate
-        Estimates used by the controllers, shape (K, N, 2).
-    errors
-        e(t) of Eq. 29, shape (K+1,).
-    distances
-        Pairwise distances, shape (K+1, n_pairs), columns as :attr:`pairs`.
-    solve_times
-        Per-vehicle solve wall times (s), shape (K, N).
-    costs
-        Shared cost of the applied plan's solve, shape (K, N).
-    statuses
-        Solver status values, shape (K, N).
-    fallbacks
-        True where the fallback plan was applied, shape (K, N).
-    components
-        Per-component solve wall times (ms) by name, each shape (K, N), for backends
-        that report them (smc-pso: initialisation, collision_check, repair,
-        optimisation); empty otherwise.
-    wall_time_s
-        Wall time of the whole run.
-    snapshots
-        The problems recorded at the steps asked for with ``simulate(...,
-        snapshot_steps=...)``, every vehicle's (in memory only; not saved).
-    """
-
-    scenario: Scenario
-    solver: str
-    estimator: str
-    seed: int
-    time: FloatArray
-    states: FloatArray
-    inputs: FloatArray
-    current_true: FloatArray
-    current_estimate: FloatArray
-    errors: FloatArray
-    distances: FloatArray
-    solve_times: FloatArray
-    costs: FloatArray
-    statuses: npt.NDArray[np.str_]
-    fallbacks: npt.NDArray[np.bool_]
-    components: Mapping[str, FloatArray]
-    wall_time_s: float
-    snapshots: tuple[Snapshot, ...] = ()
-
-    @property
-    def pairs(self) -> tuple[tuple[int, int], ...]:
-        """Vehicle pairs (0-based) naming the columns of :attr:`distances`."""
-        return metrics.vehicle_pairs(self.states.shape[1])
-
-    @property
-    def collision_threshold(self) -> float:
-        """2ρ: a pairwise distance below it is a collision."""
-        return 2.0 * self.scenario.vehicles.radius
-
-    def collision_events(self) -> list[metrics.CollisionEvent]:
-        """All collision events of the run."""
-        return metrics.collision_events(
-            self.time, self.distances, self.collision_threshold, self.pairs
-        )
-
-    def collisions_per_window(self) -> tuple[int, ...]:
-        """0/1 collision observation per corner window (DESIGN.md §3)."""
-        return metrics.collisions_per_window(
-            self.time,
-            self.distances,
-            self.collision_threshold,
-            self.scenario.metrics.collision_windows,
-        )
-
-    def summary(self) -> dict[str, Any]:
-        """The ``summary.json`` content (DESIGN.md §6)."""
-        s = self.scenario
-        return {
-            "scenario": s.name,
-            "solver": self.solver,
-            "estimator": self.estimator,
-            "seed": self.seed,
-            "duration": s.duration,
-            "mean_error": float(self.errors.mean()),
-            "steady_error": metrics.steady_error(self.time, self.errors, s.metrics.steady_window),
-            "collisions_per_window": list(self.collisions_per_window()),
-            "collision_events": [e.to_dict() for e in self.collision_events()],
-            "min_distance": float(self.distances.min()) if self.distances.size else None,
-            "collision_threshold": self.collision_threshold,
-            "d_safe": s.controller.d_safe,
-            "d_safe_formula": s.d_safe_formula,
-            "solve_time_ms": metrics.solve_time_stats(self.solve_times),
-            "solve_components_ms": {
-                name: float(np.median(values)) for name, values in self.components.items()
-            },
-            "fallbacks": int(self.fallbacks.sum()),
-            "statuses": {
-                str(v): int(c)
-                for v, c in zip(*np.unique(self.statuses, return_counts=True), strict=True)
-            },
-            "wall_time_s": self.wall_time_s,
-        }
-
-    def save(self, directory: str | Path) -> Path:
-        """Write ``result.npz`` and ``summary.json`` into ``directory``, each atomically."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "scenario": self.scenario.to_dict(),
-            "solver": self.solver,
-            "estimator": self.estimator,
-            "seed": self.seed,
-            "wall_time_s": self.wall_time_s,
-        }
-        arrays = {name: getattr(self, name) for name in _ARRAYS}
-        arrays.update({f"{_COMPONENT}{k}": v for k, v in self.components.items()})
-        atomic_write(
-            out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays)
-        )
-        text = json.dumps(self.summary(), indent=2) + "\n"
-        atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
-        return out
-
-    @classmethod
-    def load(cls, directory: str | Path) -> SimulationResult:
-        """Read a result written by :meth:`save`."""
-        with np.load(Path(directory) / "result.npz", allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            arrays = {name: data[name] for name in _ARRAYS}
-            components = {
-                k[len(_COMPONENT) :]: data[k] for k in data.files if k.startswith(_COMPONENT)
-            }
-        return cls(
-            scenario=scenario_from_dict(meta["scenario"]),
-            solver=meta["solver"],
-            estimator=meta["estimator"],
-            seed=meta["seed"],
-            wall_time_s=meta["wall_time_s"],
-            components=types.MappingProxyType(components),
-            **arrays,
-        )
 
 
 def solver_options_for(scenario: Scenario, name: str) -> Any:
@@ -331,6 +138,308 @@ def _fallback_plan(
 SolverFactory = Callable[[RHCProblem], Solver]
 
 
+@dataclass(frozen=True)
+class StepRecord:
+    """What happened in one control step k of :class:`ClosedLoop`.
+
+    Attributes
+    ----------
+    step
+        Control step k (the step's start time is k·δt).
+    estimate
+        Current estimates the controllers used, shape (N, 2).
+    results
+        Every vehicle's :class:`~rhc_toolbox.solvers.SolveResult`.
+    inputs
+        Applied inputs [u, ω], shape (N, 2).
+    fallbacks
+        True where the fallback plan was applied, shape (N,).
+    snapshots
+        The vehicles' problems when this step was asked for in ``snapshot_steps``.
+    state
+        True poses after the step, shape (N, 3).
+    current_true
+        True currents after the step, shape (N, 2).
+    """
+
+    step: int
+    estimate: FloatArray
+    results: tuple[SolveResult, ...]
+    inputs: FloatArray
+    fallbacks: npt.NDArray[np.bool_]
+    snapshots: tuple[Snapshot, ...]
+    state: FloatArray
+    current_true: FloatArray
+
+
+class ClosedLoop:
+    """The closed loop of Alg. 1, built once for a scenario and a backend.
+
+    Parameters
+    ----------
+    scenario
+        A validated :class:`~rhc_toolbox.scenario.Scenario`.
+    solver
+        A backend name overriding the scenario's (options shared with the scenario's
+        configured backend carry over), or a callable ``problem -> Solver`` for a
+        custom backend.
+    estimator
+        Override the scenario's estimator by name.
+    snapshot_steps
+        Control steps k at which every vehicle's problem is recorded in the step's
+        :attr:`StepRecord.snapshots`.
+
+    Examples
+    --------
+    >>> loop = ClosedLoop(load_scenario("paper-square", duration=1.0), solver="pso")
+    >>> loop.reset(seed=0)            # doctest: +SKIP
+    >>> while not loop.done:          # doctest: +SKIP
+    ...     record = loop.step()
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        solver: str | SolverFactory | None = None,
+        estimator: str | None = None,
+        *,
+        snapshot_steps: Collection[int] = (),
+    ) -> None:
+        factory: SolverFactory | None = None
+        if callable(solver):
+            factory, solver_name = solver, ""
+        else:
+            solver_name = solver or scenario.solver.name
+        estimator_name = estimator or scenario.estimator.name
+        if factory is None and solver_name not in SOLVER_OPTIONS:
+            raise ScenarioError(
+                "solver.name",
+                f"unknown solver {solver_name!r}; "
+                f"available: {', '.join(solver_registry.available())}",
+            )
+        solver_options = None if factory is not None else solver_options_for(scenario, solver_name)
+        if estimator_name not in ESTIMATOR_OPTIONS:
+            raise ScenarioError(
+                "estimator.name",
+                f"unknown estimator {estimator_name!r}; available: {', '.join(ESTIMATOR_OPTIONS)}",
+            )
+        self.estimator_options = (
+            scenario.estimator.options
+            if estimator_name == scenario.estimator.name
+            else ESTIMATOR_OPTIONS[estimator_name]()
+        )
+        self.scenario = scenario
+        self.steps = scenario.steps
+        outside = sorted(k for k in set(snapshot_steps) if not 0 <= k < self.steps)
+        if outside:
+            raise ScenarioError(
+                "snapshot_steps", f"must be control steps 0..{self.steps - 1} (got {outside})"
+            )
+        self.snapshot_steps = frozenset(snapshot_steps)
+        self.n_vehicles = scenario.vehicles.count
+        self.horizon, self.dt = scenario.controller.horizon, scenario.controller.dt
+        self.problem = RHCProblem.from_scenario(scenario)
+        self.backend: Solver = (
+            factory(self.problem)
+            if factory is not None
+            else solver_registry.make(solver_name, self.problem, solver_options)
+        )
+        self.solver_name = solver_name or self.backend.name
+        self.estimator_name = estimator_name
+        self.formation = Formation.from_config(
+            scenario.formation, PolylineReference.from_config(scenario.reference)
+        )
+        self.plant_step = model.plant_step_function(self.dt, self.n_vehicles)
+        meas = scenario.measurement
+        self._noise_scale = np.array([meas.position_std, meas.position_std, meas.heading_std])
+        self.seed: int | None = None
+        self.k = 0
+
+    @property
+    def done(self) -> bool:
+        """True when every control step of the scenario has been taken."""
+        return self.seed is None or self.k >= self.steps
+
+    def _measure(self, eta: FloatArray) -> FloatArray:
+        if not self._noise_scale.any():
+            return eta.copy()
+        noise = self._noise_rng.standard_normal(eta.shape)
+        return np.asarray(eta + self._noise_scale * noise, dtype=float)
+
+    def reset(self, seed: int | None = None) -> tuple[FloatArray, FloatArray]:
+        """Start a run: initial poses, fresh currents, estimator and random streams.
+
+        One ``SeedSequence(seed)`` spawns independent streams for the current, the
+        measurement noise and each vehicle's solver: same seed → bit-identical run,
+        however many runs this loop made before. The problem and the backend are not
+        rebuilt; a backend with a ``reset()`` method (state across solves, e.g. IPOPT's
+        remembered multipliers) has it called.
+
+        Returns
+        -------
+        tuple
+            The initial true poses (N, 3) and true currents (N, 2).
+        """
+        self.seed = self.scenario.seed if seed is None else seed
+        N, M = self.n_vehicles, self.horizon
+        streams = np.random.SeedSequence(self.seed).spawn(2 + N)
+        current_rng, self._noise_rng = (np.random.default_rng(s) for s in streams[:2])
+        self._solver_rngs = [np.random.default_rng(s) for s in streams[2:]]
+        reset_backend = getattr(self.backend, "reset", None)
+        if callable(reset_backend):
+            reset_backend()
+        self.currents = GaussMarkovCurrent(self.scenario.current, N, current_rng)
+        self.estimator: Estimator = make_estimator(
+            self.estimator_name, self.currents.velocity(), self.estimator_options
+        )
+        self.eta = np.array(self.scenario.vehicles.initial, dtype=float)
+        self.current_true = self.currents.velocity()
+        self.broadcasts = np.repeat(self.eta[:, None, :], M + 1, axis=1)  # still before t = 0
+        self.plans: list[FloatArray | None] = [None] * N
+        self.measured = self._measure(self.eta)
+        self.k = 0
+        return self.eta.copy(), self.current_true.copy()
+
+    def step(self) -> StepRecord:
+        """One control step of Alg. 1 for every vehicle, then one plant step."""
+        if self.seed is None:
+            raise RuntimeError("call reset(seed) before step()")
+        if self.k >= self.steps:
+            raise RuntimeError(f"the run is over ({self.steps} steps); call reset(seed)")
+        k, N, M, dt = self.k, self.n_vehicles, self.horizon, self.dt
+        problem, backend, est = self.problem, self.backend, self.estimator
+        t = k * dt
+        believed = believed_positions(self.broadcasts, M)
+        new_broadcasts = np.empty_like(self.broadcasts)
+        estimate = np.array(est.x, dtype=float)
+        inputs = np.zeros((N, 2))
+        fallbacks = np.zeros(N, dtype=bool)
+        results: list[SolveResult] = []
+        snapshots: list[Snapshot] = []
+        for j in range(N):
+            params = vehicle_parameters(
+                self.formation, j, t, dt, M, self.measured[j], believed, est.x[j]
+            )
+            previous_plan = self.plans[j]
+            warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
+            if k in self.snapshot_steps:
+                snapshots.append(Snapshot(k, j, params, warm))
+            result = backend.solve(params, warm, self._solver_rngs[j])
+            plan = result.inputs
+            if not (result.status.ok and np.isfinite(plan).all()):
+                plan = _fallback_plan(self.plans[j], params, problem)
+                fallbacks[j] = True
+            self.plans[j] = plan
+            inputs[j] = plan[0]
+            results.append(result)
+            predicted = problem.trajectory(problem.join(plan), problem.pack(params))
+            new_broadcasts[j] = (
+                predicted
+                if np.isfinite(predicted).all()
+                else np.repeat(self.measured[j][None], M + 1, axis=0)
+            )
+        self.broadcasts = new_broadcasts
+        applied_current = self.current_true
+        self.eta = np.asarray(self.plant_step(self.eta.T, inputs.T, applied_current.T)).T
+        self.currents.step()
+        self.current_true = self.currents.velocity()
+        previous, self.measured = self.measured, self._measure(self.eta)
+        est.update(Observation(t + dt, dt, previous, self.measured, inputs, self.current_true))
+        self.k += 1
+        return StepRecord(
+            step=k,
+            estimate=estimate,
+            results=tuple(results),
+            inputs=inputs,
+            fallbacks=fallbacks,
+            snapshots=tuple(snapshots),
+            state=self.eta.copy(),
+            current_true=self.current_true.copy(),
+        )
+
+
+class Recorder:
+    """Collects the :class:`StepRecord` of one run into a :class:`SimulationResult`.
+
+    Parameters
+    ----------
+    loop
+        The loop being recorded, already ``reset``: its initial state is taken now.
+    """
+
+    def __init__(self, loop: ClosedLoop) -> None:
+        K, N = loop.steps, loop.n_vehicles
+        self.loop = loop
+        self.states = np.zeros((K + 1, N, 3))
+        self.current_true = np.zeros((K + 1, N, 2))
+        self.inputs = np.zeros((K, N, 2))
+        self.estimates = np.zeros((K, N, 2))
+        self.solve_times = np.zeros((K, N))
+        self.costs = np.zeros((K, N))
+        self.statuses = np.empty((K, N), dtype="<U16")
+        self.fallbacks = np.zeros((K, N), dtype=bool)
+        self.components: dict[str, FloatArray] = {}
+        self.snapshots: list[Snapshot] = []
+        self.states[0] = loop.eta
+        self.current_true[0] = loop.current_true
+
+    def record(self, step: StepRecord) -> None:
+        """Store one step."""
+        k, K, N = step.step, self.loop.steps, self.loop.n_vehicles
+        self.estimates[k] = step.estimate
+        self.inputs[k] = step.inputs
+        self.fallbacks[k] = step.fallbacks
+        for j, result in enumerate(step.results):
+            self.solve_times[k, j] = result.wall_time_s
+            self.costs[k, j] = result.cost
+            self.statuses[k, j] = result.status.value
+            for name, ms in result.components_ms.items():
+                self.components.setdefault(name, np.zeros((K, N)))[k, j] = ms
+        self.snapshots.extend(step.snapshots)
+        self.states[k + 1] = step.state
+        self.current_true[k + 1] = step.current_true
+
+    def result(self, wall_time_s: float) -> SimulationResult:
+        """The finished run (Eq. 29 errors and distances computed here)."""
+        loop = self.loop
+        assert loop.seed is not None
+        time = np.arange(loop.steps + 1, dtype=np.float64) * loop.dt
+        errors = metrics.tracking_errors(
+            loop.formation, time, self.states, loop.scenario.metrics.error_weights
+        )
+        return SimulationResult(
+            scenario=loop.scenario,
+            solver=loop.solver_name,
+            estimator=loop.estimator_name,
+            seed=loop.seed,
+            time=time,
+            states=self.states,
+            inputs=self.inputs,
+            current_true=self.current_true,
+            current_estimate=self.estimates,
+            errors=errors,
+            distances=metrics.pairwise_distances(self.states),
+            solve_times=self.solve_times,
+            costs=self.costs,
+            statuses=self.statuses,
+            fallbacks=self.fallbacks,
+            components=types.MappingProxyType(self.components),
+            wall_time_s=wall_time_s,
+            snapshots=tuple(self.snapshots),
+        )
+
+
+def run_loop(loop: ClosedLoop, seed: int | None = None, progress: bool = False) -> SimulationResult:
+    """Reset ``loop`` with ``seed``, run it to the end and return the recorded result."""
+    start = wall_clock.perf_counter()
+    loop.reset(seed)
+    recorder = Recorder(loop)
+    label = f"{loop.scenario.name} [{loop.solver_name}]"
+    for _ in tqdm(range(loop.steps), desc=label, disable=not progress, unit="step"):
+        recorder.record(loop.step())
+    return recorder.result(wall_clock.perf_counter() - start)
+
+
 def simulate(
     scenario: Scenario,
     solver: str | SolverFactory | None = None,
@@ -361,148 +470,21 @@ def simulate(
         :attr:`SimulationResult.snapshots` (for :func:`rhc_toolbox.compare_solvers`).
     """
     start = wall_clock.perf_counter()
-    factory: SolverFactory | None = None
-    if callable(solver):
-        factory, solver_name = solver, ""
-    else:
-        solver_name = solver or scenario.solver.name
-    estimator_name = estimator or scenario.estimator.name
-    seed = scenario.seed if seed is None else seed
-    if factory is None and solver_name not in SOLVER_OPTIONS:
-        raise ScenarioError(
-            "solver.name",
-            f"unknown solver {solver_name!r}; available: {', '.join(solver_registry.available())}",
-        )
-    solver_options = None if factory is not None else solver_options_for(scenario, solver_name)
-    if estimator_name not in ESTIMATOR_OPTIONS:
-        raise ScenarioError(
-            "estimator.name",
-            f"unknown estimator {estimator_name!r}; available: {', '.join(ESTIMATOR_OPTIONS)}",
-        )
-    estimator_options = (
-        scenario.estimator.options
-        if estimator_name == scenario.estimator.name
-        else ESTIMATOR_OPTIONS[estimator_name]()
-    )
-
-    N = scenario.vehicles.count
-    M, dt = scenario.controller.horizon, scenario.controller.dt
-    K = scenario.steps
-    outside = sorted(k for k in set(snapshot_steps) if not 0 <= k < K)
-    if outside:
-        raise ScenarioError("snapshot_steps", f"must be control steps 0..{K - 1} (got {outside})")
-    streams = np.random.SeedSequence(seed).spawn(2 + N)
-    current_rng, noise_rng = (np.random.default_rng(s) for s in streams[:2])
-    solver_rngs = [np.random.default_rng(s) for s in streams[2:]]
-
-    problem = RHCProblem.from_scenario(scenario)
-    backend: Solver = (
-        factory(problem)
-        if factory is not None
-        else solver_registry.make(solver_name, problem, solver_options)
-    )
-    solver_name = solver_name or backend.name
-    formation = Formation.from_config(
-        scenario.formation, PolylineReference.from_config(scenario.reference)
-    )
-    plant_step = model.plant_step_function(dt, N)
-    currents = GaussMarkovCurrent(scenario.current, N, current_rng)
-    est = make_estimator(estimator_name, currents.velocity(), estimator_options)
-    meas = scenario.measurement
-    noise_scale = np.array([meas.position_std, meas.position_std, meas.heading_std])
-
-    def measure(eta: FloatArray) -> FloatArray:
-        if not noise_scale.any():
-            return eta.copy()
-        return np.asarray(eta + noise_scale * noise_rng.standard_normal(eta.shape), dtype=float)
-
-    eta = np.array(scenario.vehicles.initial, dtype=float)
-    states = np.zeros((K + 1, N, 3))
-    current_true = np.zeros((K + 1, N, 2))
-    inputs = np.zeros((K, N, 2))
-    estimates = np.zeros((K, N, 2))
-    solve_times = np.zeros((K, N))
-    costs = np.zeros((K, N))
-    statuses = np.empty((K, N), dtype="<U16")
-    fallbacks = np.zeros((K, N), dtype=bool)
-    components: dict[str, FloatArray] = {}
-    states[0] = eta
-    current_true[0] = currents.velocity()
-    broadcasts = np.repeat(eta[:, None, :], M + 1, axis=1)  # stationary before t = 0
-    plans: list[FloatArray | None] = [None] * N
-    record = frozenset(snapshot_steps)
-    snapshots: list[Snapshot] = []
-    measured = measure(eta)
-
-    for k in tqdm(
-        range(K), desc=f"{scenario.name} [{solver_name}]", disable=not progress, unit="step"
-    ):
-        t = k * dt
-        believed = believed_positions(broadcasts, M)
-        new_broadcasts = np.empty_like(broadcasts)
-        estimates[k] = est.x
-        for j in range(N):
-            params = vehicle_parameters(formation, j, t, dt, M, measured[j], believed, est.x[j])
-            previous_plan = plans[j]
-            warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
-            if k in record:
-                snapshots.append(Snapshot(k, j, params, warm))
-            result = backend.solve(params, warm, solver_rngs[j])
-            plan = result.inputs
-            if not (result.status.ok and np.isfinite(plan).all()):
-                plan = _fallback_plan(plans[j], params, problem)
-                fallbacks[k, j] = True
-            plans[j] = plan
-            inputs[k, j] = plan[0]
-            solve_times[k, j] = result.wall_time_s
-            costs[k, j] = result.cost
-            statuses[k, j] = result.status.value
-            for name, ms in result.components_ms.items():
-                components.setdefault(name, np.zeros((K, N)))[k, j] = ms
-            predicted = problem.trajectory(problem.join(plan), problem.pack(params))
-            new_broadcasts[j] = (
-                predicted
-                if np.isfinite(predicted).all()
-                else np.repeat(measured[j][None], M + 1, axis=0)
-            )
-        broadcasts = new_broadcasts
-        eta = np.asarray(plant_step(eta.T, inputs[k].T, current_true[k].T)).T
-        currents.step()
-        states[k + 1] = eta
-        current_true[k + 1] = currents.velocity()
-        previous, measured = measured, measure(eta)
-        est.update(Observation(t + dt, dt, previous, measured, inputs[k], current_true[k + 1]))
-
-    time = np.arange(K + 1, dtype=np.float64) * dt
-    errors = metrics.tracking_errors(formation, time, states, scenario.metrics.error_weights)
-    return SimulationResult(
-        scenario=scenario,
-        solver=solver_name,
-        estimator=estimator_name,
-        seed=seed,
-        time=time,
-        states=states,
-        inputs=inputs,
-        current_true=current_true,
-        current_estimate=estimates,
-        errors=errors,
-        distances=metrics.pairwise_distances(states),
-        solve_times=solve_times,
-        costs=costs,
-        statuses=statuses,
-        fallbacks=fallbacks,
-        components=types.MappingProxyType(components),
-        wall_time_s=wall_clock.perf_counter() - start,
-        snapshots=tuple(snapshots),
-    )
+    loop = ClosedLoop(scenario, solver, estimator, snapshot_steps=snapshot_steps)
+    result = run_loop(loop, seed, progress)
+    return dataclasses.replace(result, wall_time_s=wall_clock.perf_counter() - start)
 
 
 __all__ = [
+    "ClosedLoop",
+    "Recorder",
     "SimulationResult",
     "Snapshot",
     "SolveStatus",
+    "StepRecord",
     "believed_positions",
     "initial_snapshot",
+    "run_loop",
     "simulate",
     "solver_options_for",
     "vehicle_parameters",

@@ -66,6 +66,10 @@ class IpoptSolver:
         self._duals: OrderedDict[bytes, tuple[FloatArray, FloatArray]] = OrderedDict()
         self._build()
 
+    def reset(self) -> None:
+        """Forget remembered multipliers: the next run starts as if on a fresh solver."""
+        self._duals.clear()
+
     def _build(self) -> None:
         o, s = self.options, self.problem.settings
         sym = self.problem.symbols

@@ -12,6 +12,7 @@ import pytest
 from rhc_toolbox import ScenarioError, SimulationResult, load_scenario, simulate
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.simulate import ClosedLoop, run_loop
 from rhc_toolbox.solvers import SolveResult, SolveStatus
 
 
@@ -135,3 +136,39 @@ def test_first_seconds_close_the_gap() -> None:
     scenario = load_scenario("paper-square", duration=10.0)
     result = simulate(scenario, seed=0)
     assert result.errors[-1] < 0.5 * result.errors[0]
+
+
+@pytest.mark.parametrize("solver", ["smc-pso", "ipopt"])
+def test_loop_reset_reuses_problem_and_backend_and_repeats_runs(
+    short: Scenario, solver: str
+) -> None:
+    loop = ClosedLoop(short, solver=solver)
+    problem, backend = loop.problem, loop.backend
+    first = run_loop(loop, seed=4)
+    other = run_loop(loop, seed=5)
+    again = run_loop(loop, seed=4)
+    assert loop.problem is problem and loop.backend is backend  # nothing rebuilt
+    fresh = simulate(short, solver=solver, seed=4)
+    for name in ("states", "inputs", "costs", "statuses"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name))
+        np.testing.assert_array_equal(getattr(first, name), getattr(fresh, name))
+    assert not np.array_equal(other.states, first.states)
+
+
+def test_loop_steps_one_at_a_time(short: Scenario) -> None:
+    loop = ClosedLoop(short, solver="pso")
+    with pytest.raises(RuntimeError, match="reset"):
+        loop.step()
+    eta0, current0 = loop.reset(seed=0)
+    np.testing.assert_array_equal(eta0, np.array(short.vehicles.initial))
+    assert current0.shape == (short.vehicles.count, 2)
+    records = []
+    while not loop.done:
+        records.append(loop.step())
+    assert [r.step for r in records] == list(range(short.steps))
+    assert all(len(r.results) == short.vehicles.count for r in records)
+    with pytest.raises(RuntimeError, match="over"):
+        loop.step()
+    reference = simulate(short, solver="pso", seed=0)
+    np.testing.assert_array_equal(np.stack([r.inputs for r in records]), reference.inputs)
+    np.testing.assert_array_equal(records[-1].state, reference.states[-1])
