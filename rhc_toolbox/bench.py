@@ -28,7 +28,7 @@ from rhc_toolbox.codegen import find_compiler
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
-from rhc_toolbox.simulate import initial_snapshot, simulate, solver_options_for
+from rhc_toolbox.simulate import initial_snapshot, simulate
 
 DEFAULT_HORIZONS = (10, 15, 20, 25, 30)
 DEFAULT_BACKENDS = solvers.available()
@@ -96,7 +96,7 @@ def load_scenario_like(scenario: Scenario, horizon: int) -> Scenario:
 def bench_memory(scenario: Scenario, solver: str, solves: int) -> dict[str, Any]:
     """Resident-memory growth over ``solves`` consecutive solves of one built solver."""
     problem = RHCProblem.from_scenario(scenario)
-    backend = solvers.make(solver, problem, solver_options_for(scenario, solver))
+    backend = solvers.make(solver, problem, scenario.solver.options_for(solver))
     params = initial_snapshot(scenario)
     rng = np.random.default_rng(0)
     for _ in range(50):

@@ -14,9 +14,10 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from rhc_toolbox import solvers
+from rhc_toolbox import registry, solvers
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimators import available_estimators
+from rhc_toolbox.files import atomic_write
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
 
@@ -108,6 +109,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         scenario, names, args.snapshots, source, scenario.seed, progress=not args.quiet
     )
     written = [comparison.to_csv(out / "compare.csv")]
+    options = json.dumps({k: dict(v) for k, v in comparison.options.items()}, indent=2)
+    atomic_write(out / "options.json", lambda f: f.write(options.encode() + b"\n"))
+    written.append(out / "options.json")
     figure = out / "compare.png"
     comparison.plot().savefig(figure, dpi=120)
     written.append(figure)
@@ -136,8 +140,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     print("scenarios:  " + ", ".join(bundled()))
-    print("solvers:    " + ", ".join(solvers.available()))
-    print("estimators: " + ", ".join(available_estimators()))
+    for title, specs in (("solvers", registry.BACKENDS), ("estimators", registry.ESTIMATORS)):
+        print(f"{title}:")
+        width = max(len(spec.name) for spec in specs)
+        for spec in specs:
+            kind = "stochastic" if spec.stochastic else "deterministic"
+            print(f"  {spec.name:<{width}}  {spec.description} [{kind}]")
     return 0
 
 

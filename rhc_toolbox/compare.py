@@ -23,27 +23,31 @@ snapshots without.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import statistics
-from collections.abc import Sequence
+import types
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from rhc_toolbox import solvers
+from rhc_toolbox import registry, solvers
+from rhc_toolbox.config import options_of
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.files import atomic_write
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
-from rhc_toolbox.simulate import Snapshot, simulate, solver_options_for
+from rhc_toolbox.simulate import Snapshot, simulate
 
-DEFAULT_SOLVERS = ("pso", "rhpso", "smc-pso", "ipopt")
-SWARM_FAMILY = frozenset({"pso", "rhpso", "smc-pso"})
-"""Backends counted as 'PSO' in the headline figure."""
+DEFAULT_SOLVERS = registry.names(registry.BACKENDS)
+SWARM_FAMILY = frozenset(spec.name for spec in registry.BACKENDS if spec.stochastic)
+"""Backends counted as 'PSO' in the headline figure: the registry's stochastic ones."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,10 @@ class Comparison:
     seed: int
     solvers: tuple[str, ...]
     rows: tuple[ComparisonRow, ...]
+    options: Mapping[str, Mapping[str, Any]] = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({})
+    )
+    """The options in force of every built backend, as plain data."""
 
     @property
     def snapshots(self) -> int:
@@ -255,8 +263,8 @@ def compare_solvers(
     Parameters
     ----------
     scenario
-        The scenario to record from (its ``[solver]`` options apply to the backend of
-        the same name; the others use their defaults with shared fields carried over).
+        The scenario to record from; every backend gets the keys of its whole
+        ``[solver]`` table that apply to it (defaults for the others).
     solver_names
         Registered backends to compare.
     snapshots
@@ -287,7 +295,7 @@ def compare_solvers(
     recorded = record_snapshots(scenario, snapshots, source, seed, progress)
     problem = RHCProblem.from_scenario(scenario)
     backends = {
-        name: solvers.make(name, problem, solver_options_for(scenario, name))
+        name: solvers.make(name, problem, scenario.solver.options_for(name))
         for name in solver_names
     }
     reference = backends.get("ipopt")
@@ -324,4 +332,12 @@ def compare_solvers(
                     collision_active=active,
                 )
             )
-    return Comparison(scenario.name, source, seed, tuple(solver_names), tuple(rows))
+    options = {name: options_of(backend) for name, backend in backends.items()}
+    return Comparison(
+        scenario.name,
+        source,
+        seed,
+        tuple(solver_names),
+        tuple(rows),
+        types.MappingProxyType(options),
+    )

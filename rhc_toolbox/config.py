@@ -130,3 +130,15 @@ def check(condition: bool, field: str, message: str) -> None:
     """Raise :class:`ScenarioError` for ``field`` unless ``condition`` holds."""
     if not condition:
         raise ScenarioError(field, message)
+
+
+def options_of(component: object) -> dict[str, Any]:
+    """The ``options`` dataclass of a built backend or estimator as plain data.
+
+    ``{}`` for a component without one (e.g. a custom backend given as a factory).
+    """
+    options = getattr(component, "options", None)
+    if dataclasses.is_dataclass(options) and not isinstance(options, type):
+        plain: dict[str, Any] = to_plain(options)
+        return plain
+    return {}

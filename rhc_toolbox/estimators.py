@@ -6,16 +6,14 @@ the paper's observer (Eq. 16) and a filterpy Kalman filter plug in here too.
 
 from __future__ import annotations
 
-import types
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.options import ESTIMATOR_OPTIONS, TruthOptions
+from rhc_toolbox import registry
+from rhc_toolbox.options import TruthOptions
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -72,24 +70,17 @@ class TruthEstimator:
         self.x = np.array(observation.current_true, dtype=float)
 
 
-_FACTORIES: Mapping[str, Callable[[FloatArray, Any], Estimator]] = types.MappingProxyType(
-    {"truth": TruthEstimator}
-)
-
-
 def make_estimator(name: str, current0: FloatArray, options: Any = None) -> Estimator:
-    """Build estimator ``name`` with initial estimate ``current0`` (N × 2).
+    """Build registered estimator ``name`` with initial estimate ``current0`` (N × 2).
 
     ``truth`` starts from the true current; estimators that do not know it start from
     zero by their own design.
     """
-    if name not in _FACTORIES:
-        raise ScenarioError(
-            "estimator.name", f"unknown estimator {name!r}; available: {', '.join(_FACTORIES)}"
-        )
-    return _FACTORIES[name](current0, options if options is not None else ESTIMATOR_OPTIONS[name]())
+    spec = registry.estimator(name)
+    estimator: Estimator = spec.load()(current0, options if options is not None else spec.options())
+    return estimator
 
 
 def available_estimators() -> tuple[str, ...]:
     """Names of the registered estimators."""
-    return tuple(_FACTORIES)
+    return registry.names(registry.ESTIMATORS)

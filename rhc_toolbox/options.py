@@ -2,20 +2,15 @@
 
 Options are plain frozen dataclasses on the lowest floor, so the scenario loader can
 validate a ``[solver]`` or ``[estimator]`` table at load time, before any solver is
-built, and the backends (a floor above) consume the same objects. Adding a backend
-means adding its options class here and registering it in :data:`SOLVER_OPTIONS`.
+built, and the backends (a floor above) consume the same objects. Each class is
+registered once, with its factory, in :mod:`rhc_toolbox.registry`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import types
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
-from rhc_toolbox.config import check, from_mapping
-from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.config import check
 
 
 @dataclass(frozen=True)
@@ -215,56 +210,3 @@ class IpoptOptions:
 @dataclass(frozen=True)
 class TruthOptions:
     """The ``truth`` estimator has no options: it returns the true current."""
-
-
-SOLVER_OPTIONS: Mapping[str, type[Any]] = types.MappingProxyType(
-    {"pso": PSOOptions, "rhpso": RHPSOOptions, "smc-pso": SMCPSOOptions, "ipopt": IpoptOptions}
-)
-"""Backend name → options dataclass (read-only)."""
-
-ESTIMATOR_OPTIONS: Mapping[str, type[Any]] = types.MappingProxyType({"truth": TruthOptions})
-"""Estimator name → options dataclass (read-only)."""
-
-
-def parse_named_options(
-    table: Mapping[str, Any], registry: Mapping[str, type[Any]], path: str
-) -> tuple[str, Any]:
-    """Validate a ``{name = ..., <options>}`` table against a registry of option types.
-
-    Every key must belong to at least one registered options class (so a typo is an
-    error, while keys meant for another backend may stay in the file); every key is
-    type- and range-checked by each class that declares it; the options of the named
-    entry are returned.
-
-    Returns
-    -------
-    tuple
-        ``(name, options)`` where ``options`` is an instance of ``registry[name]``.
-    """
-    if "name" not in table:
-        raise ScenarioError(f"{path}.name", f"missing; one of: {', '.join(registry)}")
-    name = table["name"]
-    if not isinstance(name, str) or name not in registry:
-        raise ScenarioError(
-            f"{path}.name",
-            f"unknown {_describe_kind(path)} {name!r}; one of: {', '.join(registry)}",
-        )
-    rest = {k: v for k, v in table.items() if k != "name"}
-    known = {f.name for cls in registry.values() for f in dataclasses.fields(cls)}
-    unknown = sorted(set(rest) - known)
-    if unknown:
-        raise ScenarioError(
-            f"{path}.{unknown[0]}",
-            f"unknown key; allowed keys here: name, {', '.join(sorted(known))}",
-        )
-    chosen = None
-    for entry, cls in registry.items():
-        own = {f.name for f in dataclasses.fields(cls)}
-        options = from_mapping(cls, {k: v for k, v in rest.items() if k in own}, path)
-        if entry == name:
-            chosen = options
-    return name, chosen
-
-
-def _describe_kind(path: str) -> str:
-    return "solver" if path.endswith("solver") else "estimator"

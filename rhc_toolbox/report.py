@@ -1,6 +1,11 @@
 """Aggregate ``summary.json`` files of many runs into a Table 1-style comparison.
 
-Per solver: number of runs, N_co (corner-window collision observations, DESIGN.md §3),
+Runs are grouped by study cell — the ``config_hash`` of their summary (the resolved
+scenario without the seed, with the backend and estimator that ran and their options
+in force) — so two cells are never merged into one row, even when they share a solver.
+Summaries written before cells were recorded are grouped by solver. Per cell: the
+backend, estimator, current speed and horizon, the options that tell cells of the same
+backend apart, the number of runs, N_co (corner-window collision observations, DESIGN.md §3),
 N_total = windows × runs, p_ca = (1 − N_co/N_total)·100 %, mean steady and mean
 errors, the smallest pairwise distance seen and the median per-vehicle solve time.
 """
@@ -24,6 +29,11 @@ class SolverRow:
     """One solver's aggregate over its runs."""
 
     solver: str
+    estimator: str
+    current_speed: float | None
+    horizon: int | None
+    cell: str
+    differs: str
     runs: int
     seeds: tuple[int, ...]
     n_co: int
@@ -47,18 +57,51 @@ def find_summaries(paths: Iterable[str | Path]) -> list[Path]:
     return found
 
 
+def _cell_settings(summary: dict[str, Any]) -> dict[str, Any]:
+    """The settings of a run that can tell two cells apart, flat."""
+    flat = {f"solver.{k}": v for k, v in summary.get("solver_options", {}).items()}
+    flat.update({f"estimator.{k}": v for k, v in summary.get("estimator_options", {}).items()})
+    flat.update({k: summary.get(k) for k in ("duration", "horizon", "current_speed")})
+    return flat
+
+
+def _differences(groups: dict[str, list[dict[str, Any]]]) -> dict[str, str]:
+    """Per cell, the settings whose values differ among cells of the same backend."""
+    by_solver: dict[str, list[str]] = defaultdict(list)
+    for cell, runs in groups.items():
+        by_solver[runs[0]["solver"]].append(cell)
+    out = {cell: "" for cell in groups}
+    for cells in by_solver.values():
+        if len(cells) < 2:
+            continue
+        settings = {cell: _cell_settings(groups[cell][0]) for cell in cells}
+        keys = sorted({k for s in settings.values() for k in s})
+        varying = [k for k in keys if len({json.dumps(s.get(k)) for s in settings.values()}) > 1]
+        for cell in cells:
+            shown = [k for k in varying if k not in ("current_speed", "horizon")]
+            out[cell] = ", ".join(f"{k}={settings[cell].get(k)}" for k in shown)
+    return out
+
+
 def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
-    """Group run summaries by solver and aggregate them (solvers in first-seen order)."""
+    """Group run summaries by study cell and aggregate them (cells in first-seen order)."""
     groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for summary in summaries:
-        groups[summary["solver"]].append(summary)
+        groups[summary.get("config_hash") or f"solver:{summary['solver']}"].append(summary)
+    differs = _differences(groups)
     rows = []
-    for solver, runs in groups.items():
+    for cell, runs in groups.items():
+        first = runs[0]
         windows = [w for run in runs for w in run["collisions_per_window"]]
         n_co, n_total = int(sum(windows)), len(windows)
         rows.append(
             SolverRow(
-                solver=solver,
+                solver=first["solver"],
+                estimator=first.get("estimator", ""),
+                current_speed=first.get("current_speed"),
+                horizon=first.get("horizon"),
+                cell=cell if first.get("config_hash") else "",
+                differs=differs[cell],
                 runs=len(runs),
                 seeds=tuple(sorted(run["seed"] for run in runs)),
                 n_co=n_co,
@@ -82,14 +125,20 @@ def load_summaries(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
 def markdown_table(rows: Sequence[SolverRow]) -> str:
     """The aggregate as a Markdown table."""
     head = (
-        "| solver | runs | N_co / N_total | p_ca (%) | steady_error (mean) | mean_error | "
-        "min distance (m) | collision events | median solve (ms) |\n"
-        "|---|---|---|---|---|---|---|---|---|"
+        "| solver | estimator | V_c (m/s) | M | cell | differs in | runs | N_co / N_total "
+        "| p_ca (%) | steady_error (mean) | mean_error | min distance (m) | collision events "
+        "| median solve (ms) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     lines = [
-        f"| {r.solver} | {r.runs} | {r.n_co} / {r.n_total} | {r.p_ca:.1f} | "
+        f"| {r.solver} | {r.estimator} | {_number(r.current_speed)} | {_number(r.horizon)} "
+        f"| {r.cell[:8]} | {r.differs} | {r.runs} | {r.n_co} / {r.n_total} | {r.p_ca:.1f} | "
         f"{r.steady_error:.3f} | {r.mean_error:.3f} | {r.min_distance:.2f} | "
         f"{r.collision_events} | {r.median_solve_ms:.1f} |"
         for r in rows
     ]
     return "\n".join([head, *lines])
+
+
+def _number(value: float | None) -> str:
+    return "" if value is None else f"{value:g}"

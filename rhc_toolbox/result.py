@@ -6,6 +6,8 @@ sits below the simulator, which fills it through its recorder.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import types
 from collections.abc import Mapping
@@ -106,6 +108,8 @@ class SimulationResult:
     snapshots
         The problems recorded at the steps asked for with ``simulate(...,
         snapshot_steps=...)``, every vehicle's (in memory only; not saved).
+    solver_options, estimator_options
+        The options in force of the built backend and estimator, as plain data.
     """
 
     scenario: Scenario
@@ -126,6 +130,23 @@ class SimulationResult:
     components: Mapping[str, FloatArray]
     wall_time_s: float
     snapshots: tuple[Snapshot, ...] = ()
+    solver_options: Mapping[str, Any] = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({})
+    )
+    estimator_options: Mapping[str, Any] = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({})
+    )
+
+    @property
+    def config_hash(self) -> str:
+        """What defines this run's study cell: a hash of the resolved scenario without
+        the seed, with the backend and estimator that ran and their options in force."""
+        data = self.scenario.to_dict()
+        data.pop("seed")
+        data["solver"] = {"name": self.solver, **self.solver_options}
+        data["estimator"] = {"name": self.estimator, **self.estimator_options}
+        text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @property
     def pairs(self) -> tuple[tuple[int, int], ...]:
@@ -161,6 +182,11 @@ class SimulationResult:
             "estimator": self.estimator,
             "seed": self.seed,
             "duration": s.duration,
+            "config_hash": self.config_hash,
+            "current_speed": s.current.speed,
+            "horizon": s.controller.horizon,
+            "solver_options": dict(self.solver_options),
+            "estimator_options": dict(self.estimator_options),
             "mean_error": float(self.errors.mean()),
             "steady_error": metrics.steady_error(self.time, self.errors, s.metrics.steady_window),
             "collisions_per_window": list(self.collisions_per_window()),
@@ -191,6 +217,8 @@ class SimulationResult:
             "estimator": self.estimator,
             "seed": self.seed,
             "wall_time_s": self.wall_time_s,
+            "solver_options": dict(self.solver_options),
+            "estimator_options": dict(self.estimator_options),
         }
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         arrays.update({f"{_COMPONENT}{k}": v for k, v in self.components.items()})
@@ -217,5 +245,7 @@ class SimulationResult:
             seed=meta["seed"],
             wall_time_s=meta["wall_time_s"],
             components=types.MappingProxyType(components),
+            solver_options=types.MappingProxyType(meta.get("solver_options", {})),
+            estimator_options=types.MappingProxyType(meta.get("estimator_options", {})),
             **arrays,
         )

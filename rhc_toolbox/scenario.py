@@ -7,18 +7,17 @@ validates every field at load time.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import types
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar, Self
 
+from rhc_toolbox import registry
 from rhc_toolbox.config import check, from_mapping, to_plain
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.options import (
-    ESTIMATOR_OPTIONS,
-    SOLVER_OPTIONS,
-    parse_named_options,
-)
+from rhc_toolbox.registry import Spec
 
 Vec2 = tuple[float, float]
 Pose = tuple[float, float, float]
@@ -212,19 +211,102 @@ class MetricsConfig:
 
 
 @dataclass(frozen=True)
-class SolverConfig:
-    """Backend name and its typed options (see :mod:`rhc_toolbox.options`)."""
+class NamedConfig:
+    """A ``{name = ..., <options>}`` table: the chosen entry, its typed options, and the
+    whole validated table, so that any other registered entry gets the keys that apply
+    to it (``--solver ipopt`` on a file that names smc-pso still sees ``max_iter``).
+
+    Attributes
+    ----------
+    name
+        The chosen entry of the registry.
+    options
+        Its options (an instance of the spec's options class).
+    table
+        Every key of the table (but ``name``), validated by each options class that
+        declares it, as plain values, plus the chosen entry's options in force.
+    """
+
+    REGISTRY: ClassVar[tuple[Spec, ...]] = ()
+    PATH: ClassVar[str] = ""
 
     name: str
     options: Any
+    table: Mapping[str, Any] = dataclasses.field(default_factory=lambda: types.MappingProxyType({}))
+
+    @classmethod
+    def parse(cls, data: Mapping[str, Any]) -> Self:
+        """Validate a table against the registry (see :func:`parse_named_table`)."""
+        name, options, table = parse_named_table(data, cls.REGISTRY, cls.PATH)
+        return cls(name, options, table)
+
+    def options_for(self, name: str) -> Any:
+        """Options of registered entry ``name`` from this table (its defaults elsewhere)."""
+        if name == self.name:
+            return self.options
+        spec = registry.lookup(self.REGISTRY, name, f"{self.PATH}.name")
+        return spec.options_from(self.table, self.PATH)
+
+    def named(self, name: str) -> Self:
+        """The same table with entry ``name`` chosen."""
+        return dataclasses.replace(self, name=name, options=self.options_for(name))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data: the name and the whole table (which :meth:`parse` reads back)."""
+        return {"name": self.name, **self.table, **to_plain(self.options)}
 
 
 @dataclass(frozen=True)
-class EstimatorConfig:
-    """Current-estimator name and its typed options."""
+class SolverConfig(NamedConfig):
+    """The ``[solver]`` table: backend name and options (see :class:`NamedConfig`)."""
 
-    name: str
-    options: Any
+    REGISTRY = registry.BACKENDS
+    PATH = "solver"
+
+
+@dataclass(frozen=True)
+class EstimatorConfig(NamedConfig):
+    """The ``[estimator]`` table: current-estimator name and options."""
+
+    REGISTRY = registry.ESTIMATORS
+    PATH = "estimator"
+
+
+def parse_named_table(
+    table: Mapping[str, Any], specs: tuple[Spec, ...], path: str
+) -> tuple[str, Any, Mapping[str, Any]]:
+    """Validate a ``{name = ..., <options>}`` table against registered specs.
+
+    Every key must belong to at least one registered options class (so a typo is an
+    error, while keys meant for another entry may stay in the file); every key is type-
+    and range-checked by each class that declares it.
+
+    Returns
+    -------
+    tuple
+        ``(name, options of that entry, the validated table without name, with that
+    entry's options in force)``.
+    """
+    if "name" not in table:
+        raise ScenarioError(f"{path}.name", f"missing; one of: {', '.join(registry.names(specs))}")
+    spec = registry.lookup(specs, table["name"], f"{path}.name")
+    rest = {k: v for k, v in table.items() if k != "name"}
+    known = {key for s in specs for key in s.option_names}
+    unknown = sorted(set(rest) - known)
+    if unknown:
+        raise ScenarioError(
+            f"{path}.{unknown[0]}",
+            f"unknown key; allowed keys here: name, {', '.join(sorted(known))}",
+        )
+    validated: dict[str, Any] = {}
+    chosen = None
+    for s in specs:
+        options = s.options_from(rest, path)
+        validated.update({k: v for k, v in to_plain(options).items() if k in rest})
+        if s is spec:
+            chosen = options
+    validated.update(to_plain(chosen))  # the chosen entry's defaults are in force too
+    return spec.name, chosen, types.MappingProxyType(validated)
 
 
 @dataclass(frozen=True)
@@ -257,8 +339,8 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """Plain nested data (TOML layout) that :func:`scenario_from_dict` reads back."""
         data: dict[str, Any] = to_plain(self)
-        data["solver"] = {"name": self.solver.name, **to_plain(self.solver.options)}
-        data["estimator"] = {"name": self.estimator.name, **to_plain(self.estimator.options)}
+        data["solver"] = self.solver.to_dict()
+        data["estimator"] = self.estimator.to_dict()
         return data
 
 
@@ -305,14 +387,12 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     for key in ("solver", "estimator"):
         if not isinstance(data[key], Mapping):
             raise ScenarioError(key, "must be a table")
-    solver_name, solver_options = parse_named_options(data["solver"], SOLVER_OPTIONS, "solver")
-    est_name, est_options = parse_named_options(data["estimator"], ESTIMATOR_OPTIONS, "estimator")
     scenario = Scenario(
         name=name,
         duration=float(duration),
         seed=seed,
-        solver=SolverConfig(solver_name, solver_options),
-        estimator=EstimatorConfig(est_name, est_options),
+        solver=SolverConfig.parse(data["solver"]),
+        estimator=EstimatorConfig.parse(data["estimator"]),
         **tables,
     )
     _check_consistency(scenario)

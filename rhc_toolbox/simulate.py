@@ -24,7 +24,6 @@ import time as wall_clock
 import types
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -32,12 +31,11 @@ from tqdm import tqdm
 
 from rhc_toolbox import metrics, model
 from rhc_toolbox import solvers as solver_registry
-from rhc_toolbox.config import from_mapping, to_plain
+from rhc_toolbox.config import options_of
 from rhc_toolbox.currents import GaussMarkovCurrent
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimators import Estimator, Observation, make_estimator
 from rhc_toolbox.formation import Formation, shift_trajectory
-from rhc_toolbox.options import ESTIMATOR_OPTIONS, SOLVER_OPTIONS
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.reference import PolylineReference
 from rhc_toolbox.result import SimulationResult, Snapshot
@@ -45,19 +43,6 @@ from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.solvers import Solver, SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
-
-
-def solver_options_for(scenario: Scenario, name: str) -> Any:
-    """Options for backend ``name`` in ``scenario``: the scenario's ``[solver]`` options
-    when it configures that backend, else the defaults with the shared fields (e.g.
-    ``particles``, ``generations``) carried over."""
-    configured = scenario.solver.options
-    if name == scenario.solver.name:
-        return configured
-    cls = SOLVER_OPTIONS[name]
-    own = {f.name for f in dataclasses.fields(cls)}
-    shared = {k: v for k, v in to_plain(configured).items() if k in own}
-    return from_mapping(cls, shared, "solver")
 
 
 def believed_positions(broadcasts: FloatArray, horizon: int) -> FloatArray:
@@ -205,28 +190,15 @@ class ClosedLoop:
         *,
         snapshot_steps: Collection[int] = (),
     ) -> None:
-        factory: SolverFactory | None = None
         if callable(solver):
-            factory, solver_name = solver, ""
+            factory: SolverFactory | None = solver
         else:
-            solver_name = solver or scenario.solver.name
-        estimator_name = estimator or scenario.estimator.name
-        if factory is None and solver_name not in SOLVER_OPTIONS:
-            raise ScenarioError(
-                "solver.name",
-                f"unknown solver {solver_name!r}; "
-                f"available: {', '.join(solver_registry.available())}",
+            factory = None
+            scenario = dataclasses.replace(
+                scenario, solver=scenario.solver.named(solver or scenario.solver.name)
             )
-        solver_options = None if factory is not None else solver_options_for(scenario, solver_name)
-        if estimator_name not in ESTIMATOR_OPTIONS:
-            raise ScenarioError(
-                "estimator.name",
-                f"unknown estimator {estimator_name!r}; available: {', '.join(ESTIMATOR_OPTIONS)}",
-            )
-        self.estimator_options = (
-            scenario.estimator.options
-            if estimator_name == scenario.estimator.name
-            else ESTIMATOR_OPTIONS[estimator_name]()
+        scenario = dataclasses.replace(
+            scenario, estimator=scenario.estimator.named(estimator or scenario.estimator.name)
         )
         self.scenario = scenario
         self.steps = scenario.steps
@@ -242,10 +214,11 @@ class ClosedLoop:
         self.backend: Solver = (
             factory(self.problem)
             if factory is not None
-            else solver_registry.make(solver_name, self.problem, solver_options)
+            else solver_registry.make(scenario.solver.name, self.problem, scenario.solver.options)
         )
-        self.solver_name = solver_name or self.backend.name
-        self.estimator_name = estimator_name
+        self.solver_name = scenario.solver.name if factory is None else self.backend.name
+        self.estimator_name = scenario.estimator.name
+        self.estimator_options = scenario.estimator.options
         self.formation = Formation.from_config(
             scenario.formation, PolylineReference.from_config(scenario.reference)
         )
@@ -426,6 +399,8 @@ class Recorder:
             components=types.MappingProxyType(self.components),
             wall_time_s=wall_time_s,
             snapshots=tuple(self.snapshots),
+            solver_options=types.MappingProxyType(options_of(loop.backend)),
+            estimator_options=types.MappingProxyType(options_of(loop.estimator)),
         )
 
 
@@ -486,6 +461,5 @@ __all__ = [
     "initial_snapshot",
     "run_loop",
     "simulate",
-    "solver_options_for",
     "vehicle_parameters",
 ]

@@ -1,5 +1,8 @@
 """RHC backends behind one protocol (``rhc_toolbox.solvers``).
 
+The backends are registered once, as specs, in :data:`rhc_toolbox.registry.BACKENDS`;
+:func:`make` and :func:`available` read that registry.
+
 >>> from rhc_toolbox import load_scenario
 >>> from rhc_toolbox.problem import RHCProblem
 >>> from rhc_toolbox import solvers
@@ -9,31 +12,24 @@
 
 from __future__ import annotations
 
-import dataclasses
-import types
-from collections.abc import Callable, Mapping
 from typing import Any
 
+from rhc_toolbox import registry
 from rhc_toolbox.config import from_mapping, to_plain
-from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.options import SOLVER_OPTIONS
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.solvers.base import Solver, SolveResult, SolveStatus
-from rhc_toolbox.solvers.ipopt import IpoptSolver
-from rhc_toolbox.solvers.pso import PSOSolver
-from rhc_toolbox.solvers.rhpso import RHPSOSolver
-from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
 
-__all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make", "swarm"]
-
-_FACTORIES: Mapping[str, Callable[[RHCProblem, Any], Solver]] = types.MappingProxyType(
-    {"pso": PSOSolver, "rhpso": RHPSOSolver, "smc-pso": SMCPSOSolver, "ipopt": IpoptSolver}
-)
+__all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make", "spec"]
 
 
 def available() -> tuple[str, ...]:
     """Names of the registered backends."""
-    return tuple(_FACTORIES)
+    return registry.names(registry.BACKENDS)
+
+
+def spec(name: str) -> registry.Spec:
+    """The registered spec of backend ``name`` (ScenarioError listing the others)."""
+    return registry.backend(name)
 
 
 def make(name: str, problem: RHCProblem, options: Any = None, **overrides: Any) -> Solver:
@@ -55,16 +51,12 @@ def make(name: str, problem: RHCProblem, options: Any = None, **overrides: Any) 
     ScenarioError
         For an unknown name (listing the available ones) or invalid options.
     """
-    if name not in _FACTORIES:
-        raise ScenarioError(
-            "solver.name", f"unknown solver {name!r}; available: {', '.join(available())}"
-        )
-    cls = SOLVER_OPTIONS[name]
+    entry = registry.backend(name)
+    cls = entry.options
     base = options if options is not None else cls()
     if not isinstance(base, cls):
         raise TypeError(f"options for {name!r} must be {cls.__name__}, got {type(base).__name__}")
     if overrides:
-        merged = {**to_plain(base), **overrides}
-        base = from_mapping(cls, merged, "solver")
-    assert dataclasses.is_dataclass(base)
-    return _FACTORIES[name](problem, base)
+        base = from_mapping(cls, {**to_plain(base), **overrides}, "solver")
+    backend: Solver = entry.load()(problem, base)
+    return backend

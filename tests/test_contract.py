@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rhc_toolbox import solvers
+from rhc_toolbox import registry, solvers
 from rhc_toolbox.problem import RHCProblem
 from tests.helpers import straight_params
 
 SMALL = {"particles": 16, "generations": 12}
-SWARMS = ("pso", "rhpso", "smc-pso")
+SWARMS = frozenset(spec.name for spec in registry.BACKENDS if spec.stochastic)
 
 
 def options_for(name: str) -> dict[str, int]:

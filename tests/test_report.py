@@ -42,5 +42,41 @@ def test_summarize_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
         (tmp_path / f"r{i}" / "summary.json").write_text(json.dumps(fake("pso", i, windows, 0.1)))
     assert len(find_summaries([tmp_path])) == 2
     assert main(["summarize", str(tmp_path)]) == 0
-    assert "| pso | 2 | 1 / 6 | 83.3 |" in capsys.readouterr().out
+    assert "| 2 | 1 / 6 | 83.3 |" in capsys.readouterr().out
     assert main(["summarize", str(tmp_path / "nothing")]) == 2
+
+
+def test_cells_are_never_merged(tmp_path: Path) -> None:
+    """Two cells of one backend (other generations, other current) stay two rows."""
+    summaries = []
+    for i, (generations, speed) in enumerate([(50, 0.4), (100, 0.4), (50, 0.2), (50, 0.4)]):
+        s = fake("pso", i, [i % 2, 0, 0], 0.1 * (i + 1))
+        s.update(
+            config_hash=f"h{generations}-{speed}",
+            current_speed=speed,
+            horizon=10,
+            estimator="truth",
+            solver_options={"generations": generations, "particles": 50},
+            estimator_options={},
+        )
+        summaries.append(s)
+    rows = aggregate(summaries)
+    assert [(r.runs, r.current_speed) for r in rows] == [(2, 0.4), (1, 0.4), (1, 0.2)]
+    assert rows[0].seeds == (0, 3) and rows[0].n_co == 1
+    assert rows[1].differs == "solver.generations=100" and rows[0].differs.endswith("=50")
+    table = markdown_table(rows)
+    assert table.count("| pso | truth |") == 3 and "h100-0.4"[:8] in table
+
+
+def test_real_runs_of_two_cells_get_two_hashes() -> None:
+    from rhc_toolbox import load_scenario, simulate
+
+    base = load_scenario("paper-square", duration=0.2, **{"solver.compiled": False})
+    a = simulate(base, solver="pso", seed=0).summary()
+    b = simulate(base, solver="pso", seed=1).summary()
+    c = simulate(
+        load_scenario("paper-square", duration=0.2, **{"solver.generations": 3}), solver="pso"
+    ).summary()
+    assert a["config_hash"] == b["config_hash"] != c["config_hash"]
+    assert a["solver_options"]["generations"] == 50 and c["solver_options"]["generations"] == 3
+    assert len(aggregate([a, b, c])) == 2
