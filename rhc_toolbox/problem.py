@@ -7,11 +7,14 @@ rollout over M Euler steps and the cost terms of Eq. 10 as separate
 - ``rollout``: predicted poses η^0..η^M (3 × (M+1));
 - ``errors``: body-frame errors η_e^0..η_e^M of Eq. 3 (3 × (M+1));
 - ``tracking_cost``: (γ/2)|η_e^M|² + Σ_m δt(η_e^mᵀQη_e^m + u_e^mᵀRu_e^m);
-- ``collision_indicator``: h^m, m = 0..M−1 (1 when closer than d_safe to any other
-  vehicle's broadcast position at step m);
-- ``collision_count``: the number of predicted steps m = 1..M that are closer than
-  d_safe to another vehicle (the steps the inputs can change);
-- ``cost``: tracking_cost + Σ_m δt·P·h^m — the one cost every backend reports;
+- ``collision_indicator``: h^m, m = 1..M (1 when the predicted position at step m is
+  closer than d_safe to any other vehicle's broadcast position at step m; step 0 is
+  the measured pose, which no input can move, so it is not charged);
+- ``collision_count``: Σ_{m=1}^{M} h^m;
+- ``cost``: tracking_cost + δt·P·Σ_{m=1}^{M} h^m — the one cost (DESIGN.md §3) that
+  every backend minimises and reports;
+- ``cost_and_count``: (cost, collision_count) from one rollout, the same expression as
+  ``cost`` (the swarm backends' objective with its fused collision check);
 - ``collision_margins``: |p^m − o_i^m|² − d_safe² for m = 1..M (smooth, for IPOPT);
 - ``terminal_residuals``: [y_e^M, x_e^M] of the terminal region Ω (Eq. 22).
 
@@ -249,18 +252,14 @@ class RHCProblem:
         d2 = s.d_safe**2
         indicator: list[ca.SX] = []
         margins: list[ca.SX] = []
-        count = ca.SX(0)
-        for m in range(M + 1):
+        for m in range(1, M + 1):
             dist2 = [ca.sumsqr(etas[m][:2] - others[:, i * (M + 1) + m]) for i in range(n_o)]
-            if m >= 1 and dist2:
-                count += ca.if_else(ca.mmin(ca.vertcat(*dist2)) < d2, 1, 0)
-            if m < M:
-                close = sum((ca.if_else(d < d2, 1, 0) for d in dist2), ca.SX(0))
-                indicator.append(ca.if_else(close > 0, 1, 0))
-            if m >= 1:
-                margins.extend(d - d2 for d in dist2)
+            close = ca.if_else(ca.mmin(ca.vertcat(*dist2)) < d2, 1, 0) if dist2 else ca.SX(0)
+            indicator.append(close)
+            margins.extend(d - d2 for d in dist2)
         h = ca.vertcat(*indicator)
-        cost = tracking + dt * s.collision_penalty * ca.sum1(h)
+        count = ca.sum1(h)
+        cost = tracking + dt * s.collision_penalty * count
 
         self.symbols = ProblemSymbols(z, p, tuple(etas), eta_d, u_d, omega_d, current, others)
         X = ca.horzcat(*etas)
@@ -276,6 +275,9 @@ class RHCProblem:
         self.collision_indicator = ca.Function("collision_indicator", args, [h], names, ["h"], opts)
         self.collision_count = ca.Function("collision_count", args, [count], names, ["n"], opts)
         self.cost = ca.Function("cost", args, [cost], names, ["J"], opts)
+        self.cost_and_count = ca.Function(
+            "cost_and_count", args, [cost, count], names, ["J", "n"], opts
+        )
         self.collision_margins = ca.Function(
             "collision_margins",
             args,

@@ -1,9 +1,10 @@
 """Collision handling shared by the collision-aware backends, built on the problem's symbols.
 
-- :func:`penalised_cost_function`: the swarm objective of RHPSO and SMC-PSO, the
-  tracking cost plus P for every predicted step m = 1..M closer than d_safe to another
-  vehicle's broadcast position (a rejected particle costs at least P more), and that
-  count of colliding steps (the collision check).
+The swarm objective of RHPSO and SMC-PSO is the problem's own
+``RHCProblem.cost_and_count``: the shared cost of Eq. 10 (δt·P per predicted step
+m = 1..M closer than d_safe to another vehicle's broadcast position) and that count of
+colliding steps, the collision check, from one rollout. This module holds the repair:
+
 - :func:`collision_repair_function`: Alg. 3 / Eq. 28, as one CasADi Function of
   ``(z, p)`` (mapped over particles and evaluated like the cost).
 
@@ -30,26 +31,11 @@ from rhc_toolbox import model
 from rhc_toolbox.problem import RHCProblem
 
 
-def penalised_cost_function(problem: RHCProblem) -> ca.Function:
-    """(z, p) → (J, n): J = tracking cost + P·n, n = predicted steps closer than d_safe.
-
-    The count comes out of the same rollout as the cost, so the collision check of a
-    generation costs nothing beyond its evaluation.
-    """
-    sym = problem.symbols
-    P = problem.settings.collision_penalty
-    count = problem.collision_count(sym.z, sym.p)
-    J = problem.tracking_cost(sym.z, sym.p) + P * count
-    return ca.Function(
-        "penalised_cost", [sym.z, sym.p], [J, count], ["z", "p"], ["J", "n"], {"cse": True}
-    )
-
-
 def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function:
     """(z, p) → (z', flag): Alg. 3 / Eq. 28 repair (see the module docstring).
 
     ``flag`` is 1 when the particle could not be repaired within Eq. 12b–c (it then
-    keeps colliding steps, which the penalised cost charges), else 0.
+    keeps colliding steps, which the shared cost charges), else 0.
     """
     sym, s = problem.symbols, problem.settings
     M, dt, n_o = s.horizon, s.dt, s.n_others

@@ -2,9 +2,9 @@
 
 Uniform random initialisation inside the input bounds (plus, with
 ``warm_start = true``, the shifted previous plan as one particle), positions clipped to
-the bounds, and no collision handling: the swarm minimises the tracking cost only
-(h ≡ 0, DESIGN.md §5). The reported cost is the shared cost of Eq. 10 with the
-collision penalty, re-evaluated on the returned inputs.
+the bounds, and no collision handling in the search: no repair, no rejection. The swarm
+ranks particles by the one shared cost of Eq. 10 (``problem.cost``, collision penalty
+δt·P per close step included, DESIGN.md §3), which it also reports.
 """
 
 from __future__ import annotations
@@ -15,11 +15,9 @@ from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
 
 
 class PSOSolver(SwarmBackend):
-    """Global-best PSO on the problem's tracking cost."""
+    """Global-best PSO on the problem's shared cost."""
 
     name = "pso"
 
     def __init__(self, problem: RHCProblem, options: PSOOptions | None = None) -> None:
-        super().__init__(
-            problem, options or PSOOptions(), SwarmFunctions(Mode.PLAIN, problem.tracking_cost)
-        )
+        super().__init__(problem, options or PSOOptions(), SwarmFunctions(Mode.PLAIN, problem.cost))

@@ -5,9 +5,9 @@ what is implemented:
 
 1. **Rejection of colliding particles.** A particle whose predicted trajectory comes
    within d_safe of another vehicle's broadcast position at any step m = 1..M is
-   rejected through the penalty: its swarm cost is the tracking cost plus P for every
-   such step (so a crossing particle costs at least P more than without the neighbour).
-   Nothing is repaired.
+   rejected through the penalty: the swarm ranks particles by the one shared cost of
+   Eq. 10, which charges δt·P for every such step (so a crossing particle costs at
+   least δt·P more than without the neighbour). Nothing is repaired.
 2. **Angular-velocity repair** ("a method to repair particles … by adjusting angular
    velocities", Lee et al. 2015): before evaluation every particle's yaw rates are
    shifted by the same amount Δψ/(Mδt), Δψ = wrap(ψ_jd(T) − ψ^M), which drives the
@@ -26,9 +26,7 @@ import casadi as ca
 from rhc_toolbox import model
 from rhc_toolbox.options import RHPSOOptions
 from rhc_toolbox.problem import RHCProblem
-from rhc_toolbox.solvers.base import FloatArray
-from rhc_toolbox.solvers.collision import penalised_cost_function
-from rhc_toolbox.solvers.swarm import Clock, Mode, SwarmBackend, SwarmFunctions
+from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
 
 
 def heading_repair_function(problem: RHCProblem) -> ca.Function:
@@ -52,12 +50,8 @@ class RHPSOSolver(SwarmBackend):
         opts = options or RHPSOOptions()
         functions = SwarmFunctions(
             Mode.REPAIR_ALL,
-            penalised_cost_function(problem),
+            problem.cost_and_count,
             repair=heading_repair_function(problem),
         )
         self.use_repair = opts.heading_repair
         super().__init__(problem, opts, functions)
-
-    def particle_costs(self, X: FloatArray, p: FloatArray) -> FloatArray:
-        """Swarm costs of ``X`` (a copy is repaired) — the quantity RHPSO minimises."""
-        return self.objective(X.copy(), p, Clock())

@@ -3,10 +3,11 @@
 Per solve: the SMC initialisation of :mod:`rhc_toolbox.solvers.smc` (Eq. 26–27 and the
 Eq. 19 last input) builds the initial swarm; at every generation the collision check
 finds particles with predicted steps closer than d_safe to another vehicle's broadcast
-position, the repair of :mod:`rhc_toolbox.solvers.collision` (Eq. 28) moves those
-waypoints out and re-fits the inputs, and the swarm cost is the tracking cost plus P per
-remaining colliding step — so a particle is charged the collision penalty only when its
-repaired inputs would violate Eq. 12b–c. Repaired particles replace the originals.
+position, and the repair of :mod:`rhc_toolbox.solvers.collision` (Eq. 28) moves those
+waypoints out and re-fits the inputs. The swarm ranks particles by the one shared cost
+of Eq. 10 (``problem.cost_and_count``: δt·P per colliding step m = 1..M that remains),
+evaluated on the repaired particle, so a particle pays the collision penalty only when
+its repair would violate Eq. 12b–c. Repaired particles replace the originals.
 
 Component wall times (ms) in the result, for the paper's Fig. 9:
 
@@ -25,7 +26,7 @@ import numpy as np
 from rhc_toolbox.options import SMCPSOOptions
 from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
-from rhc_toolbox.solvers.collision import collision_repair_function, penalised_cost_function
+from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.smc import SMCInitialiser, penultimate_function
 from rhc_toolbox.solvers.swarm import Clock, Mode, SwarmBackend, SwarmFunctions
 
@@ -40,7 +41,7 @@ class SMCPSOSolver(SwarmBackend):
         penultimate = penultimate_function(problem)
         functions = SwarmFunctions(
             Mode.REPAIR_COLLIDING,
-            penalised_cost_function(problem),
+            problem.cost_and_count,
             repair=collision_repair_function(problem, opts.repair_margin),
             extra=((penultimate, opts.candidates), (penultimate, opts.particles)),
         )
@@ -67,6 +68,6 @@ class SMCPSOSolver(SwarmBackend):
         return repaired, flag
 
     @property
-    def penalised_cost(self) -> BatchEvaluator:
-        """The swarm objective over the swarm (tracking + P per colliding step)."""
+    def shared_cost(self) -> BatchEvaluator:
+        """The swarm objective over the swarm: (shared cost, colliding steps)."""
         return self._cost

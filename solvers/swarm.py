@@ -157,6 +157,10 @@ class CompiledSwarm:
         run.argtypes += [ctypes.c_ulonglong, ptr, ptr, ptr, ptr]
         run.restype = c_int
         self._run = run
+        objective = library.cdll.rhc_swarm_objective
+        objective.argtypes = [c_int, c_int, ptr, ptr, ptr, c_int]
+        objective.restype = c_int
+        self._objective = objective
         self._best = np.zeros(d)
         self._best_cost = np.zeros(1)
         self._seconds = np.zeros(2)
@@ -187,6 +191,17 @@ class CompiledSwarm:
             raise RuntimeError(f"rhc_swarm_run failed with status {status}")
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
         return outcome, self._seconds.copy()
+
+    def objective(self, X: FloatArray, p: FloatArray, use_repair: bool) -> FloatArray:
+        """One evaluation of the compiled swarm objective; ``X`` is repaired in place."""
+        X = np.ascontiguousarray(X, dtype=float)
+        J = np.zeros(X.shape[0])
+        status = self._objective(
+            X.shape[0], X.shape[1], X.ctypes.data, p.ctypes.data, J.ctypes.data, int(use_repair)
+        )
+        if status != 0:
+            raise RuntimeError(f"rhc_swarm_objective failed with status {status}")
+        return J
 
 
 def _driver_source(functions: SwarmFunctions) -> str:
@@ -257,6 +272,19 @@ class SwarmBackend:
         return uniform_particles(
             self.options.particles, self.problem.lower, self.problem.upper, rng
         )
+
+    def particle_costs(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """What this backend ranks particles by: (costs, the particles as ranked).
+
+        Evaluates the swarm objective exactly as a generation does — in the compiled
+        driver when there is one, else in the numpy/VM loop — on a copy of ``X``:
+        repair may change a particle, never the objective, so ``costs`` equal the
+        shared cost ``problem.cost`` of the returned (repaired) particles.
+        """
+        Z = np.array(X, dtype=float)
+        if self.driver is not None:
+            return self.driver.objective(Z, p, self.use_repair), Z
+        return _finite_or_inf(self.objective(Z, p, Clock())), Z
 
     def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
         """Swarm costs of particles ``X``, repaired in place as the mode says."""

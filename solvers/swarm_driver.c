@@ -186,3 +186,18 @@ done:
   free(V); free(Y); free(J); free(yJ); free(count); free(tmp); free(vmax); free(r);
   return status;
 }
+
+/* One evaluation of the swarm objective on particles X (n x d, repaired in place as the
+ * mode says) into J: exactly what the generation loop ranks particles by. */
+CASADI_SYMBOL_EXPORT int rhc_swarm_objective(int n, int d, double* X, const double* p, double* J,
+                                             int use_repair) {
+  int status = 1;
+  double seconds[2] = {0.0, 0.0};
+  rhc_work wk;
+  double *count = malloc((size_t)n * sizeof(double)), *tmp = malloc((size_t)d * sizeof(double));
+  if (!rhc_work_alloc(&wk) && count && tmp)
+    status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds);
+  rhc_work_free(&wk);
+  free(count); free(tmp);
+  return status;
+}

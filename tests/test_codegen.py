@@ -14,7 +14,7 @@ from rhc_toolbox import solvers
 from rhc_toolbox.codegen import CompilerMissingWarning, compile_library
 from rhc_toolbox.options import PSOOptions, RHPSOOptions, SMCPSOOptions
 from rhc_toolbox.problem import BatchEvaluator, RHCProblem, map_particles
-from rhc_toolbox.solvers.collision import collision_repair_function, penalised_cost_function
+from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.rhpso import heading_repair_function
 from rhc_toolbox.solvers.smc import penultimate_function
 from rhc_toolbox.solvers.swarm import run_swarm, uniform_particles
@@ -26,7 +26,7 @@ def test_compiled_functions_agree_with_the_virtual_machine(problem: RHCProblem) 
         problem.tracking_cost,
         problem.cost,
         problem.collision_count,
-        penalised_cost_function(problem),
+        problem.cost_and_count,
         collision_repair_function(problem, 1e-6),
         heading_repair_function(problem),
         penultimate_function(problem),

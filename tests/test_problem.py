@@ -54,17 +54,27 @@ def test_cost_of_hand_computable_case() -> None:
 
 
 def test_collision_penalty_adds_dt_times_P_per_close_step() -> None:
-    problem = tiny(n_others=2)
-    close = np.array([[[0.5, 0.0], [9.0, 9.0]], [[0.0, 1.0], [9.0, 9.0]]])  # both near at m=0
-    p = problem.pack(tiny_params(close))
+    problem = tiny(n_others=2)  # M = 1: step 1 is the last step M, η¹ = [0.5, 0, 0]
     z = np.array([1.0, 0.0])
-    # one indicator per step even with two close vehicles: + δt·P = 25
+    # both others within d_safe of η¹ at step M: one indicator for the step, + δt·P = 25
+    close = np.array([[[9.0, 9.0], [0.5, 0.3]], [[9.0, 9.0], [0.0, 1.0]]])
+    p = problem.pack(tiny_params(close))
     assert problem.evaluate_cost(z, p) == pytest.approx(0.355 + 25.0, abs=1e-12)
     np.testing.assert_array_equal(np.asarray(problem.collision_indicator(z, p)).ravel(), [1.0])
+    J, n = (float(v) for v in problem.cost_and_count(z, p))
+    assert (J, n) == (problem.evaluate_cost(z, p), 1.0)
     # margins at step 1: |η¹ − o¹|² − d_safe²
     margins = np.asarray(problem.collision_margins(z, p)).ravel()
     expected = [np.sum((np.array([0.5, 0.0]) - o) ** 2) - 1.4**2 for o in close[:, 1]]
     np.testing.assert_allclose(margins, expected)
+
+
+def test_step_zero_is_not_charged() -> None:
+    """The measured pose (step 0) cannot be moved by any input: a neighbour there costs 0."""
+    problem = tiny(n_others=2)
+    at_start = np.array([[[0.0, 0.3], [9.0, 9.0]], [[0.2, 0.0], [9.0, 9.0]]])
+    p = problem.pack(tiny_params(at_start))
+    assert problem.evaluate_cost(np.array([1.0, 0.0]), p) == pytest.approx(0.355, abs=1e-12)
 
 
 def test_straight_line_rollout_closed_form(problem: RHCProblem) -> None:

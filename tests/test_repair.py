@@ -108,8 +108,9 @@ def test_repair_moves_a_waypoint_out(smc: SMCPSOSolver) -> None:
     moved = np.linalg.norm(new_path - path, axis=1)
     assert moved[5] == pytest.approx(0.01, abs=1e-5)  # Eq. 28: out to d_safe
     np.testing.assert_allclose(np.delete(moved, 5), 0.0, atol=1e-9)  # every other waypoint kept
-    cost = smc._cost(repaired, p)[0]
-    assert cost == pytest.approx(float(problem.tracking_cost(repaired[0], p)))
+    costs, ranked = smc.particle_costs(np.tile(z, (8, 1)), p)
+    np.testing.assert_array_equal(ranked[0], repaired[0])  # ranked as repaired
+    assert costs[0] == pytest.approx(float(problem.tracking_cost(repaired[0], p)), abs=1e-12)
 
 
 def test_unrepairable_particle_carries_the_penalty(smc: SMCPSOSolver) -> None:
@@ -122,8 +123,9 @@ def test_unrepairable_particle_carries_the_penalty(smc: SMCPSOSolver) -> None:
     p = problem.pack(params)
     repaired, flag = smc.repair(np.tile(z, (8, 1)), p)
     assert flag[0] == 1
-    cost = smc._cost(repaired, p)[0]
-    assert cost >= float(problem.tracking_cost(repaired[0], p)) + SETTINGS.collision_penalty
+    costs, _ = smc.particle_costs(np.tile(z, (8, 1)), p)
+    penalty = SETTINGS.dt * SETTINGS.collision_penalty  # δt·P per close step (one cost)
+    assert costs[0] >= float(problem.tracking_cost(repaired[0], p)) + penalty
 
 
 def test_rhpso_rejects_a_crossing_particle(two_others: RHCProblem) -> None:
@@ -132,11 +134,11 @@ def test_rhpso_rejects_a_crossing_particle(two_others: RHCProblem) -> None:
     M = problem.horizon
     z = problem.join(np.column_stack([np.full(M, 1.0), np.zeros(M)]))
     X = np.tile(z, (4, 1))
-    free = rhpso.particle_costs(X, problem.pack(params_with(np.stack([FAR, FAR]))))
+    free, _ = rhpso.particle_costs(X, problem.pack(params_with(np.stack([FAR, FAR]))))
     # a neighbour crossing our path: it sweeps down through x = 1 while we pass
     crossing = np.column_stack([np.full(M + 1, 1.0), 3.0 - 0.6 * np.arange(M + 1)])
-    crossed = rhpso.particle_costs(X, problem.pack(params_with(np.stack([crossing, FAR]))))
-    assert np.all(crossed >= free + SETTINGS.collision_penalty)
+    crossed, _ = rhpso.particle_costs(X, problem.pack(params_with(np.stack([crossing, FAR]))))
+    assert np.all(crossed >= free + SETTINGS.dt * SETTINGS.collision_penalty)
 
 
 def test_rhpso_heading_repair_zeroes_terminal_heading_error(two_others: RHCProblem) -> None:
