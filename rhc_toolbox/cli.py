@@ -2,7 +2,9 @@
 ``list`` (DESIGN.md §6).
 
 Bad input (an invalid scenario field, an unknown name) is reported in one line naming
-the field and what is allowed, with exit code 2 and nothing written.
+the field and what is allowed, with exit code 2 and nothing written. Ctrl-C ends any
+command with one line and exit code 130; outputs are staged and moved into place only
+when complete, so nothing partial is left.
 """
 
 from __future__ import annotations
@@ -17,11 +19,12 @@ from pathlib import Path
 from rhc_toolbox import registry, solvers
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimators import available_estimators
-from rhc_toolbox.files import atomic_write
+from rhc_toolbox.files import staged_directory
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -45,12 +48,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         else Path("runs") / f"{scenario.name}-{scenario.solver.name}-seed{scenario.seed}"
     )
     result = simulate(scenario, progress=not args.quiet)
-    result.save(out)
-    written = [out / "result.npz", out / "summary.json"]
-    if args.plot:
-        written += save_figures(result, out)
-    if args.animate:
-        written.append(animate(result, out / "animation.gif"))
+    with staged_directory(out) as staging:
+        result.save(staging)
+        names = ["result.npz", "summary.json"]
+        if args.plot:
+            names += [path.name for path in save_figures(result, staging)]
+        if args.animate:
+            names.append(animate(result, staging / "animation.gif").name)
+    written = [out / name for name in names]
     summary = result.summary()
     brief = {
         k: summary[k]
@@ -108,13 +113,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     comparison = compare_solvers(
         scenario, names, args.snapshots, source, scenario.seed, progress=not args.quiet
     )
-    written = [comparison.to_csv(out / "compare.csv")]
     options = json.dumps({k: dict(v) for k, v in comparison.options.items()}, indent=2)
-    atomic_write(out / "options.json", lambda f: f.write(options.encode() + b"\n"))
-    written.append(out / "options.json")
-    figure = out / "compare.png"
-    comparison.plot().savefig(figure, dpi=120)
-    written.append(figure)
+    with staged_directory(out) as staging:
+        comparison.to_csv(staging / "compare.csv")
+        (staging / "options.json").write_text(options + "\n", encoding="utf-8")
+        comparison.plot().savefig(staging / "compare.png", dpi=120)
+    written = [out / name for name in ("compare.csv", "options.json", "compare.png")]
     print(comparison.table())
     for path in written:
         print(f"wrote {path}")
@@ -224,6 +228,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ScenarioError as error:
         print(f"rhc-toolbox: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("rhc-toolbox: interrupted; nothing partial was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # output piped into e.g. `head`, which closed it: not an error
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

@@ -1,10 +1,13 @@
-"""Atomic file writes: a reader (or an interrupted run) never sees half a file."""
+"""Atomic file writes: a reader (or an interrupted run) never sees half a file or half a
+set of files."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO
 
@@ -23,3 +26,22 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def staged_directory(target: Path) -> Iterator[Path]:
+    """Write a command's outputs into a staging folder beside ``target``; move each file
+    into ``target`` only when the ``with`` block completes.
+
+    On any exception (KeyboardInterrupt included) the staging folder is removed and
+    ``target`` is left as it was: an interrupted command leaves nothing partial.
+    """
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        yield staging
+        target.mkdir(parents=True, exist_ok=True)
+        for path in sorted(staging.iterdir()):
+            os.replace(path, target / path.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

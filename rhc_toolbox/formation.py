@@ -4,6 +4,17 @@ Offsets p_j are in the path frame and rotate with the reference heading ψ_r
 (DESIGN.md §3). Desired positions follow Eq. 2 (positions only); the desired heading,
 speed and yaw rate follow from the desired path itself by finite differences over the
 horizon (Eq. 4): ψ_jd = atan2(ẏ_jd, ẋ_jd), u_jd = |ṗ_jd|, ω_jd = ψ̇_jd (unwrapped).
+
+The paper's stability argument assumes 0 ≤ u_jd ≤ u_max and |ω_jd| ≤ ω_max. The raw
+finite differences jump where the desired positions jump — at a sharp corner of the
+reference (the offsets rotate with ψ_r at once) and at a pattern switch — to one-step
+values far beyond those bounds (tens of m/s, up to 5π rad/s on the paper square), so
+u_jd and ω_jd are **saturated** to the premises in the desired horizon; the raw peaks
+of every horizon are kept (:attr:`DesiredHorizon.u_d_peak`, ``omega_d_peak``) and the
+simulator records them. The desired heading ψ_jd itself is not changed. Optional
+scenario keys smooth the causes instead: ``reference.corner_radius`` (tangent arcs)
+and ``formation.transition_time`` (offsets blended linearly from one pattern to the
+next, starting at the switch).
 """
 
 from __future__ import annotations
@@ -14,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.reference import PolylineReference
-from rhc_toolbox.scenario import FormationConfig
+from rhc_toolbox.scenario import FormationConfig, Scenario
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -41,11 +52,15 @@ class DesiredHorizon:
         Desired speeds u_jd at steps 0..M, shape (M+1,).
     omega_d
         Desired yaw rates ω_jd at steps 0..M−1, shape (M,).
+    u_d_peak, omega_d_peak
+        The largest raw (unsaturated) |ṗ_jd| and |ψ̇_jd| of this horizon.
     """
 
     eta_d: FloatArray
     u_d: FloatArray
     omega_d: FloatArray
+    u_d_peak: float = 0.0
+    omega_d_peak: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -66,6 +81,10 @@ class Formation:
         μ_j ∈ {0, 1}: the reference is available to vehicle j.
     neighbors
         N_j as 0-based vehicle indices.
+    u_max, omega_max
+        Bounds of the desired speed and yaw rate (the paper's premises; ∞: none).
+    transition_time
+        Time (s) over which offsets blend from one pattern to the next (0: at once).
     """
 
     reference: PolylineReference
@@ -74,10 +93,20 @@ class Formation:
     pattern_names: tuple[str, ...]
     mu: tuple[int, ...]
     neighbors: tuple[tuple[int, ...], ...]
+    u_max: float = np.inf
+    omega_max: float = np.inf
+    transition_time: float = 0.0
 
     @classmethod
-    def from_config(cls, config: FormationConfig, reference: PolylineReference) -> Formation:
-        """Build from the ``[formation]`` table (neighbor ids there are 1-based)."""
+    def from_config(
+        cls,
+        config: FormationConfig,
+        reference: PolylineReference,
+        u_max: float = np.inf,
+        omega_max: float = np.inf,
+    ) -> Formation:
+        """Build from the ``[formation]`` table (neighbor ids there are 1-based), with the
+        vehicles' bounds u_max, ω_max that saturate the desired motion."""
         offsets = np.array([config.patterns[e.pattern] for e in config.schedule], dtype=float)
         return cls(
             reference=reference,
@@ -86,6 +115,20 @@ class Formation:
             pattern_names=tuple(e.pattern for e in config.schedule),
             mu=tuple(config.graph.mu),
             neighbors=tuple(tuple(i - 1 for i in n) for n in config.graph.neighbors),
+            u_max=u_max,
+            omega_max=omega_max,
+            transition_time=config.transition_time,
+        )
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> Formation:
+        """The formation of a scenario: its reference, patterns, graph and bounds."""
+        v = scenario.vehicles
+        return cls.from_config(
+            scenario.formation,
+            PolylineReference.from_config(scenario.reference),
+            v.u_max,
+            v.omega_max,
         )
 
     @property
@@ -101,6 +144,22 @@ class Formation:
     def pattern_at(self, time: float) -> str:
         """Name of the pattern active at ``time``."""
         return self.pattern_names[int(self.entry_at(time)[0])]
+
+    def offsets_at(self, times: npt.ArrayLike) -> FloatArray:
+        """Offsets of every vehicle at ``times``, shape (K, N, 2), path frame.
+
+        With a ``transition_time`` T > 0 the offsets blend linearly from the previous
+        pattern to the active one over [start, start + T).
+        """
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        entry = self.entry_at(t)
+        offsets = self.pattern_offsets[entry]
+        if self.transition_time <= 0:
+            return offsets
+        alpha = np.clip((t - self.starts[entry]) / self.transition_time, 0.0, 1.0)
+        alpha = np.where(entry > 0, alpha, 1.0)[:, None, None]
+        previous = self.pattern_offsets[np.maximum(entry - 1, 0)]
+        return np.asarray((1.0 - alpha) * previous + alpha * offsets, dtype=float)
 
     def desired_positions(self, j: int, times: npt.ArrayLike, positions: FloatArray) -> FloatArray:
         """Desired positions of vehicle ``j`` (Eq. 2, positions only).
@@ -122,7 +181,7 @@ class Formation:
         """
         t = np.atleast_1d(np.asarray(times, dtype=float))
         p_r, psi_r = self.reference.pose(t)
-        offsets = self.pattern_offsets[self.entry_at(t)]  # (K, N, 2)
+        offsets = self.offsets_at(t)  # (K, N, 2)
         total = self.mu[j] * (p_r + _rotate(offsets[:, j], psi_r))
         for i in self.neighbors[j]:
             total = total + positions[i] + _rotate(offsets[:, j] - offsets[:, i], psi_r)
@@ -131,7 +190,8 @@ class Formation:
     def desired_horizon(
         self, j: int, t: float, dt: float, horizon: int, positions: FloatArray
     ) -> DesiredHorizon:
-        """Desired poses, speeds and yaw rates of vehicle ``j`` over the horizon.
+        """Desired poses, speeds and yaw rates of vehicle ``j`` over the horizon, the
+        speeds saturated to [0, u_max] and the yaw rates to [−ω_max, ω_max].
 
         Parameters
         ----------
@@ -155,7 +215,14 @@ class Formation:
         psi = np.where(speed > _STILL, np.arctan2(velocity[:, 1], velocity[:, 0]), psi_r)
         psi = np.unwrap(psi)
         eta_d = np.column_stack([p_d[:-1], psi])
-        return DesiredHorizon(eta_d=eta_d, u_d=speed, omega_d=np.diff(psi) / dt)
+        rate = np.diff(psi) / dt
+        return DesiredHorizon(
+            eta_d=eta_d,
+            u_d=np.minimum(speed, self.u_max),
+            omega_d=np.clip(rate, -self.omega_max, self.omega_max),
+            u_d_peak=float(speed.max()),
+            omega_d_peak=float(np.abs(rate).max()) if rate.size else 0.0,
+        )
 
     def desired_now(self, t: float, positions: FloatArray) -> FloatArray:
         """Desired positions (N × 2) of all vehicles at time ``t`` from actual positions.

@@ -31,7 +31,10 @@ class PSOOptions:
     velocity_clamp
         Per-coordinate velocity limit as a fraction of the input range (0, 1].
     warm_start
-        Put the shifted previous plan into the initial swarm as one particle.
+        Put the shifted previous plan into the initial swarm as one particle. Off by
+        default, as in the paper, whose methods start from random particles (Alg. 2;
+        conventional PSO uniform): with it on, every swarm inherits the previous
+        solution and the effect of the SMC initialisation (Fig. 8) cannot be seen.
     compiled
         Generate C for the swarm's functions and its generation loop and compile it
         with the system compiler (cached on disk); without a compiler, or with
@@ -45,7 +48,7 @@ class PSOOptions:
     w_start: float = 0.9
     w_end: float = 0.4
     velocity_clamp: float = 0.5
-    warm_start: bool = True
+    warm_start: bool = False
     compiled: bool = True
 
     def __post_init__(self) -> None:

@@ -37,6 +37,8 @@ _ARRAYS = (
     "costs",
     "statuses",
     "fallbacks",
+    "desired_speed_peak",
+    "desired_yaw_rate_peak",
 )
 _COMPONENT = "component__"
 
@@ -99,6 +101,10 @@ class SimulationResult:
         Solver status values, shape (K, N).
     fallbacks
         True where the fallback plan was applied, shape (K, N).
+    desired_speed_peak, desired_yaw_rate_peak
+        The raw peak u_jd and |ω_jd| of every vehicle's desired horizon before they were
+        saturated to [0, u_max] and [−ω_max, ω_max], shape (K, N): the transients of
+        sharp corners and pattern switches stay visible.
     components
         Per-component solve wall times (ms) by name, each shape (K, N), for backends
         that report them (smc-pso: initialisation, collision_check, repair,
@@ -127,6 +133,8 @@ class SimulationResult:
     costs: FloatArray
     statuses: npt.NDArray[np.str_]
     fallbacks: npt.NDArray[np.bool_]
+    desired_speed_peak: FloatArray
+    desired_yaw_rate_peak: FloatArray
     components: Mapping[str, FloatArray]
     wall_time_s: float
     snapshots: tuple[Snapshot, ...] = ()
@@ -200,6 +208,16 @@ class SimulationResult:
                 name: float(np.median(values)) for name, values in self.components.items()
             },
             "fallbacks": int(self.fallbacks.sum()),
+            "desired_speed_peak": float(self.desired_speed_peak.max(initial=0.0)),
+            "desired_yaw_rate_peak": float(self.desired_yaw_rate_peak.max(initial=0.0)),
+            "desired_saturated_steps": int(
+                (
+                    (self.desired_speed_peak > s.vehicles.u_max)
+                    | (self.desired_yaw_rate_peak > s.vehicles.omega_max)
+                )
+                .any(axis=1)
+                .sum()
+            ),
             "statuses": {
                 str(v): int(c)
                 for v, c in zip(*np.unique(self.statuses, return_counts=True), strict=True)

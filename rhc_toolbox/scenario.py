@@ -8,13 +8,14 @@ validates every field at load time.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Self
 
-from rhc_toolbox import registry
+from rhc_toolbox import geometry, registry
 from rhc_toolbox.config import check, from_mapping, to_plain
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.registry import Spec
@@ -52,11 +53,17 @@ class VehiclesConfig:
 
 @dataclass(frozen=True)
 class ReferenceConfig:
-    """Reference path η_r(t): a polyline through ``waypoints`` at constant ``speed``."""
+    """Reference path η_r(t): a polyline through ``waypoints`` at constant ``speed``.
+
+    ``corner_radius`` (m, default 0: sharp corners, as in the paper) turns every corner
+    into a circular arc of that radius tangent to both segments, traversed at the path
+    speed; it must fit the segments (see :func:`rhc_toolbox.geometry.max_corner_radius`).
+    """
 
     kind: str
     waypoints: tuple[Vec2, ...]
     speed: float
+    corner_radius: float = 0.0
 
     def __post_init__(self) -> None:
         check(self.kind == "polyline", "kind", f"must be 'polyline' (got {self.kind!r})")
@@ -68,6 +75,13 @@ class ReferenceConfig:
                 f"waypoints[{i + 1}]",
                 "must differ from the previous waypoint",
             )
+        largest = geometry.max_corner_radius(self.waypoints)
+        check(
+            0 <= self.corner_radius <= largest,
+            "corner_radius",
+            f"must be in [0, {largest:.6g}] m, the largest radius whose arcs fit every "
+            f"segment (got {self.corner_radius})",
+        )
 
 
 @dataclass(frozen=True)
@@ -88,11 +102,17 @@ class GraphConfig:
 
 @dataclass(frozen=True)
 class FormationConfig:
-    """Formation patterns (path-frame offsets p_j), their schedule and the graph."""
+    """Formation patterns (path-frame offsets p_j), their schedule and the graph.
+
+    ``transition_time`` (s, default 0: patterns switch at once, as in the paper) blends
+    the offsets linearly from one pattern to the next over that time, starting at the
+    switch; it may not exceed the shortest interval between two schedule entries.
+    """
 
     patterns: Mapping[str, tuple[Vec2, ...]]
     schedule: tuple[ScheduleEntry, ...]
     graph: GraphConfig
+    transition_time: float = 0.0
 
     def __post_init__(self) -> None:
         check(len(self.patterns) >= 1, "patterns", "must define at least one pattern")
@@ -114,6 +134,14 @@ class FormationConfig:
                     f"schedule[{i}].start",
                     f"must be later than schedule[{i - 1}].start = {self.schedule[i - 1].start}",
                 )
+        starts = [entry.start for entry in self.schedule]
+        shortest = min((b - a for a, b in itertools.pairwise(starts)), default=math.inf)
+        check(
+            0 <= self.transition_time <= shortest,
+            "transition_time",
+            f"must be in [0, {shortest:g}] s, the shortest interval between schedule entries "
+            f"(got {self.transition_time})",
+        )
 
 
 @dataclass(frozen=True)
@@ -434,6 +462,14 @@ def _check_consistency(s: Scenario) -> None:
             f"formation.graph.neighbors[{j}]",
             "vehicle has neither the reference (mu = 0) nor a neighbor; Eq. 2 is undefined",
         )
+    top = s.current.speed * (1 + s.current.speed_spread)
+    check(
+        top < s.vehicles.u_max,
+        "current.speed",
+        f"the band's top speed speed·(1 + speed_spread) = {top:g} m/s must be below "
+        f"vehicles.u_max = {s.vehicles.u_max:g} m/s, or the vehicles cannot make headway: "
+        f"speed must be < {s.vehicles.u_max / (1 + s.current.speed_spread):.6g} m/s",
+    )
     dt = s.controller.dt
     check(
         s.duration >= dt,

@@ -35,9 +35,8 @@ from rhc_toolbox.config import options_of
 from rhc_toolbox.currents import GaussMarkovCurrent
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimators import Estimator, Observation, make_estimator
-from rhc_toolbox.formation import Formation, shift_trajectory
+from rhc_toolbox.formation import DesiredHorizon, Formation, shift_trajectory
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.reference import PolylineReference
 from rhc_toolbox.result import SimulationResult, Snapshot
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.solvers import Solver, SolveResult, SolveStatus
@@ -54,7 +53,7 @@ def believed_positions(broadcasts: FloatArray, horizon: int) -> FloatArray:
     return np.stack([shift_trajectory(b, horizon + 2)[:, :2] for b in broadcasts])
 
 
-def vehicle_parameters(
+def vehicle_problem(
     formation: Formation,
     j: int,
     t: float,
@@ -63,8 +62,9 @@ def vehicle_parameters(
     eta: FloatArray,
     believed: FloatArray,
     current: FloatArray,
-) -> ProblemParameters:
-    """Vehicle ``j``'s RHC problem data at time ``t`` (Eq. 2–4 desired horizon).
+) -> tuple[ProblemParameters, DesiredHorizon]:
+    """Vehicle ``j``'s RHC problem data at time ``t`` and its desired horizon (Eq. 2–4,
+    desired speeds and yaw rates saturated; the raw peaks are in the horizon).
 
     Parameters
     ----------
@@ -82,7 +82,7 @@ def vehicle_parameters(
         Vehicle ``j``'s current estimate V̂_c.
     """
     desired = formation.desired_horizon(j, t, dt, horizon, believed)
-    return ProblemParameters(
+    params = ProblemParameters(
         eta0=np.asarray(eta, dtype=float),
         eta_d=desired.eta_d,
         u_d=desired.u_d,
@@ -90,15 +90,28 @@ def vehicle_parameters(
         current=np.asarray(current, dtype=float),
         others=np.delete(believed, j, axis=0)[:, : horizon + 1],
     )
+    return params, desired
+
+
+def vehicle_parameters(
+    formation: Formation,
+    j: int,
+    t: float,
+    dt: float,
+    horizon: int,
+    eta: FloatArray,
+    believed: FloatArray,
+    current: FloatArray,
+) -> ProblemParameters:
+    """Vehicle ``j``'s RHC problem data at time ``t`` (see :func:`vehicle_problem`)."""
+    return vehicle_problem(formation, j, t, dt, horizon, eta, believed, current)[0]
 
 
 def initial_snapshot(scenario: Scenario, j: int = 0) -> ProblemParameters:
     """Vehicle ``j``'s problem at t = 0 of ``scenario`` (true initial current), as the
     simulator builds it: a realistic single-solve instance for benchmarks."""
     M, dt = scenario.controller.horizon, scenario.controller.dt
-    formation = Formation.from_config(
-        scenario.formation, PolylineReference.from_config(scenario.reference)
-    )
+    formation = Formation.from_scenario(scenario)
     eta = np.array(scenario.vehicles.initial, dtype=float)
     broadcasts = np.repeat(eta[:, None, :], M + 1, axis=1)
     current = GaussMarkovCurrent(
@@ -141,6 +154,9 @@ class StepRecord:
         True where the fallback plan was applied, shape (N,).
     snapshots
         The vehicles' problems when this step was asked for in ``snapshot_steps``.
+    desired_peaks
+        Per vehicle, the raw (unsaturated) peak desired speed and |yaw rate| of its
+        desired horizon, shape (N, 2).
     state
         True poses after the step, shape (N, 3).
     current_true
@@ -153,6 +169,7 @@ class StepRecord:
     inputs: FloatArray
     fallbacks: npt.NDArray[np.bool_]
     snapshots: tuple[Snapshot, ...]
+    desired_peaks: FloatArray
     state: FloatArray
     current_true: FloatArray
 
@@ -219,9 +236,7 @@ class ClosedLoop:
         self.solver_name = scenario.solver.name if factory is None else self.backend.name
         self.estimator_name = scenario.estimator.name
         self.estimator_options = scenario.estimator.options
-        self.formation = Formation.from_config(
-            scenario.formation, PolylineReference.from_config(scenario.reference)
-        )
+        self.formation = Formation.from_scenario(scenario)
         self.plant_step = model.plant_step_function(self.dt, self.n_vehicles)
         meas = scenario.measurement
         self._noise_scale = np.array([meas.position_std, meas.position_std, meas.heading_std])
@@ -287,12 +302,14 @@ class ClosedLoop:
         estimate = np.array(est.x, dtype=float)
         inputs = np.zeros((N, 2))
         fallbacks = np.zeros(N, dtype=bool)
+        peaks = np.zeros((N, 2))
         results: list[SolveResult] = []
         snapshots: list[Snapshot] = []
         for j in range(N):
-            params = vehicle_parameters(
+            params, desired = vehicle_problem(
                 self.formation, j, t, dt, M, self.measured[j], believed, est.x[j]
             )
+            peaks[j] = desired.u_d_peak, desired.omega_d_peak
             previous_plan = self.plans[j]
             warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
             if k in self.snapshot_steps:
@@ -326,6 +343,7 @@ class ClosedLoop:
             inputs=inputs,
             fallbacks=fallbacks,
             snapshots=tuple(snapshots),
+            desired_peaks=peaks,
             state=self.eta.copy(),
             current_true=self.current_true.copy(),
         )
@@ -351,6 +369,7 @@ class Recorder:
         self.costs = np.zeros((K, N))
         self.statuses = np.empty((K, N), dtype="<U16")
         self.fallbacks = np.zeros((K, N), dtype=bool)
+        self.desired_peaks = np.zeros((K, N, 2))
         self.components: dict[str, FloatArray] = {}
         self.snapshots: list[Snapshot] = []
         self.states[0] = loop.eta
@@ -362,6 +381,7 @@ class Recorder:
         self.estimates[k] = step.estimate
         self.inputs[k] = step.inputs
         self.fallbacks[k] = step.fallbacks
+        self.desired_peaks[k] = step.desired_peaks
         for j, result in enumerate(step.results):
             self.solve_times[k, j] = result.wall_time_s
             self.costs[k, j] = result.cost
@@ -396,6 +416,8 @@ class Recorder:
             costs=self.costs,
             statuses=self.statuses,
             fallbacks=self.fallbacks,
+            desired_speed_peak=self.desired_peaks[..., 0],
+            desired_yaw_rate_peak=self.desired_peaks[..., 1],
             components=types.MappingProxyType(self.components),
             wall_time_s=wall_time_s,
             snapshots=tuple(self.snapshots),
@@ -462,4 +484,5 @@ __all__ = [
     "run_loop",
     "simulate",
     "vehicle_parameters",
+    "vehicle_problem",
 ]

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -79,6 +82,13 @@ def test_list(capsys: pytest.CaptureFixture[str]) -> None:
         ["run", "--set", "vehicles.u_min=5"],
         ["run", "--set", "controller.gamma=nan"],
         ["run", "--set", "novalue"],
+        ["run", "--set", "reference.corner_radius=-1"],
+        ["run", "--set", "reference.corner_radius=11"],
+        ["run", "--set", "formation.transition_time=-1"],
+        ["run", "--set", "formation.transition_time=50"],
+        ["run", "--set", "current.speed=1.9"],
+        ["compare-solvers", "--set", "current.speed=1.9"],
+        ["compare-solvers", "--solvers", "ipopt", "--set", "solver.max_iter=0"],
     ],
 )
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(
@@ -96,3 +106,51 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
     assert len(lines) == 1 and lines[0].startswith("rhc-toolbox: error: ")
     assert "Traceback" not in proc.stderr
     assert not out.exists()
+
+
+def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path: Path) -> None:
+    """SIGINT in the middle of the closed loop (inside the compiled swarm driver)."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rhc_toolbox.cli", "run", "--out", str(out), "--plot"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stderr is not None
+    seen, deadline = b"", time.monotonic() + 120
+    while b"step" not in seen and time.monotonic() < deadline:  # the progress bar is up
+        chunk = os.read(proc.stderr.fileno(), 256)
+        if not chunk:
+            break
+        seen += chunk
+    time.sleep(0.3)
+    rest = b""
+    for _ in range(10):  # Ctrl-C; once seen to be lost (1 in ~30 runs): press it again
+        proc.send_signal(signal.SIGINT)
+        try:
+            rest = proc.communicate(timeout=2)[1]
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    text = (seen + rest).decode()
+    assert proc.returncode == 130, text[-500:]
+    assert "Traceback" not in text
+    lines = [line for line in text.replace("\r", "\n").splitlines() if "rhc-toolbox:" in line]
+    assert lines == ["rhc-toolbox: interrupted; nothing partial was written"]
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_ctrl_c_while_writing_figures_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import rhc_toolbox.plotting as plotting
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plotting, "plot_distances", interrupted)
+    out = tmp_path / "out"
+    args = ["run", "--out", str(out), "--plot", "--quiet", "--set", "duration=0.4"]
+    assert main([*args, "--set", "solver.particles=4", "--set", "solver.generations=1"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.iterdir())  # no staging folder either

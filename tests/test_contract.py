@@ -54,14 +54,29 @@ def test_seed_determinism(backend: solvers.Solver, problem: RHCProblem) -> None:
         assert not np.array_equal(a.inputs, c.inputs)
 
 
-def test_warm_start_is_respected(backend: solvers.Solver, problem: RHCProblem) -> None:
+@pytest.mark.parametrize("name", solvers.available())
+def test_warm_start_is_respected_when_asked_for(name: str, problem: RHCProblem) -> None:
     params = straight_params(problem)
     M = problem.horizon
     warm = problem.join(np.column_stack([np.full(M, 0.9), np.zeros(M)]))
-    result = backend.solve(params, warm, np.random.default_rng(0))
+    extra = {"warm_start": True, **SMALL} if name in SWARMS else {}
+    result = solvers.make(name, problem, **extra).solve(params, warm, np.random.default_rng(0))
     p = problem.pack(params)
-    # the swarm objective of every backend equals the shared cost when nothing is close
+    # every backend ranks by the shared cost, so it never returns worse than the warm start
     assert result.cost <= problem.evaluate_cost(warm, p) + 1e-9
+
+
+@pytest.mark.parametrize("name", sorted(SWARMS))
+def test_swarms_start_from_random_particles_by_default(name: str, problem: RHCProblem) -> None:
+    """Paper-faithful: without warm_start the given plan does not enter the swarm."""
+    params = straight_params(problem)
+    M = problem.horizon
+    warm = problem.join(np.column_stack([np.full(M, 0.9), np.zeros(M)]))
+    backend = solvers.make(name, problem, particles=4, generations=0)
+    assert backend.options.warm_start is False  # type: ignore[attr-defined]
+    cold = backend.solve(params, None, np.random.default_rng(0))
+    given = backend.solve(params, warm, np.random.default_rng(0))
+    np.testing.assert_array_equal(given.inputs, cold.inputs)
 
 
 def test_non_finite_parameters_give_a_failed_status(
