@@ -10,22 +10,26 @@ One symbolic RHC problem (CasADi), interchangeable backends, the paper scenario.
 from __future__ import annotations
 
 from rhc_toolbox.compare import Comparison, compare_solvers
-from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.errors import ScenarioError, StabilityWarning
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
 from rhc_toolbox.simulate import SimulationResult, simulate
+from rhc_toolbox.stability import GainReport, check_gains
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Comparison",
+    "GainReport",
     "ProblemParameters",
     "RHCProblem",
     "Scenario",
     "ScenarioError",
     "SimulationResult",
+    "StabilityWarning",
     "__version__",
+    "check_gains",
     "compare_solvers",
     "load_scenario",
     "simulate",

@@ -1,8 +1,9 @@
-"""Command line: ``rhc-toolbox run``, ``summarize``, ``compare-solvers``, ``bench`` and
-``list`` (DESIGN.md §6).
+"""Command line: ``rhc-toolbox run``, ``summarize``, ``compare-solvers``, ``check-gains``,
+``bench`` and ``list`` (DESIGN.md §6).
 
 Bad input (an invalid scenario field, an unknown name) is reported in one line naming
-the field and what is allowed, with exit code 2 and nothing written.
+the field and what is allowed, with exit code 2 and nothing written. ``check-gains``
+exits 1 when a stability condition (Eq. 21, 24, 25) fails, naming it.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
 
 EXIT_BAD_INPUT = 2
+EXIT_CONDITION_FAILED = 1
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -134,6 +136,21 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_check_gains(args: argparse.Namespace) -> int:
+    from rhc_toolbox.stability import check_gains
+
+    if args.samples < 0:
+        raise ScenarioError("--samples", f"must be an integer ≥ 0 (got {args.samples})")
+    scenario = _scenario(args)
+    report = check_gains(scenario, empirical_samples=args.samples, seed=args.check_seed)
+    print(json.dumps(report.to_dict(), indent=2) if args.json else report.table())
+    if report.holds:
+        return 0
+    names = ", ".join(c.name for c in report.failures)
+    print(f"rhc-toolbox: check-gains: failed: {names}", file=sys.stderr)
+    return EXIT_CONDITION_FAILED
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     print("scenarios:  " + ", ".join(bundled()))
     print("solvers:    " + ", ".join(solvers.available()))
@@ -192,6 +209,28 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--out", help="output folder (default: runs/<scenario>-compare-<source>)")
     comp.add_argument("--quiet", action="store_true", help="no progress bars")
     comp.set_defaults(func=_cmd_compare)
+
+    gains = sub.add_parser(
+        "check-gains",
+        help="check the stability conditions of Eq. 21, 24, 25 (exit 1 when one fails)",
+    )
+    gains.add_argument(
+        "scenario", nargs="?", default="paper-square", help="bundled name or TOML path"
+    )
+    gains.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
+    )
+    gains.add_argument("--json", action="store_true", help="print one JSON object")
+    gains.add_argument(
+        "--samples",
+        type=int,
+        default=2000,
+        help="terminal states sampled in Ω for the empirical Eq. 18 check (0: skip)",
+    )
+    gains.add_argument(
+        "--seed", dest="check_seed", type=int, default=0, help="seed of the random checks"
+    )
+    gains.set_defaults(func=_cmd_check_gains)
 
     bench = sub.add_parser("bench", help="per-vehicle solve times, full-run time, memory")
     bench.add_argument("--horizons", default="10,15,20,25,30", help="comma-separated M values")

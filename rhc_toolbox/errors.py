@@ -23,3 +23,11 @@ class ScenarioError(ValueError):
         """Return the same error with ``prefix`` prepended to the field path."""
         field = f"{prefix}.{self.field}" if self.field else prefix
         return ScenarioError(field, self.message)
+
+
+class StabilityWarning(UserWarning):
+    """The gains, weights or bounds of a scenario break a stability condition of Section 3.1.
+
+    Issued by :func:`rhc_toolbox.stability.warn_if_violated`; the message names the
+    failing conditions and their equations (Eq. 21, 24, 25).
+    """
