@@ -155,7 +155,7 @@ def motion_bounds(scenario: Scenario, formation: Formation | None = None) -> Mot
         )
     c, v = scenario.controller, scenario.vehicles
     dt = c.dt
-    times = dt * np.arange(scenario.steps + c.horizon + 3)
+    times: FloatArray = dt * np.arange(scenario.steps + c.horizon + 3, dtype=float)
     positions = positions_on_desired(formation, times)
     velocity = np.diff(positions, axis=1) / dt  # (N, K−1, 2)
     speed = np.linalg.norm(velocity, axis=2)

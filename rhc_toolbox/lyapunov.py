@@ -146,8 +146,15 @@ def _desired_rate(eta_d: Expr, u_d: Expr, omega_d: Expr) -> Expr:
     return ca.vertcat(u_d * ca.cos(eta_d[2]), u_d * ca.sin(eta_d[2]), omega_d)
 
 
-def _derivations() -> ca.Function:
-    """Function of the symbols → (η_e, η̇_e, ω, u_e, V̇, ġ + L), all derived by CasADi."""
+def closed_loop_derivatives() -> ca.Function:
+    """ġ + L and its pieces along the closed loop of Eq. 1 under Eq. 19, derived by CasADi.
+
+    Inputs: η (3), η_d (3), u_jd, ω_jd, V_c, ψ_c, γ, Q (3, the diagonal), R (2),
+    K = [K_x, K_ψ]. Outputs: η_e (3), η̇_e (3), the vehicle's yaw rate ω, u_e (2),
+    V̇ of Eq. 7 and ġ + L. Time derivatives are ∂/∂η·η̇ + ∂/∂η_d·η̇_d with η̇ from
+    :func:`rhc_toolbox.model.kinematics` (the current estimate equal to the truth) and the
+    desired point moving at u_jd along ψ_jd while turning at ω_jd.
+    """
     s = _Symbols(
         eta=ca.SX.sym("eta", 3),
         eta_d=ca.SX.sym("eta_d", 3),
@@ -250,7 +257,9 @@ def symbolic_check(points: int = 1000, seed: int = 0, tolerance: float = 1e-9) -
     Q = rng.uniform(0, 2, (3, n))
     R = rng.uniform(0, 2, (2, n))
     K = rng.uniform(1e-3, 10, (2, n))
-    out = _derivations().map(n)(eta, eta_d, u_d, omega_d, speed, direction, gamma, Q, R, K)
+    out = closed_loop_derivatives().map(n)(
+        eta, eta_d, u_d, omega_d, speed, direction, gamma, Q, R, K
+    )
     eta_e, eta_e_dot, omega, u_e, v_dot, total = (np.asarray(o, dtype=float) for o in out)
     v_dot, total, omega = v_dot.ravel(), total.ravel(), omega.ravel()
     psi = eta[2]
@@ -367,7 +376,7 @@ def empirical_check(
     direction = rng.uniform(*bands.current_direction, n)
     current = np.vstack([speed * np.cos(direction), speed * np.sin(direction)])
 
-    derived = _derivations().map(n)
+    derived = closed_loop_derivatives().map(n)
     instant = np.asarray(
         derived(
             eta,

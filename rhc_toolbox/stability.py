@@ -275,7 +275,8 @@ class GainReport:
             "symbolic": None if self.symbolic is None else asdict(self.symbolic),
             "empirical": None if self.empirical is None else asdict(self.empirical),
         }
-        return _finite(data)
+        plain: dict[str, Any] = _finite(data)
+        return plain
 
 
 _QUANTITY = {"u_jd": "u_jd", "omega_jd": "|ω_jd|"}

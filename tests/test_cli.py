@@ -96,3 +96,55 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
     assert len(lines) == 1 and lines[0].startswith("rhc-toolbox: error: ")
     assert "Traceback" not in proc.stderr
     assert not out.exists()
+
+
+def test_check_gains_paper_prints_the_table_and_exits_0(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["check-gains", "paper-square", "--samples", "200"]) == 0
+    out = capsys.readouterr().out
+    for text in ("Eq. 21 (x_e)", "Eq. 21 (ψ_e)", "Eq. 24", "Eq. 25", "margin", "admissible"):
+        assert text in out
+    assert "K_x ∈ [0.1002, 49.9]" in out and "+0.08" in out
+    assert out.rstrip().endswith("all conditions hold")
+
+
+@pytest.mark.parametrize(
+    ("override", "equation"),
+    [("controller.K_x=60", "Eq. 21"), ("controller.K_psi=0.6", "Eq. 25")],
+)
+def test_check_gains_failure_exits_1_naming_the_equation(
+    capsys: pytest.CaptureFixture[str], override: str, equation: str
+) -> None:
+    assert main(["check-gains", "--set", override, "--samples", "0"]) == 1
+    captured = capsys.readouterr()
+    assert f"FAILED: {equation}" in captured.out
+    assert f"failed: {equation}" in captured.err
+
+
+def test_check_gains_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check-gains", "--json", "--samples", "0", "--set", "controller.K_x=60"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["holds"] is False and data["failures"] == ["Eq. 21 (x_e)"]
+    assert data["empirical"] is None and data["symbolic"]["points"] == 1000
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["check-gains", "--set", "controller.K_x=abc"],
+        ["check-gains", "--set", "controller.K_psi=-1"],
+        ["check-gains", "--samples", "-3"],
+    ],
+)
+def test_check_gains_bad_input_exits_2_with_one_line(args: list[str]) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "rhc_toolbox.cli", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rhc-toolbox: error: ")
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
