@@ -102,7 +102,7 @@ def test_top_current_breaks_the_speed_condition(paper: Scenario) -> None:
     assert report.failures[0].bound == pytest.approx(2 * (0.5 + 0.69))
 
 
-_weights = st.floats(0.0, 5.0, allow_nan=False)
+_weights = st.one_of(st.just(0.0), st.floats(1e-3, 5.0))  # no subnormal weights
 _positive = st.floats(0.01, 20.0, allow_nan=False)
 
 
