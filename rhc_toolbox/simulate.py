@@ -40,6 +40,7 @@ from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.result import SimulationResult, Snapshot
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.solvers import Solver, SolveResult, SolveStatus
+from rhc_toolbox.stability import warn_if_violated
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -191,6 +192,13 @@ class ClosedLoop:
         Control steps k at which every vehicle's problem is recorded in the step's
         :attr:`StepRecord.snapshots`.
 
+    Notes
+    -----
+    Building the loop checks the stability conditions of Section 3.1
+    (:func:`rhc_toolbox.stability.warn_if_violated`): one
+    :class:`~rhc_toolbox.errors.StabilityWarning` when any fails, never an error; the
+    report is kept in :attr:`gain_report`.
+
     Examples
     --------
     >>> loop = ClosedLoop(load_scenario("paper-square", duration=1.0), solver="pso")
@@ -218,6 +226,7 @@ class ClosedLoop:
             scenario, estimator=scenario.estimator.named(estimator or scenario.estimator.name)
         )
         self.scenario = scenario
+        self.gain_report = warn_if_violated(scenario)  # one StabilityWarning, never fails
         self.steps = scenario.steps
         outside = sorted(k for k in set(snapshot_steps) if not 0 <= k < self.steps)
         if outside:

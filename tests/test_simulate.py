@@ -172,3 +172,21 @@ def test_loop_steps_one_at_a_time(short: Scenario) -> None:
     reference = simulate(short, solver="pso", seed=0)
     np.testing.assert_array_equal(np.stack([r.inputs for r in records]), reference.inputs)
     np.testing.assert_array_equal(records[-1].state, reference.states[-1])
+
+
+def test_simulate_warns_once_when_a_stability_condition_fails(short: Scenario) -> None:
+    import warnings
+
+    from rhc_toolbox.errors import StabilityWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        simulate(short, solver="pso", seed=0)
+    assert not [w for w in caught if issubclass(w.category, StabilityWarning)]
+    bad = load_scenario(
+        "paper-square", duration=0.4, **{"controller.K_x": 60.0, "solver.compiled": False}
+    )
+    with pytest.warns(StabilityWarning, match=r"Eq\. 21") as record:
+        result = simulate(bad, solver="pso", seed=0)
+    assert len([w for w in record if issubclass(w.category, StabilityWarning)]) == 1
+    assert np.isfinite(result.states).all()  # warned, not failed
