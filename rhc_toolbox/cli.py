@@ -1,5 +1,5 @@
-"""Command line: ``rhc-toolbox run``, ``summarize``, ``compare-solvers``, ``check-gains``,
-``bench`` and ``list`` (DESIGN.md §6).
+"""Command line: ``rhc-toolbox run``, ``study``, ``summarize``, ``compare-solvers``,
+``check-gains``, ``bench`` and ``list`` (DESIGN.md §6).
 
 Bad input (an invalid scenario field, an unknown name) is reported in one line naming
 the field and what is allowed, with exit code 2 and nothing written. ``check-gains``
@@ -161,8 +161,37 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
     return EXIT_CONDITION_FAILED
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from rhc_toolbox.study import run_study
+
+    result = run_study(
+        args.study,
+        args.out or Path("runs") / f"study-{Path(args.study).stem}",
+        runs=args.runs,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        quick=args.quick,
+        progress=not args.quiet,
+    )
+    incomplete = [c for c in result.cells if not c.complete]
+    print(
+        f"study {result.spec.name}: {len(result.cells)} cells, "
+        f"{result.computed} runs computed, {result.failed} failed, "
+        f"{len(incomplete)} cells incomplete"
+    )
+    for name in ("report.md", "table.md"):
+        if (result.root / name).exists():
+            print(f"wrote {result.root / name}")
+            break
+    return 0 if not result.failed else 1
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
+    from rhc_toolbox.studyfile import bundled_studies
+
     print("scenarios:  " + ", ".join(bundled()))
+    print("studies:    " + ", ".join(bundled_studies()))
     for title, specs in (("solvers", registry.BACKENDS), ("estimators", registry.ESTIMATORS)):
         print(f"{title}:")
         width = max(len(spec.name) for spec in specs)
@@ -255,7 +284,20 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="10 s scenario, small counts")
     bench.set_defaults(func=_cmd_bench)
 
-    lst = sub.add_parser("list", help="list bundled scenarios, solvers and estimators")
+    study = sub.add_parser(
+        "study", help="Monte Carlo study over a grid of cells × seeds (resumable, parallel)"
+    )
+    study.add_argument("study", help="bundled study (table1, fig8, ...) or a study TOML file")
+    study.add_argument("--runs", type=int, help="runs per cell (default: the study's)")
+    study.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    study.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://...)")
+    study.add_argument("--out", help="study folder (default: runs/study-<name>)")
+    study.add_argument("--resume", action="store_true", help="continue: skip finished runs")
+    study.add_argument("--quick", action="store_true", help="few runs, a shortened scenario")
+    study.add_argument("--quiet", action="store_true", help="no progress bar")
+    study.set_defaults(func=_cmd_study)
+
+    lst = sub.add_parser("list", help="list bundled scenarios, studies, solvers and estimators")
     lst.set_defaults(func=_cmd_list)
     return parser
 

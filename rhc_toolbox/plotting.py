@@ -33,28 +33,42 @@ def _color(j: int) -> str:
     return _COLORS[j % len(_COLORS)]
 
 
-def plot_trajectories(result: SimulationResult, snapshot_every: float = 20.0) -> Figure:
-    """Paths of all vehicles, the reference, and formation snapshots every ``snapshot_every`` s."""
+def plot_trajectories(
+    result: SimulationResult,
+    snapshot_every: float = 20.0,
+    window: tuple[float, float] | None = None,
+) -> Figure:
+    """Paths of all vehicles, the reference, and formation snapshots every
+    ``snapshot_every`` s (Fig. 6); with ``window = (t0, t1)`` only that part of the run
+    (Fig. 7 shows 60–110 s)."""
     fig = _figure(7.0, 6.5)
     ax = fig.add_subplot()
     ref = PolylineReference.from_config(result.scenario.reference)
     ax.plot(*ref.waypoints.T, color="0.6", lw=1.0, ls="--", label="reference")
-    states = result.states
+    t0, t1 = window if window is not None else (result.time[0], result.time[-1])
+    keep = np.flatnonzero((result.time >= t0 - 1e-9) & (result.time <= t1 + 1e-9))
+    states = result.states[keep]
+    times = result.time[keep]
     dt = result.scenario.controller.dt
     stride = max(1, round(snapshot_every / dt))
     for j in range(states.shape[1]):
         ax.plot(states[:, j, 0], states[:, j, 1], color=_color(j), lw=1.2, label=f"USV {j + 1}")
         ax.plot(states[0, j, 0], states[0, j, 1], "o", mfc="none", color=_color(j))
-    for k in range(0, len(result.time), stride):
+    for k in range(0, len(times), stride):
         pts = states[k, :, :2]
         ax.plot(*np.vstack([pts, pts[:1]]).T, color="0.2", lw=0.6, alpha=0.6)
         ax.scatter(pts[:, 0], pts[:, 1], c=[_color(j) for j in range(len(pts))], s=14, zorder=3)
-        ref_pos, _ = ref.pose([result.time[k]])
+        ref_pos, _ = ref.pose([times[k]])
         ax.plot(*ref_pos[0], "s", color="0.5", ms=5)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{result.scenario.name}: {result.solver}, seed {result.seed}")
+    span = "" if window is None else f", {t0:g}–{t1:g} s"
+    ax.set_title(f"{result.scenario.name}: {result.solver}, seed {result.seed}{span}")
+    if window is not None:
+        pad = 2.0
+        ax.set_xlim(states[..., 0].min() - pad, states[..., 0].max() + pad)
+        ax.set_ylim(states[..., 1].min() - pad, states[..., 1].max() + pad)
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
     return fig

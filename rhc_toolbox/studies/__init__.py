@@ -1,0 +1,1 @@
+"""Named studies shipped with the toolbox (``rhc-toolbox study NAME``): package data."""

@@ -1,0 +1,378 @@
+"""Monte Carlo studies: every (cell, run) of a study, in parallel, resumable.
+
+``run_study(spec, out)`` resolves the study's cells (:mod:`rhc_toolbox.studyfile`),
+gives run i of a cell the seed ``SeedSequence([study seed, cell key, i])`` — keyed by
+the cell and the run index, never by execution order — and executes the runs that are
+not done yet:
+
+- **serially** in this process (``workers = 1``), on a **local process pool**
+  (default: one worker per core), or on a **dask.distributed** cluster
+  (``scheduler="tcp://…"``, the optional extra ``distributed``). A worker builds one
+  :class:`~rhc_toolbox.simulate.ClosedLoop` per distinct scenario and resets it for
+  every run; compiled code is shared through the on-disk cache.
+- **Nothing is lost.** Workers only compute; this process writes each finished run
+  atomically as ``runs/<cell>/<i>.npz`` (the traces) and then ``runs/<cell>/<i>.json``
+  (its summary: the marker of a done run). A run counts as done only when both load
+  and match the cell and seed, so a truncated file is recomputed. A run that raises is
+  recorded under ``failed/`` with its traceback and the others carry on (the table
+  marks the cell incomplete); ``resume`` skips every done run and recomputes nothing.
+  Ctrl-C cancels what is queued and leaves only complete runs.
+
+Runs are stored by cell, not by study, so a ``paper`` study that includes ``table1``
+and ``fig8`` computes a cell they share once. Serial, local-parallel and dask
+execution give bit-identical summaries (timings aside) and tables.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import functools
+import io
+import json
+import os
+import shutil
+import traceback
+import zipfile
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from tqdm import tqdm
+
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.files import atomic_write
+from rhc_toolbox.scenario import scenario_from_dict
+from rhc_toolbox.studyfile import Cell, StudySpec, read_study
+
+FloatArray = npt.NDArray[np.float64]
+Traces = dict[str, npt.NDArray[np.floating[Any]]]
+
+TIMING_KEYS = ("wall_time_s", "solve_time_ms", "solve_components_ms")
+"""Summary entries that measure time: they differ between executions, nothing else does."""
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run to execute: a resolved scenario (plain data) and its seed."""
+
+    cell: str
+    index: int
+    seed: int
+    scenario: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a worker sends back: the summary and traces of a run, or a traceback."""
+
+    task: RunTask
+    summary: dict[str, Any] | None = None
+    traces: Traces = field(default_factory=dict)
+    error: str | None = None
+
+
+def run_seed(root: int, cell: str, index: int) -> int:
+    """The seed of run ``index`` of ``cell``: from ``SeedSequence([root, cell, index])``."""
+    sequence = np.random.SeedSequence([root, int(cell, 16), index])
+    return int(sequence.generate_state(1, dtype=np.uint32)[0])
+
+
+@functools.lru_cache(maxsize=8)
+def _loop(scenario_json: str) -> Any:
+    """One closed loop per distinct scenario in this worker, built once, reset per run."""
+    from rhc_toolbox.simulate import ClosedLoop
+
+    return ClosedLoop(scenario_from_dict(json.loads(scenario_json)))
+
+
+def execute(task: RunTask) -> RunOutcome:
+    """Run one task (in any worker): reuse the worker's loop for its scenario."""
+    from rhc_toolbox.simulate import run_loop
+
+    try:
+        loop = _loop(json.dumps(task.scenario, sort_keys=True))
+        result = run_loop(loop, task.seed)
+        distances = result.distances
+        traces: Traces = {
+            "time": result.time,
+            "errors": result.errors,
+            "states": result.states.astype(np.float32),
+            "min_distance": distances.min(axis=1) if distances.size else np.zeros(0),
+            "distances": distances.astype(np.float32),
+            "current_true": result.current_true.astype(np.float32),
+            "current_estimate": result.current_estimate.astype(np.float32),
+        }
+        summary = result.summary()
+        summary.update(cell=task.cell, run=task.index)
+        return RunOutcome(task, summary, traces)
+    except Exception:  # a failing run is recorded, the study carries on
+        return RunOutcome(task, error=traceback.format_exc())
+
+
+Runner = Callable[[RunTask], RunOutcome]
+
+
+class RunStore:
+    """The folder of a study's runs: ``runs/<cell>/<i>.{npz,json}``, ``failed/``."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.runs = root / "runs"
+        self.failed = root / "failed"
+
+    def _paths(self, cell: str, index: int) -> tuple[Path, Path]:
+        folder = self.runs / cell
+        return folder / f"{index}.json", folder / f"{index}.npz"
+
+    def load(self, cell: str, index: int, seed: int) -> dict[str, Any] | None:
+        """The summary of a done run, or None (missing, truncated, or another run's)."""
+        summary_path, traces_path = self._paths(cell, index)
+        try:
+            summary: dict[str, Any] = json.loads(summary_path.read_text(encoding="utf-8"))
+            with np.load(traces_path, allow_pickle=False) as data:
+                data["errors"]
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            return None
+        if summary.get("cell") != cell or summary.get("seed") != seed:
+            return None
+        return summary
+
+    def traces(self, cell: str, index: int) -> Traces:
+        """The stored traces of a done run."""
+        with np.load(self._paths(cell, index)[1], allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+
+    def save(self, outcome: RunOutcome) -> None:
+        """Write a finished run (traces, then the summary that marks it done) or its
+        failure, each file atomically."""
+        task = outcome.task
+        if outcome.summary is None:
+            self.failed.mkdir(parents=True, exist_ok=True)
+            text = f"cell {task.cell} run {task.index} seed {task.seed}\n{outcome.error}"
+            path = self.failed / f"{task.cell}-{task.index}.txt"
+            atomic_write(path, lambda f: f.write(text.encode()))
+            return
+        summary_path, traces_path = self._paths(task.cell, task.index)
+        summary_path.parent.mkdir(parents=True, exist_ok=True)
+        buffer = io.BytesIO()
+        arrays: dict[str, Any] = dict(outcome.traces)
+        np.savez_compressed(buffer, **arrays)
+        atomic_write(traces_path, lambda f: f.write(buffer.getvalue()))
+        text = json.dumps(outcome.summary, indent=1, sort_keys=True) + "\n"
+        atomic_write(summary_path, lambda f: f.write(text.encode()))
+        (self.failed / f"{task.cell}-{task.index}.txt").unlink(missing_ok=True)
+
+    def failure(self, cell: str, index: int) -> str | None:
+        """The recorded traceback of a failed run, if any."""
+        path = self.failed / f"{cell}-{index}.txt"
+        return path.read_text(encoding="utf-8") if path.exists() else None
+
+
+@dataclass(frozen=True)
+class CellRuns:
+    """The runs of one cell as stored: summaries of done runs, failures, expected count."""
+
+    cell: Cell
+    expected: int
+    summaries: tuple[dict[str, Any], ...]
+    indices: tuple[int, ...]
+    failures: tuple[int, ...]
+
+    @property
+    def complete(self) -> bool:
+        """Every expected run is done."""
+        return len(self.summaries) == self.expected
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """The cells of one study with their stored runs (from :func:`run_study`)."""
+
+    spec: StudySpec
+    root: Path
+    quick: bool
+    cells: tuple[CellRuns, ...]
+    computed: int
+    failed: int
+
+    @property
+    def store(self) -> RunStore:
+        """The run store the results were read from."""
+        return RunStore(self.root)
+
+
+def plan(spec: StudySpec, quick: bool) -> list[tuple[Cell, list[RunTask]]]:
+    """Every cell with its run tasks (seeds keyed by the cell and the run index)."""
+    runs = spec.run_count(quick)
+    out = []
+    for cell in spec.cells(quick):
+        data = cell.scenario.to_dict()
+        tasks = [RunTask(cell.key, i, run_seed(spec.seed, cell.key, i), data) for i in range(runs)]
+        out.append((cell, tasks))
+    return out
+
+
+def _pool_outcomes(tasks: list[RunTask], workers: int, runner: Runner) -> Iterator[RunOutcome]:
+    if workers == 1:
+        yield from map(runner, tasks)
+        return
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+    try:
+        futures = [pool.submit(runner, t) for t in tasks]
+        for future in concurrent.futures.as_completed(futures):
+            yield future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _dask_outcomes(tasks: list[RunTask], scheduler: str, runner: Runner) -> Iterator[RunOutcome]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ScenarioError(
+            "--scheduler", 'needs dask.distributed: pip install -e ".[distributed]"'
+        ) from None
+    client = Client(scheduler)
+    try:
+        futures = client.map(runner, tasks, pure=False)
+        for future in as_completed(futures):
+            outcome: RunOutcome = future.result()
+            yield outcome
+    finally:
+        client.close()
+
+
+def _outcomes(
+    tasks: list[RunTask], workers: int, scheduler: str | None, runner: Runner
+) -> Iterator[RunOutcome]:
+    if scheduler:
+        return _dask_outcomes(tasks, scheduler, runner)
+    return _pool_outcomes(tasks, workers, runner)
+
+
+def collect(spec: StudySpec, root: Path, quick: bool) -> tuple[CellRuns, ...]:
+    """Read the stored runs of every cell of ``spec`` (done and failed)."""
+    store = RunStore(root)
+    cells = []
+    for cell, tasks in plan(spec, quick):
+        done = [(t.index, store.load(t.cell, t.index, t.seed)) for t in tasks]
+        cells.append(
+            CellRuns(
+                cell=cell,
+                expected=len(tasks),
+                summaries=tuple(s for _, s in done if s is not None),
+                indices=tuple(i for i, s in done if s is not None),
+                failures=tuple(
+                    t.index for t in tasks if store.failure(t.cell, t.index) is not None
+                ),
+            )
+        )
+    return tuple(cells)
+
+
+def _studies(spec: StudySpec) -> list[StudySpec]:
+    """The studies that carry runs: the included ones for a paper study, else itself."""
+    return [read_study(name) for name in spec.include] if spec.include else [spec]
+
+
+def run_study(
+    spec: StudySpec | str | Path,
+    out: str | Path,
+    *,
+    runs: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    quick: bool = False,
+    progress: bool = True,
+    runner: Runner = execute,
+) -> StudyResult:
+    """Execute every run of a study that is not done yet, then write its report.
+
+    Parameters
+    ----------
+    spec
+        A :class:`~rhc_toolbox.studyfile.StudySpec`, a bundled study name or a file.
+    out
+        The study folder (runs, tables, figures, report).
+    runs
+        Override the runs per cell.
+    workers
+        Local processes (default: the study's ``workers``, else one per core; 1 runs
+        in this process).
+    scheduler
+        Address of a dask.distributed scheduler to run on instead.
+    resume
+        Continue a study in ``out``: done runs are skipped, nothing is recomputed.
+        Without it, a folder that already holds runs is an error.
+    quick
+        The study's ``[quick]`` mode (few runs, a shortened scenario).
+    progress
+        A progress bar with ETA over runs.
+    runner
+        The function that executes one :class:`RunTask` (the default builds the loop;
+        tests inject failures through it). Must be picklable for pools and dask.
+    """
+    if not isinstance(spec, StudySpec):
+        spec = read_study(spec)
+    if runs is not None and runs < 1:
+        raise ScenarioError("--runs", f"must be ≥ 1 (got {runs})")
+    root = Path(out)
+    store = RunStore(root)
+    if store.runs.exists() and any(store.runs.iterdir()) and not resume:
+        raise ScenarioError(
+            "--out", f"{root} already holds study runs; pass --resume to continue it"
+        )
+    if workers is not None and workers < 1:
+        raise ScenarioError("--workers", f"must be ≥ 1 (got {workers})")
+    studies = [_with_runs(s, runs, quick) if runs else s for s in _studies(spec)]
+    clean_staging(root)
+    n_workers = workers or spec.workers or os.cpu_count() or 1
+    pending: dict[tuple[str, int], RunTask] = {}
+    for study in studies:
+        for _, tasks in plan(study, quick):
+            for t in tasks:
+                if store.load(t.cell, t.index, t.seed) is None:
+                    pending.setdefault((t.cell, t.index), t)
+    todo = list(pending.values())
+    failed = 0
+    bar = tqdm(total=len(todo), desc=f"study {spec.name}", unit="run", disable=not progress)
+    try:
+        for outcome in _outcomes(todo, n_workers, scheduler, runner):
+            store.save(outcome)
+            failed += outcome.summary is None
+            bar.update()
+    finally:
+        bar.close()
+    from rhc_toolbox.study_report import write_report
+
+    result = StudyResult(spec, root, quick, collect_all(studies, root, quick), len(todo), failed)
+    write_report(result, studies)
+    return result
+
+
+def collect_all(studies: Iterable[StudySpec], root: Path, quick: bool) -> tuple[CellRuns, ...]:
+    """The stored runs of every cell of several studies (each cell once, in order)."""
+    seen: dict[str, CellRuns] = {}
+    for study in studies:
+        for cell_runs in collect(study, root, quick):
+            seen.setdefault(cell_runs.cell.key, cell_runs)
+    return tuple(seen.values())
+
+
+def _with_runs(spec: StudySpec, runs: int, quick: bool) -> StudySpec:
+    from dataclasses import replace
+
+    return replace(spec, quick_runs=runs) if quick else replace(spec, runs=runs)
+
+
+def clean_staging(root: Path) -> None:
+    """Remove temporary files an interrupted writer may have left (``.*`` in run folders)."""
+    for path in (root / "runs").glob("*/.*"):
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)

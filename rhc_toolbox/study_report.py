@@ -1,0 +1,251 @@
+"""Tables, figures and the report of a study (``table.csv``, ``table.md``, PNGs,
+``report.md``).
+
+Per cell: the runs done out of those expected (a cell with missing or failed runs is
+marked incomplete), N_co and N_total = windows × runs, p_ca = (1 − N_co/N_total)·100 %
+with a percentile-bootstrap 95 % interval over runs, the mean steady error with its
+interval, the mean error, the smallest distance, the collision events and, with an
+estimator other than truth, the current RMSE. Timings (which differ between
+executions) go to ``timing.csv`` only, so ``table.csv`` is identical whichever way the
+runs were executed.
+
+Reports by kind: ``table`` (Table 1, ablations, estimators), ``timeseries`` (Fig. 8:
+mean e(t) with a 10–90 % band over runs), ``timing`` (Fig. 9: per-vehicle solve time
+and components vs M), ``paper`` (the included studies, Figs. 6, 7 and 10 from the best
+runs, and ``report.md`` beside the paper's published numbers).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from rhc_toolbox.files import atomic_write
+
+if TYPE_CHECKING:
+    from rhc_toolbox.study import CellRuns, StudyResult
+    from rhc_toolbox.studyfile import StudySpec
+
+FloatArray = npt.NDArray[np.float64]
+
+PAPER_TABLE1 = {  # V_c: (RHPSO N_co, p_ca %, proposed N_co, p_ca %), N_total = 90
+    0.2: (32, 64.0, 2, 97.8),
+    0.3: (27, 70.0, 6, 93.3),
+    0.4: (30, 67.7, 15, 83.3),
+}
+"""The paper's Table 1."""
+
+BOOTSTRAP_SAMPLES = 2000
+
+
+def bootstrap_interval(
+    values: Sequence[float] | FloatArray,
+    statistic: Callable[[FloatArray], float] = lambda x: float(np.mean(x)),
+    level: float = 0.95,
+    samples: int = BOOTSTRAP_SAMPLES,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of ``statistic`` over ``values`` (resampled with
+    replacement ``samples`` times; deterministic for a seed). NaNs for no values."""
+    data = np.asarray(values, dtype=float)
+    if data.size == 0:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    index = rng.integers(0, data.size, size=(samples, data.size))
+    stats = np.array([statistic(data[row]) for row in index])
+    tail = 100 * (1 - level) / 2
+    low, high = np.percentile(stats, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def cell_row(cell_runs: CellRuns) -> dict[str, Any]:
+    """One table row: the cell's axes, completeness and statistics (no timings)."""
+    summaries = cell_runs.summaries
+    row: dict[str, Any] = dict(cell_runs.cell.label)
+    row["cell"] = cell_runs.cell.key
+    row["runs"] = len(summaries)
+    row["expected"] = cell_runs.expected
+    row["status"] = (
+        "complete"
+        if cell_runs.complete
+        else f"incomplete ({len(summaries)}/{cell_runs.expected}"
+        + (f", {len(cell_runs.failures)} failed)" if cell_runs.failures else ")")
+    )
+    windows = np.array([s["collisions_per_window"] for s in summaries], dtype=float)
+    per_run = windows.sum(axis=1) if windows.size else np.zeros(0)
+    n_windows = windows.shape[1] if windows.ndim == 2 and windows.size else 0
+    n_co, n_total = int(per_run.sum()), n_windows * len(summaries)
+    row["N_co"], row["N_total"] = n_co, n_total
+    row["p_ca"] = 100 * (1 - n_co / n_total) if n_total else math.nan
+    low, high = bootstrap_interval(
+        per_run, lambda x: 100 * (1 - x.sum() / (n_windows * x.size)) if n_windows else math.nan
+    )
+    row["p_ca_low"], row["p_ca_high"] = low, high
+    steady = [s["steady_error"] for s in summaries]
+    row["steady_error"] = float(np.mean(steady)) if steady else math.nan
+    row["steady_low"], row["steady_high"] = bootstrap_interval(steady)
+    row["mean_error"] = float(np.mean([s["mean_error"] for s in summaries])) if steady else math.nan
+    distances = [s["min_distance"] for s in summaries if s["min_distance"] is not None]
+    row["min_distance"] = min(distances) if distances else math.nan
+    row["collision_events"] = sum(len(s["collision_events"]) for s in summaries)
+    rmse = [s["current_rmse"]["mean"] for s in summaries if isinstance(s.get("current_rmse"), dict)]
+    row["current_rmse"] = float(np.mean(rmse)) if rmse else math.nan
+    return row
+
+
+def timing_row(cell_runs: CellRuns) -> dict[str, Any]:
+    """Median per-vehicle solve time and components of a cell (ms, median over runs)."""
+    row: dict[str, Any] = dict(cell_runs.cell.label)
+    row["cell"] = cell_runs.cell.key
+    row["horizon"] = cell_runs.cell.scenario.controller.horizon
+    row["solver"] = cell_runs.cell.scenario.solver.name
+    s = cell_runs.summaries
+    for key in ("median", "p95"):
+        row[f"solve_{key}_ms"] = (
+            float(np.median([r["solve_time_ms"][key] for r in s])) if s else math.nan
+        )
+    names = sorted({k for r in s for k in r.get("solve_components_ms", {})})
+    for name in names:
+        row[f"component_{name}_ms"] = float(
+            np.median([r["solve_components_ms"].get(name, 0.0) for r in s])
+        )
+    return row
+
+
+def _csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, columns)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write(path, lambda f: f.write(buffer.getvalue().encode()))
+
+
+def _fmt(value: Any, digits: int = 3) -> str:
+    if isinstance(value, float):
+        return "–" if math.isnan(value) else f"{value:.{digits}f}"
+    return str(value)
+
+
+def markdown(rows: Sequence[dict[str, Any]], axes: Sequence[str]) -> str:
+    """The cell table in Markdown, one row per cell, with intervals."""
+    head = [*axes, "runs", "N_co / N_total", "p_ca (%) [95 % CI]", "steady_error [95 % CI]"]
+    head += ["mean_error", "min distance (m)", "events", "current RMSE", "status"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [_fmt(r.get(a, "")) for a in axes]
+        cells += [
+            f"{r['runs']}",
+            f"{r['N_co']} / {r['N_total']}",
+            f"{_fmt(r['p_ca'], 1)} [{_fmt(r['p_ca_low'], 1)}, {_fmt(r['p_ca_high'], 1)}]",
+            f"{_fmt(r['steady_error'])} [{_fmt(r['steady_low'])}, {_fmt(r['steady_high'])}]",
+            _fmt(r["mean_error"]),
+            _fmt(r["min_distance"], 2),
+            str(r["collision_events"]),
+            _fmt(r["current_rmse"], 4),
+            r["status"],
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> None:
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
+
+
+def error_band_figure(result: StudyResult, cells: Sequence[CellRuns]) -> Figure:
+    """Fig. 8: mean e(t) over each cell's runs with a 10–90 % band."""
+    fig = _figure(8.0, 4.2)
+    ax = fig.add_subplot()
+    for cell_runs in cells:
+        if not cell_runs.indices:
+            continue
+        traces = [result.store.traces(cell_runs.cell.key, i) for i in cell_runs.indices]
+        time = traces[0]["time"]
+        errors = np.stack([t["errors"] for t in traces])
+        (line,) = ax.plot(time, errors.mean(axis=0), lw=1.3, label=cell_runs.cell.title)
+        low, high = np.percentile(errors, [10, 90], axis=0)
+        ax.fill_between(time, low, high, color=line.get_color(), alpha=0.15, lw=0)
+    for corner in (40.0, 80.0, 120.0):
+        ax.axvline(corner, color="0.7", lw=0.8, ls=":")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("e(t), Eq. 29 (mean, 10–90 % band)")
+    ax.set_yscale("log")
+    ax.set_title(f"{result.spec.name}: mean formation error over runs")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def timing_figure(rows: Sequence[dict[str, Any]]) -> Figure:
+    """Fig. 9: per-vehicle solve time vs horizon per backend, components dashed."""
+    fig = _figure(7.0, 4.2)
+    ax = fig.add_subplot()
+    for solver in dict.fromkeys(r["solver"] for r in rows):
+        mine = sorted((r for r in rows if r["solver"] == solver), key=lambda r: r["horizon"])
+        m = [r["horizon"] for r in mine]
+        (line,) = ax.plot(m, [r["solve_median_ms"] for r in mine], marker="o", label=solver)
+        components = sorted({k for r in mine for k in r if k.startswith("component_")})
+        for style, name in zip(("--", "-.", ":", (0, (1, 3))), components, strict=False):
+            values = [r.get(name, math.nan) for r in mine]
+            label = f"{solver}: {name[len('component_') : -3]}"
+            ax.plot(m, values, ls=style, color=line.get_color(), lw=0.9, label=label)
+    ax.set_xlabel("prediction steps M")
+    ax.set_ylabel("per-vehicle solve time, median (ms)")
+    ax.set_title("Solve time per optimisation of one USV")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def axes_of(study: StudySpec) -> list[str]:
+    """The axis paths of a study, in order."""
+    return [p for axis in study.axes for p in axis.paths]
+
+
+def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> dict[str, Any]:
+    """``table.csv``, ``table.md``, ``timing.csv`` and the study's figure into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    keys = {c.key for c in study.cells(result.quick)}
+    cells = [c for c in result.cells if c.cell.key in keys]
+    rows = [cell_row(c) for c in cells]
+    timing = [timing_row(c) for c in cells]
+    _csv(rows, folder / "table.csv")
+    _csv(timing, folder / "timing.csv")
+    text = f"# {study.name}\n\n{markdown(rows, axes_of(study))}\n"
+    atomic_write(folder / "table.md", lambda f: f.write(text.encode()))
+    out: dict[str, Any] = {"rows": rows, "timing": timing, "cells": cells, "figure": None}
+    if study.report == "timeseries":
+        out["figure"] = folder / f"{study.name}.png"
+        _save(error_band_figure(result, cells), out["figure"])
+    elif study.report == "timing":
+        out["figure"] = folder / f"{study.name}.png"
+        _save(timing_figure(timing), out["figure"])
+    return out
+
+
+def write_report(result: StudyResult, studies: Sequence[StudySpec]) -> None:
+    """Every included study's outputs, and for a paper study the figures and report."""
+    root = result.root
+    if result.spec.report != "paper":
+        write_study_outputs(result, studies[0], root)
+        return
+    outputs = {s.name: write_study_outputs(result, s, root / s.name) for s in studies}
+    from rhc_toolbox.paper_report import write_paper_report
+
+    write_paper_report(result, outputs)

@@ -1,0 +1,232 @@
+"""Studies: grids from TOML, seeds keyed by cell and run, serial = pool = dask, resume,
+failures, truncated files, bootstrap intervals, bad study files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.study import TIMING_KEYS, RunOutcome, RunTask, execute, run_seed, run_study
+from rhc_toolbox.study_report import bootstrap_interval
+from rhc_toolbox.studyfile import bundled_studies, read_study, study_from_dict
+
+TINY: dict[str, Any] = {
+    "name": "tiny",
+    "base": "paper-square",
+    "runs": 2,
+    "seed": 7,
+    "set": {
+        "duration": 1.0,
+        "solver.particles": 6,
+        "solver.generations": 3,
+        "solver.candidates": 12,
+    },
+    "axis": [
+        {"path": "solver.name", "values": ["pso", "smc-pso"]},
+        {"path": "current.speed", "values": [0.2, 0.4]},
+    ],
+}
+
+
+def without_timing(root: Path) -> dict[str, dict[str, Any]]:
+    out = {}
+    for path in sorted((root / "runs").glob("*/*.json")):
+        summary = json.loads(path.read_text())
+        out[f"{path.parent.name}/{path.name}"] = {
+            k: v for k, v in summary.items() if k not in TIMING_KEYS
+        }
+    return out
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("serial")
+    run_study(study_from_dict(TINY), root, workers=1, progress=False)
+    return root
+
+
+def test_grid_cells_and_seeds_keyed_by_cell_and_run(serial: Path) -> None:
+    spec = study_from_dict(TINY)
+    cells = spec.cells()
+    assert len(cells) == 4 and len({c.key for c in cells}) == 4
+    assert [dict(c.label) for c in cells][1] == {"solver.name": "pso", "current.speed": 0.4}
+    summaries = without_timing(serial)
+    assert len(summaries) == 8
+    for name, s in summaries.items():
+        cell, index = name.split("/")
+        assert s["seed"] == run_seed(7, cell, int(index[: -len(".json")]))
+    assert len({s["seed"] for s in summaries.values()}) == 8
+    table = (serial / "table.md").read_text()
+    assert table.count("| complete |") == 4
+
+
+def test_serial_pool_and_dask_give_identical_results(serial: Path, tmp_path: Path) -> None:
+    pool = tmp_path / "pool"
+    run_study(study_from_dict(TINY), pool, workers=2, progress=False)
+    assert without_timing(pool) == without_timing(serial)
+    assert (pool / "table.csv").read_bytes() == (serial / "table.csv").read_bytes()
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        dask = tmp_path / "dask"
+        run_study(study_from_dict(TINY), dask, scheduler=cluster.scheduler_address, progress=False)
+    assert without_timing(dask) == without_timing(serial)
+    assert (dask / "table.csv").read_bytes() == (serial / "table.csv").read_bytes()
+
+
+class Interrupt:
+    """A runner that raises KeyboardInterrupt after ``after`` runs (picklable)."""
+
+    def __init__(self, after: int) -> None:
+        self.after, self.calls = after, 0
+
+    def __call__(self, task: RunTask) -> RunOutcome:
+        if self.calls >= self.after:
+            raise KeyboardInterrupt
+        self.calls += 1
+        return execute(task)
+
+
+class Counting:
+    def __init__(self) -> None:
+        self.tasks: list[RunTask] = []
+
+    def __call__(self, task: RunTask) -> RunOutcome:
+        self.tasks.append(task)
+        return execute(task)
+
+
+def test_resume_after_an_interrupt_recomputes_nothing_finished(
+    serial: Path, tmp_path: Path
+) -> None:
+    root = tmp_path / "study"
+    with pytest.raises(KeyboardInterrupt):
+        run_study(study_from_dict(TINY), root, workers=1, progress=False, runner=Interrupt(3))
+    done = without_timing(root)
+    assert len(done) == 3  # only complete runs are left
+    assert not [p for p in (root / "runs").rglob(".*")]  # no temporary files
+    with pytest.raises(ScenarioError, match="--resume"):
+        run_study(study_from_dict(TINY), root, workers=1, progress=False)
+    counting = Counting()
+    result = run_study(
+        study_from_dict(TINY), root, workers=1, resume=True, progress=False, runner=counting
+    )
+    assert len(counting.tasks) == 5 and result.computed == 5
+    assert not {f"{t.cell}/{t.index}.json" for t in counting.tasks} & set(done)
+    assert without_timing(root) == without_timing(serial)
+    again = Counting()
+    run_study(study_from_dict(TINY), root, workers=1, resume=True, progress=False, runner=again)
+    assert again.tasks == []
+
+
+def failing(task: RunTask) -> RunOutcome:
+    """Fails run 1 of every smc-pso cell (picklable for the pool)."""
+    if task.index == 1 and task.scenario["solver"]["name"] == "smc-pso":
+        try:
+            raise RuntimeError("injected failure")
+        except RuntimeError:
+            import traceback
+
+            return RunOutcome(task, error=traceback.format_exc())
+    return execute(task)
+
+
+def test_a_failing_run_is_recorded_and_the_others_carry_on(tmp_path: Path) -> None:
+    result = run_study(study_from_dict(TINY), tmp_path, workers=2, progress=False, runner=failing)
+    assert result.failed == 2 and result.computed == 8
+    assert sorted(len(c.summaries) for c in result.cells) == [1, 1, 2, 2]
+    failures = list((tmp_path / "failed").glob("*.txt"))
+    assert len(failures) == 2 and "injected failure" in failures[0].read_text()
+    table = (tmp_path / "table.md").read_text()
+    assert table.count("incomplete (1/2, 1 failed)") == 2 and table.count("| complete |") == 2
+    # resuming retries exactly the failed runs
+    counting = Counting()
+    run_study(
+        study_from_dict(TINY), tmp_path, workers=1, resume=True, progress=False, runner=counting
+    )
+    assert sorted(t.index for t in counting.tasks) == [1, 1]
+    assert not list((tmp_path / "failed").glob("*.txt"))
+
+
+def test_a_truncated_file_is_not_counted_as_done(serial: Path, tmp_path: Path) -> None:
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(serial, root)
+    summary = sorted((root / "runs").glob("*/0.json"))[0]
+    summary.write_text(summary.read_text()[:40])  # cut mid-file
+    traces = sorted((root / "runs").glob("*/1.npz"))[0]
+    traces.write_bytes(traces.read_bytes()[:100])
+    counting = Counting()
+    run_study(study_from_dict(TINY), root, workers=1, resume=True, progress=False, runner=counting)
+    assert len(counting.tasks) == 2
+    assert without_timing(root) == without_timing(serial)
+
+
+def test_bootstrap_interval_of_a_bernoulli_sample_covers_its_mean() -> None:
+    rng = np.random.default_rng(0)
+    sample = (rng.random(200) < 0.3).astype(float)
+    low, high = bootstrap_interval(sample)
+    assert low < sample.mean() < high
+    assert 0.2 < low < 0.3 < high < 0.4  # about ±1.96·√(p(1−p)/n) = ±0.064
+    assert bootstrap_interval(sample) == (low, high)  # deterministic
+    assert bootstrap_interval(np.ones(10)) == (1.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"typo": 1}, "typo"),
+        ({"axis": [{"path": "solver.name", "values": []}]}, r"axis\[0\]\.values"),
+        ({"axis": [{"path": "solver.generationz", "values": [1]}]}, "solver.generationz"),
+        (
+            {"axis": [{"paths": ["solver.name", "current.speed"], "values": [["pso"]]}]},
+            r"values\[0\]",
+        ),
+        ({"axis": [{"path": "current.speed", "values": [-1.0]}]}, "current.speed"),
+        ({"runs": 0}, "runs"),
+        ({"report": "pie"}, "report"),
+    ],
+)
+def test_bad_study_files(change: dict[str, Any], field: str) -> None:
+    with pytest.raises(ScenarioError, match=field):
+        study_from_dict({**TINY, **change})
+
+
+def test_bad_study_file_on_the_command_line(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text('name = "bad"\n[[axis]]\npath = "solver.particlez"\nvalues = [3]\n')
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "rhc_toolbox.cli", "study", str(path), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "solver.particlez" in lines[0] and "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path) -> None:
+    names = bundled_studies()
+    assert {"table1", "fig8", "ablation", "fig9", "paper"} <= set(names)
+    for name in names:
+        read_study(name)
+    result = run_study("paper", tmp_path, quick=True, progress=False)
+    assert result.failed == 0 and all(c.complete for c in result.cells)
+    report = (tmp_path / "report.md").read_text()
+    for heading in ("Table 1", "Fig. 8", "Ablation", "Fig. 9", "Figs. 6, 7 and 10"):
+        assert heading in report
+    for figure in ("fig8/fig8.png", "fig9/fig9.png", "fig6_smc_pso.png", "fig10_pso.png"):
+        assert (tmp_path / figure).stat().st_size > 1000
+    assert "re-simulated bit for bit" in report
