@@ -1,7 +1,17 @@
-"""Figures of a run: trajectories with formation snapshots, e(t), pairwise distances.
+"""Figures of the paper, one function each, every one returning a
+:class:`~matplotlib.figure.Figure` (built on the Agg canvas: no display, no pyplot
+state, never ``show()``).
 
-Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, so nothing
-here needs a display or touches pyplot's global state.
+Of one run (this module): trajectories with formation polygons and the reference
+(Fig. 6), a time-window zoom of them (Fig. 7), e(t) of Eq. 29, pairwise distances with
+the 2ρ and d_safe lines (Fig. 10), and the animation. Of many runs or a study, from plain
+inputs, re-exported here: mean e(t) with its spread over runs (Fig. 8,
+:func:`plot_error_bands`), solve time against the horizon with components (Fig. 9,
+:func:`plot_solve_times`), and the admissible gain region of Eq. 21 and Eq. 25 over
+(K_x, K_ψ) (:func:`plot_gain_regions`).
+
+Colours come from :func:`rhc_toolbox.plot_style.vehicle_colors`: distinct for up to 20
+vehicles (tab10, then tab20) and beyond; legends stay short for many vehicles.
 """
 
 from __future__ import annotations
@@ -12,25 +22,43 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.artist import Artist
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from rhc_toolbox.plot_gains import admissible_gains, plot_gain_regions
+from rhc_toolbox.plot_studies import (
+    error_series,
+    plot_error_bands,
+    plot_solve_times,
+    solve_time_series,
+)
+from rhc_toolbox.plot_style import new_figure, vehicle_colors
 from rhc_toolbox.reference import PolylineReference
 
 if TYPE_CHECKING:
     from rhc_toolbox.result import SimulationResult
 
-_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+__all__ = [
+    "admissible_gains",
+    "animate",
+    "error_series",
+    "plot_distances",
+    "plot_error_bands",
+    "plot_errors",
+    "plot_gain_regions",
+    "plot_solve_times",
+    "plot_trajectories",
+    "save_figures",
+    "solve_time_series",
+]
 
+INLINE_LEGEND = 8
+"""Up to this many vehicles the trajectory legend sits inside the axes; beyond, outside."""
 
-def _figure(width: float = 7.0, height: float = 5.0) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
+CLOSEST_PAIRS = 3
+"""Pairs named in the distance figure when there are too many to name them all."""
 
-
-def _color(j: int) -> str:
-    return _COLORS[j % len(_COLORS)]
+_HIGHLIGHT = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:cyan")
+"""Colours of the named closest pairs: none is red or orange, the colours of the lines."""
 
 
 def plot_trajectories(
@@ -40,8 +68,28 @@ def plot_trajectories(
 ) -> Figure:
     """Paths of all vehicles, the reference, and formation snapshots every
     ``snapshot_every`` s (Fig. 6); with ``window = (t0, t1)`` only that part of the run
-    (Fig. 7 shows 60–110 s)."""
-    fig = _figure(7.0, 6.5)
+    (Fig. 7 shows 60–110 s).
+
+    Parameters
+    ----------
+    result
+        One closed-loop run.
+    snapshot_every
+        Seconds between formation polygons (vehicles joined in index order, the
+        reference's position at that time as a grey square).
+    window
+        Optional time window ``(t0, t1)`` in s (Fig. 7).
+
+    Returns
+    -------
+    Figure
+        One axes; one colour per vehicle (distinct for any N), the legend inside for up
+        to 8 vehicles and beside the axes, in two columns, beyond.
+    """
+    n = result.states.shape[1]
+    colors = vehicle_colors(n)
+    wide = n > INLINE_LEGEND
+    fig = new_figure(9.0 if wide else 7.0, 6.5)
     ax = fig.add_subplot()
     ref = PolylineReference.from_config(result.scenario.reference)
     ax.plot(*ref.waypoints.T, color="0.6", lw=1.0, ls="--", label="reference")
@@ -52,12 +100,12 @@ def plot_trajectories(
     dt = result.scenario.controller.dt
     stride = max(1, round(snapshot_every / dt))
     for j in range(states.shape[1]):
-        ax.plot(states[:, j, 0], states[:, j, 1], color=_color(j), lw=1.2, label=f"USV {j + 1}")
-        ax.plot(states[0, j, 0], states[0, j, 1], "o", mfc="none", color=_color(j))
+        ax.plot(states[:, j, 0], states[:, j, 1], color=colors[j], lw=1.2, label=f"USV {j + 1}")
+        ax.plot(states[0, j, 0], states[0, j, 1], "o", mfc="none", color=colors[j])
     for k in range(0, len(times), stride):
         pts = states[k, :, :2]
         ax.plot(*np.vstack([pts, pts[:1]]).T, color="0.2", lw=0.6, alpha=0.6)
-        ax.scatter(pts[:, 0], pts[:, 1], c=[_color(j) for j in range(len(pts))], s=14, zorder=3)
+        ax.scatter(pts[:, 0], pts[:, 1], c=colors, s=14, zorder=3)
         ref_pos, _ = ref.pose([times[k]])
         ax.plot(*ref_pos[0], "s", color="0.5", ms=5)
     ax.set_aspect("equal")
@@ -69,19 +117,24 @@ def plot_trajectories(
         pad = 2.0
         ax.set_xlim(states[..., 0].min() - pad, states[..., 0].max() + pad)
         ax.set_ylim(states[..., 1].min() - pad, states[..., 1].max() + pad)
-    ax.legend(loc="upper right", fontsize=8)
+    if wide:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, ncol=2)
+    else:
+        ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
     return fig
 
 
 def _mark_windows(ax: object, result: SimulationResult) -> None:
     for lo, _ in result.scenario.metrics.collision_windows:
+        if lo > result.time[-1]:
+            continue
         ax.axvline(lo, color="0.7", lw=0.8, ls=":")  # type: ignore[attr-defined]
 
 
 def plot_errors(result: SimulationResult) -> Figure:
     """e(t) of Eq. 29 over the run, corners marked."""
-    fig = _figure(7.0, 3.5)
+    fig = new_figure(7.0, 3.5)
     ax = fig.add_subplot()
     ax.plot(result.time, result.errors, color="tab:blue", lw=1.2)
     _mark_windows(ax, result)
@@ -93,12 +146,48 @@ def plot_errors(result: SimulationResult) -> Figure:
     return fig
 
 
-def plot_distances(result: SimulationResult) -> Figure:
-    """Pairwise distances with the collision line 2ρ and the safety lines."""
-    fig = _figure(7.0, 3.8)
+def plot_distances(result: SimulationResult, closest: int = CLOSEST_PAIRS) -> Figure:
+    """Pairwise distances with the collision line 2ρ and the safety lines (Fig. 10).
+
+    Parameters
+    ----------
+    result
+        One closed-loop run.
+    closest
+        With more than 6 pairs (more than 4 vehicles), every pair is drawn as a thin grey
+        bundle under one legend entry, the minimum over pairs in black, and only the
+        ``closest`` pairs (smallest minimum distance) in colour with their names.
+
+    Returns
+    -------
+    Figure
+        One axes; 2ρ (collision), d_safe (the scenario's) and 2(ρ + δt·u_max) (the
+        paper's formula) as horizontal lines, corner windows dotted. The legend has at
+        most 9 entries (6 pairs + 3 lines, or bundle, minimum, ``closest`` pairs and 3
+        lines), whatever the number of vehicles.
+    """
+    fig = new_figure(7.0, 3.8)
     ax = fig.add_subplot()
-    for col, (i, j) in enumerate(result.pairs):
-        ax.plot(result.time, result.distances[:, col], lw=1.0, label=f"{i + 1}–{j + 1}")
+    pairs = result.pairs
+    d = result.distances
+    if len(pairs) <= 6:
+        colors = vehicle_colors(len(pairs))
+        for col, (i, j) in enumerate(pairs):
+            ax.plot(result.time, d[:, col], lw=1.0, color=colors[col], label=f"{i + 1}–{j + 1}")
+    elif d.size:
+        ax.plot(result.time, d, color="0.75", lw=0.5)
+        ax.plot([], [], color="0.75", lw=0.5, label=f"all {len(pairs)} pairs")
+        ax.plot(result.time, d.min(axis=1), color="k", lw=1.4, label="min over pairs")
+        order = np.argsort(d.min(axis=0), kind="stable")[:closest]
+        for c, col in enumerate(order):
+            i, j = pairs[col]
+            ax.plot(
+                result.time,
+                d[:, col],
+                lw=1.0,
+                color=_HIGHLIGHT[c % len(_HIGHLIGHT)],
+                label=f"{i + 1}–{j + 1} (min {d[:, col].min():.2f} m)",
+            )
     s = result.scenario
     ax.axhline(result.collision_threshold, color="red", lw=1.0, label="collision 2ρ")
     ax.axhline(s.controller.d_safe, color="orange", lw=1.0, ls="--", label="d_safe")
@@ -130,7 +219,7 @@ def save_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
 
 def animate(result: SimulationResult, path: str | Path, fps: int = 10, every: float = 1.0) -> Path:
     """Write a GIF of the vehicles moving, one frame every ``every`` seconds of the run."""
-    fig = _figure(6.0, 6.0)
+    fig = new_figure(6.0, 6.0)
     ax = fig.add_subplot()
     ref = PolylineReference.from_config(result.scenario.reference)
     ax.plot(*ref.waypoints.T, color="0.6", lw=1.0, ls="--")
@@ -140,9 +229,9 @@ def animate(result: SimulationResult, path: str | Path, fps: int = 10, every: fl
     ax.set_ylim(states[..., 1].min() - pad, states[..., 1].max() + pad)
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
-    n = states.shape[1]
-    trails = [ax.plot([], [], color=_color(j), lw=1.0)[0] for j in range(n)]
-    dots = ax.scatter(states[0, :, 0], states[0, :, 1], c=[_color(j) for j in range(n)], s=30)
+    colors = vehicle_colors(states.shape[1])
+    trails = [ax.plot([], [], color=c, lw=1.0)[0] for c in colors]
+    dots = ax.scatter(states[0, :, 0], states[0, :, 1], c=colors, s=30)
     title = ax.set_title("")
     stride = max(1, round(every / result.scenario.controller.dt))
     frames = list(range(0, len(result.time), stride))

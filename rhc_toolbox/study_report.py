@@ -26,10 +26,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from rhc_toolbox.files import atomic_write
+from rhc_toolbox.plot_studies import plot_error_bands, plot_solve_times
 
 if TYPE_CHECKING:
     from rhc_toolbox.study import CellRuns, StudyResult
@@ -158,59 +158,39 @@ def markdown(rows: Sequence[dict[str, Any]], axes: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
 def _save(fig: Figure, path: Path) -> None:
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
 
 
 def error_band_figure(result: StudyResult, cells: Sequence[CellRuns]) -> Figure:
-    """Fig. 8: mean e(t) over each cell's runs with a 10–90 % band."""
-    fig = _figure(8.0, 4.2)
-    ax = fig.add_subplot()
+    """Fig. 8: mean e(t) over each cell's runs with a 10–90 % band
+    (:func:`rhc_toolbox.plot_studies.plot_error_bands` on the stored traces)."""
+    series: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]] = {}
     for cell_runs in cells:
         if not cell_runs.indices:
             continue
         traces = [result.store.traces(cell_runs.cell.key, i) for i in cell_runs.indices]
-        time = traces[0]["time"]
-        errors = np.stack([t["errors"] for t in traces])
-        (line,) = ax.plot(time, errors.mean(axis=0), lw=1.3, label=cell_runs.cell.title)
-        low, high = np.percentile(errors, [10, 90], axis=0)
-        ax.fill_between(time, low, high, color=line.get_color(), alpha=0.15, lw=0)
-    for corner in (40.0, 80.0, 120.0):
-        ax.axvline(corner, color="0.7", lw=0.8, ls=":")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("e(t), Eq. 29 (mean, 10–90 % band)")
-    ax.set_yscale("log")
-    ax.set_title(f"{result.spec.name}: mean formation error over runs")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    return fig
+        series[cell_runs.cell.title] = (traces[0]["time"], np.stack([t["errors"] for t in traces]))
+    return plot_error_bands(series, title=f"{result.spec.name}: mean formation error over runs")
+
+
+def timing_series(rows: Sequence[dict[str, Any]]) -> dict[str, dict[int, dict[str, float]]]:
+    """The timing rows of a study as :func:`~rhc_toolbox.plot_studies.plot_solve_times`
+    takes them: solver → M → {"total": median ms, component: median ms}."""
+    out: dict[str, dict[int, dict[str, float]]] = {}
+    for r in rows:
+        point = {"total": r["solve_median_ms"]}
+        point.update(
+            {k[len("component_") : -3]: v for k, v in r.items() if k.startswith("component_")}
+        )
+        out.setdefault(r["solver"], {})[r["horizon"]] = point
+    return out
 
 
 def timing_figure(rows: Sequence[dict[str, Any]]) -> Figure:
-    """Fig. 9: per-vehicle solve time vs horizon per backend, components dashed."""
-    fig = _figure(7.0, 4.2)
-    ax = fig.add_subplot()
-    for solver in dict.fromkeys(r["solver"] for r in rows):
-        mine = sorted((r for r in rows if r["solver"] == solver), key=lambda r: r["horizon"])
-        m = [r["horizon"] for r in mine]
-        (line,) = ax.plot(m, [r["solve_median_ms"] for r in mine], marker="o", label=solver)
-        components = sorted({k for r in mine for k in r if k.startswith("component_")})
-        for style, name in zip(("--", "-.", ":", (0, (1, 3))), components, strict=False):
-            values = [r.get(name, math.nan) for r in mine]
-            label = f"{solver}: {name[len('component_') : -3]}"
-            ax.plot(m, values, ls=style, color=line.get_color(), lw=0.9, label=label)
-    ax.set_xlabel("prediction steps M")
-    ax.set_ylabel("per-vehicle solve time, median (ms)")
-    ax.set_title("Solve time per optimisation of one USV")
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3)
-    return fig
+    """Fig. 9: per-vehicle solve time vs horizon per backend, components dashed
+    (:func:`rhc_toolbox.plot_studies.plot_solve_times` on the timing rows)."""
+    return plot_solve_times(timing_series(rows))
 
 
 def axes_of(study: StudySpec) -> list[str]:
