@@ -95,22 +95,26 @@ def plot_error_bands(
     -------
     Figure
         One line per series in a distinct colour, its band in the same colour; the
-        legend names each series and its number of runs.
+        legend names each series and its number of runs; corners inside the time range
+        dotted.
     """
     fig = new_figure(8.0, 4.2)
     ax = fig.add_subplot()
     colors = distinct_colors(len(series))
+    end = -np.inf
     for color, (name, (time, errors)) in zip(colors, series.items(), strict=True):
         t = np.asarray(time, dtype=float)
         e = np.atleast_2d(np.asarray(errors, dtype=float))
         if e.shape[1] != t.shape[0]:
             raise ValueError(f"{name!r}: errors have {e.shape[1]} samples, time has {t.shape[0]}")
         runs = e.shape[0]
-        ax.plot(t, e.mean(axis=0), lw=1.3, color=color, label=f"{name} ({runs} runs)")
+        end = max(end, float(t[-1]))
+        label = f"{name} ({runs} run{'s' if runs != 1 else ''})"
+        ax.plot(t, e.mean(axis=0), lw=1.3, color=color, label=label)
         if runs > 1:
             low, high = np.percentile(e, band, axis=0)
             ax.fill_between(t, low, high, color=color, alpha=0.15, lw=0)
-    mark_times(ax, corners)
+    mark_times(ax, [c for c in corners if c <= end])
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"e(t), Eq. 29 (mean, {band[0]:g}–{band[1]:g} % band)")
     if log:

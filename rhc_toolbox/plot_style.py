@@ -8,6 +8,7 @@ returned Figure as it is (its ``_repr_png_``), a script saves it.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Iterable
 
 import matplotlib as mpl
@@ -27,6 +28,13 @@ def new_figure(width: float = 7.0, height: float = 5.0) -> Figure:
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
+    """The Figure rendered as PNG bytes (for ``IPython.display.Image`` or a file)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
 
 
 def distinct_colors(n: int) -> list[Color]:

@@ -109,7 +109,7 @@ def test_error_bands_from_runs(short: Scenario) -> None:
 def test_error_bands_take_plain_arrays_and_check_shapes() -> None:
     t = np.linspace(0, 10, 11)
     fig = plot_error_bands({"a": (t, np.ones((4, 11))), "b": (t, 2 * np.ones(11))})
-    assert [ln.get_label() for ln in fig.axes[0].get_lines()[:2]] == ["a (4 runs)", "b (1 runs)"]
+    assert [ln.get_label() for ln in fig.axes[0].get_lines()[:2]] == ["a (4 runs)", "b (1 run)"]
     with pytest.raises(ValueError, match="samples"):
         plot_error_bands({"a": (t, np.ones((2, 5)))})
 
