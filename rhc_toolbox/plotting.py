@@ -217,8 +217,11 @@ def save_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
     return paths
 
 
-def animate(result: SimulationResult, path: str | Path, fps: int = 10, every: float = 1.0) -> Path:
-    """Write a GIF of the vehicles moving, one frame every ``every`` seconds of the run."""
+def animate(
+    result: SimulationResult, path: str | Path, fps: int = 10, every: float = 1.0, dpi: int = 80
+) -> Path:
+    """Write a GIF of the vehicles moving, one frame every ``every`` seconds of the run
+    (480 × 480 pixels at the default ``dpi``: about 1.5 MB for the paper's 160 s)."""
     fig = new_figure(6.0, 6.0)
     ax = fig.add_subplot()
     ref = PolylineReference.from_config(result.scenario.reference)
@@ -244,5 +247,7 @@ def animate(result: SimulationResult, path: str | Path, fps: int = 10, every: fl
         return [*trails, dots, title]
 
     out = Path(path)
-    FuncAnimation(fig, draw, frames=frames, blit=False).save(out, writer=PillowWriter(fps=fps))
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(
+        out, writer=PillowWriter(fps=fps), dpi=dpi
+    )
     return out
