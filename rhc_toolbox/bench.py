@@ -113,7 +113,7 @@ def bench_memory(scenario: Scenario, solver: str, solves: int) -> dict[str, Any]
 
 
 def bench_pyswarms(scenario: Scenario, repeats: int) -> dict[str, Any] | None:
-    """pyswarms' GlobalBestPSO on the same tracking cost and swarm size as ``pso``.
+    """pyswarms' GlobalBestPSO on the same shared cost and swarm size as ``pso``.
 
     Two ways of giving pyswarms the cost: ``casadi`` — the problem's CasADi Function
     mapped over the swarm and called with numpy arrays, the ordinary way to use it;
@@ -130,8 +130,8 @@ def bench_pyswarms(scenario: Scenario, repeats: int) -> dict[str, Any] | None:
     pso = solvers.make("pso", problem, particles=options.particles, generations=options.generations)
     params = initial_snapshot(scenario)
     p = problem.pack(params)
-    compiled = pso.evaluator(problem.tracking_cost, options.particles)  # type: ignore[attr-defined]
-    mapped = problem.tracking_cost.map(options.particles)
+    compiled = pso.evaluator(problem.cost, options.particles)  # type: ignore[attr-defined]
+    mapped = problem.cost.map(options.particles)
     objectives = {
         "casadi": lambda X: np.asarray(mapped(X.T, p)).ravel(),
         "compiled": lambda X: compiled(np.ascontiguousarray(X), p),
