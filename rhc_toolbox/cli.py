@@ -66,9 +66,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for k in (
             "scenario",
             "solver",
+            "estimator",
             "seed",
             "mean_error",
             "steady_error",
+            "current_rmse",
             "collisions_per_window",
             "min_distance",
             "solve_time_ms",

@@ -142,3 +142,18 @@ def solve_time_stats(solve_times_s: FloatArray) -> dict[str, float]:
         "p95": float(np.percentile(ms, 95)),
         "max": float(ms.max()),
     }
+
+
+def current_rmse(estimate: FloatArray, true: FloatArray) -> FloatArray:
+    """Per-vehicle current-estimation RMSE √(mean_k |V̂_c(k) − V_c(k)|²), shape (N,).
+
+    ``estimate`` (K, N, 2) holds the estimates the controllers used at steps k, ``true``
+    (K, N, 2) the true currents over those steps; the mean runs over the whole run,
+    the initial transient included. Steps with a non-finite estimate count as missing.
+    """
+    squared = np.sum((np.asarray(estimate) - np.asarray(true)) ** 2, axis=-1)
+    finite = np.isfinite(squared)
+    counts = finite.sum(axis=0)
+    total = np.where(finite, squared, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.sqrt(total / counts), dtype=float)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from rhc_toolbox.config import check
 
 
@@ -213,3 +215,120 @@ class IpoptOptions:
 @dataclass(frozen=True)
 class TruthOptions:
     """The ``truth`` estimator has no options: it returns the true current."""
+
+
+@dataclass(frozen=True)
+class NoCurrentOptions:
+    """The ``none`` estimator has no options: it assumes V̂_c = 0."""
+
+
+def observer_bias(lambda_c: float, K_c: float) -> float:
+    """Relative steady-state bias 1 − K_c/(1 − λ + K_c) of the Eq. 16 observer.
+
+    For a constant current V_c and exact inputs, the fixed point of Eq. 16 is
+    V̂_c = λV̂_c + (1 − λ)K_c(V_c − V̂_c) + λK_c(V_c − V̂_c), i.e.
+    V̂_c = K_c/(1 − λ + K_c)·V_c: the observer underestimates by (1 − λ)/(1 − λ + K_c).
+    """
+    return (1.0 - lambda_c) / (1.0 - lambda_c + K_c)
+
+
+@dataclass(frozen=True)
+class ObserverOptions:
+    """Options of the paper's current observer (Eq. 14–16, DESIGN.md §3).
+
+    Attributes
+    ----------
+    lambda_c
+        λ of Eq. 16, in (0, 1): the weight of the previous estimate.
+    K_c
+        The observer gain K_c > 0 of Ṽ_c = K_c ṽ.
+
+    Notes
+    -----
+    The steady-state gain for a constant current is K_c/(1 − λ + K_c)
+    (:func:`observer_bias`); the defaults λ = 0.999, K_c = 0.1 give 0.990, a bias of
+    0.99 % (under 2 %), with a dominant pole ≈ λ(1 − K_c) ≈ 0.90 per step (time
+    constant ≈ 10 steps = 2 s at δt = 0.2 s), which smooths the finite-difference
+    velocity without lagging the Gauss–Markov current (correlation time ≈ 100 steps).
+    """
+
+    lambda_c: float = 0.999
+    K_c: float = 0.1
+
+    def __post_init__(self) -> None:
+        check(0 < self.lambda_c < 1, "lambda_c", f"must be in (0, 1) (got {self.lambda_c})")
+        check(self.K_c > 0, "K_c", f"must be > 0 (got {self.K_c})")
+        a, b = self.lambda_c * (self.K_c - 1.0), (1.0 - self.lambda_c) * self.K_c
+        roots = np.roots([1.0, a, b])  # characteristic polynomial of Eq. 16 (2nd order)
+        check(
+            bool(np.all(np.abs(roots) < 1.0)),
+            "K_c",
+            f"with lambda_c = {self.lambda_c} the observer is unstable: the roots of "
+            f"z² + λ(K_c − 1)z + (1 − λ)K_c lie outside the unit circle (got K_c = {self.K_c})",
+        )
+
+
+POSITION_STD_FLOOR = 1e-3
+"""m: the Kalman filter's R floor when ``measurement.position_std`` is 0 (noise-free)."""
+
+
+def _symmetric_positive_definite(values: tuple[float, ...], size: int, field: str) -> None:
+    """Check that ``values`` (``size`` diagonal or size² row-major entries) are SPD."""
+    check(
+        len(values) in (0, size, size * size),
+        field,
+        f"must have {size} (diagonal) or {size * size} (row-major) entries, or be empty "
+        f"to derive it from the scenario (got {len(values)})",
+    )
+    if not values:
+        return
+    matrix = np.diag(values) if len(values) == size else np.reshape(values, (size, size))
+    check(bool(np.allclose(matrix, matrix.T)), field, "must be symmetric")
+    check(
+        bool(np.all(np.linalg.eigvalsh(matrix) > 0)),
+        field,
+        f"must be positive definite (eigenvalues {np.linalg.eigvalsh(matrix).round(12).tolist()})",
+    )
+
+
+@dataclass(frozen=True)
+class KalmanOptions:
+    """Options of the filterpy Kalman current estimator (state [x, y, V_x, V_y]).
+
+    Attributes
+    ----------
+    mean_reversion
+        Use the Gauss–Markov mean reversion V_{k+1} = F_V V_k + (I − F_V)V̄ with the
+        band's centre V̄ (``current.speed`` at ``current.direction_deg``, known to every
+        vehicle) as a known input; false: a random walk (F_V = I).
+    position_std_floor
+        R floor (m) used when ``measurement.position_std`` is 0: R = max(std, floor)² I.
+    initial_current_std
+        Prior standard deviation (m/s) of each current component around V̄.
+    Q
+        Explicit process noise (4 diagonal or 16 row-major entries, SPD); empty:
+        derived from the scenario's Gauss–Markov σ's.
+    R
+        Explicit measurement noise (2 diagonal or 4 row-major entries, SPD); empty:
+        position_std² I with the floor.
+    """
+
+    mean_reversion: bool = True
+    position_std_floor: float = POSITION_STD_FLOOR
+    initial_current_std: float = 0.3
+    Q: tuple[float, ...] = ()
+    R: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        check(
+            self.position_std_floor > 0,
+            "position_std_floor",
+            f"must be > 0 m (got {self.position_std_floor})",
+        )
+        check(
+            self.initial_current_std > 0,
+            "initial_current_std",
+            f"must be > 0 m/s (got {self.initial_current_std})",
+        )
+        _symmetric_positive_definite(self.Q, 4, "Q")
+        _symmetric_positive_definite(self.R, 2, "R")

@@ -1,4 +1,5 @@
-"""Figures of a run: trajectories with formation snapshots, e(t), pairwise distances.
+"""Figures of a run: trajectories with formation snapshots, e(t), pairwise distances,
+true vs estimated currents.
 
 Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, so nothing
 here needs a display or touches pyplot's global state.
@@ -98,8 +99,43 @@ def plot_distances(result: SimulationResult) -> Figure:
     return fig
 
 
+def plot_currents(result: SimulationResult) -> Figure:
+    """True vs estimated current per vehicle: V_x and V_y over time, RMSE in the titles.
+
+    The estimate at step k is the one the controller used during [t_k, t_k+1); the true
+    current is drawn at the same steps.
+    """
+    n = result.current_true.shape[1]
+    K = result.current_estimate.shape[0]
+    fig = _figure(8.0, 1.9 * n + 0.6)
+    axes = fig.subplots(n, 2, sharex=True, squeeze=False)
+    t = result.time[:K]
+    rmse = result.current_rmse()
+    for j in range(n):
+        for c, label in enumerate(("V_x", "V_y")):
+            ax = axes[j, c]
+            ax.plot(t, result.current_true[:K, j, c], color="0.2", lw=1.2, label="true")
+            ax.plot(
+                t,
+                result.current_estimate[:, j, c],
+                color=_color(j),
+                lw=1.0,
+                label=result.estimator,
+            )
+            ax.set_ylabel(f"{label} (m/s)")
+            ax.grid(alpha=0.3)
+            if c == 0:
+                ax.set_title(f"USV {j + 1}: current RMSE {rmse[j]:.3f} m/s", fontsize=9)
+            if j == 0:
+                ax.legend(fontsize=7, loc="lower right")
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    return fig
+
+
 def save_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
-    """Write ``trajectories.png``, ``errors.png`` and ``distances.png``; return their paths."""
+    """Write ``trajectories.png``, ``errors.png``, ``distances.png`` and ``currents.png``;
+    return their paths."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -107,6 +143,7 @@ def save_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
         ("trajectories", plot_trajectories),
         ("errors", plot_errors),
         ("distances", plot_distances),
+        ("currents", plot_currents),
     ):
         path = out / f"{name}.png"
         make(result).savefig(path, dpi=120)

@@ -23,6 +23,9 @@ from rhc_toolbox.config import from_mapping
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.options import (
     IpoptOptions,
+    KalmanOptions,
+    NoCurrentOptions,
+    ObserverOptions,
     PSOOptions,
     RHPSOOptions,
     SMCPSOOptions,
@@ -42,7 +45,9 @@ class Spec:
         Its frozen options dataclass (every field has a default).
     factory
         ``"module:attribute"`` of the callable that builds it: ``factory(problem,
-        options)`` for a backend, ``factory(current0, options)`` for an estimator.
+        options)`` for a backend, ``factory(setup, options)`` for an estimator (one
+        per vehicle; ``setup`` is an :class:`~rhc_toolbox.estimators.EstimatorSetup`,
+        which holds no true current).
     stochastic
         True when results depend on the random generator passed to it.
     description
@@ -111,6 +116,27 @@ ESTIMATORS: tuple[Spec, ...] = (
         "rhc_toolbox.estimators:TruthEstimator",
         False,
         "the oracle: the true current, through its own channel",
+    ),
+    Spec(
+        "none",
+        NoCurrentOptions,
+        "rhc_toolbox.estimators:NoCurrentEstimator",
+        False,
+        "assumes no current (V̂_c = 0): the uncompensated baseline",
+    ),
+    Spec(
+        "observer",
+        ObserverOptions,
+        "rhc_toolbox.observer:PaperObserver",
+        False,
+        "the paper's observer (Eq. 16) on finite-difference velocities; λ, K_c",
+    ),
+    Spec(
+        "kalman",
+        KalmanOptions,
+        "rhc_toolbox.kalman:KalmanCurrentEstimator",
+        False,
+        "filterpy KalmanFilter on [x, y, V_x, V_y], Gauss–Markov current in F and Q",
     ),
 )
 """The registered ocean-current estimators."""

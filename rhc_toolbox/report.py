@@ -4,10 +4,13 @@ Runs are grouped by study cell — the ``config_hash`` of their summary (the res
 scenario without the seed, with the backend and estimator that ran and their options
 in force) — so two cells are never merged into one row, even when they share a solver.
 Summaries written before cells were recorded are grouped by solver. Per cell: the
-backend, estimator, current speed and horizon, the options that tell cells of the same
-backend apart, the number of runs, N_co (corner-window collision observations, DESIGN.md §3),
+backend, estimator, current speed, position noise σ_pos and horizon, the options that
+tell cells of the same backend and estimator apart, the number of runs, N_co
+(corner-window collision observations, DESIGN.md §3),
 N_total = windows × runs, p_ca = (1 − N_co/N_total)·100 %, mean steady and mean
-errors, the smallest pairwise distance seen and the median per-vehicle solve time.
+errors, the mean current-estimation RMSE (``current_rmse.mean`` of each run, averaged
+over the runs; empty for summaries without it), the smallest pairwise distance seen and
+the median per-vehicle solve time.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ class SolverRow:
     solver: str
     estimator: str
     current_speed: float | None
+    position_std: float | None
     horizon: int | None
     cell: str
     differs: str
@@ -40,6 +44,7 @@ class SolverRow:
     n_total: int
     p_ca: float
     steady_error: float
+    current_rmse: float | None
     mean_error: float
     min_distance: float
     collision_events: int
@@ -61,15 +66,18 @@ def _cell_settings(summary: dict[str, Any]) -> dict[str, Any]:
     """The settings of a run that can tell two cells apart, flat."""
     flat = {f"solver.{k}": v for k, v in summary.get("solver_options", {}).items()}
     flat.update({f"estimator.{k}": v for k, v in summary.get("estimator_options", {}).items()})
-    flat.update({k: summary.get(k) for k in ("duration", "horizon", "current_speed")})
+    flat.update(
+        {k: summary.get(k) for k in ("duration", "horizon", "current_speed", "position_std")}
+    )
     return flat
 
 
 def _differences(groups: dict[str, list[dict[str, Any]]]) -> dict[str, str]:
-    """Per cell, the settings whose values differ among cells of the same backend."""
-    by_solver: dict[str, list[str]] = defaultdict(list)
+    """Per cell, the settings whose values differ among cells of the same backend and
+    estimator."""
+    by_solver: dict[tuple[str, str], list[str]] = defaultdict(list)
     for cell, runs in groups.items():
-        by_solver[runs[0]["solver"]].append(cell)
+        by_solver[runs[0]["solver"], runs[0].get("estimator", "")].append(cell)
     out = {cell: "" for cell in groups}
     for cells in by_solver.values():
         if len(cells) < 2:
@@ -78,7 +86,7 @@ def _differences(groups: dict[str, list[dict[str, Any]]]) -> dict[str, str]:
         keys = sorted({k for s in settings.values() for k in s})
         varying = [k for k in keys if len({json.dumps(s.get(k)) for s in settings.values()}) > 1]
         for cell in cells:
-            shown = [k for k in varying if k not in ("current_speed", "horizon")]
+            shown = [k for k in varying if k not in ("current_speed", "horizon", "position_std")]
             out[cell] = ", ".join(f"{k}={settings[cell].get(k)}" for k in shown)
     return out
 
@@ -99,6 +107,7 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
                 solver=first["solver"],
                 estimator=first.get("estimator", ""),
                 current_speed=first.get("current_speed"),
+                position_std=first.get("position_std"),
                 horizon=first.get("horizon"),
                 cell=cell if first.get("config_hash") else "",
                 differs=differs[cell],
@@ -108,6 +117,7 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
                 n_total=n_total,
                 p_ca=success_rate(n_co, n_total) if n_total else float("nan"),
                 steady_error=float(np.mean([run["steady_error"] for run in runs])),
+                current_rmse=_mean_current_rmse(runs),
                 mean_error=float(np.mean([run["mean_error"] for run in runs])),
                 min_distance=float(min(run["min_distance"] for run in runs)),
                 collision_events=sum(len(run["collision_events"]) for run in runs),
@@ -115,6 +125,14 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
             )
         )
     return rows
+
+
+def _mean_current_rmse(runs: Sequence[dict[str, Any]]) -> float | None:
+    """Mean over runs of each run's mean current RMSE; ``None`` when a run lacks it."""
+    values = [run.get("current_rmse", {}).get("mean") for run in runs]
+    if any(v is None for v in values):
+        return None
+    return float(np.mean(values))
 
 
 def load_summaries(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
@@ -125,15 +143,17 @@ def load_summaries(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
 def markdown_table(rows: Sequence[SolverRow]) -> str:
     """The aggregate as a Markdown table."""
     head = (
-        "| solver | estimator | V_c (m/s) | M | cell | differs in | runs | N_co / N_total "
-        "| p_ca (%) | steady_error (mean) | mean_error | min distance (m) | collision events "
-        "| median solve (ms) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| solver | estimator | V_c (m/s) | σ_pos (m) | M | cell | differs in | runs "
+        "| N_co / N_total | p_ca (%) | steady_error (mean) | current RMSE (m/s) | mean_error "
+        "| min distance (m) | collision events | median solve (ms) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     lines = [
-        f"| {r.solver} | {r.estimator} | {_number(r.current_speed)} | {_number(r.horizon)} "
-        f"| {r.cell[:8]} | {r.differs} | {r.runs} | {r.n_co} / {r.n_total} | {r.p_ca:.1f} | "
-        f"{r.steady_error:.3f} | {r.mean_error:.3f} | {r.min_distance:.2f} | "
+        f"| {r.solver} | {r.estimator} | {_number(r.current_speed)} | {_number(r.position_std)} "
+        f"| {_number(r.horizon)} | {r.cell[:8]} | {r.differs} | {r.runs} | {r.n_co} / {r.n_total} "
+        f"| {r.p_ca:.1f} | {r.steady_error:.3f} | "
+        f"{'' if r.current_rmse is None else f'{r.current_rmse:.4f}'} | {r.mean_error:.3f} | "
+        f"{r.min_distance:.2f} | "
         f"{r.collision_events} | {r.median_solve_ms:.1f} |"
         for r in rows
     ]

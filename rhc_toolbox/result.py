@@ -39,7 +39,14 @@ _ARRAYS = (
     "fallbacks",
     "desired_speed_peak",
     "desired_yaw_rate_peak",
+    "current_covariance_trace",
+    "measurement_missing",
 )
+_ABSENT_BEFORE_ESTIMATORS = {
+    "current_covariance_trace": float("nan"),
+    "measurement_missing": False,
+}
+"""Arrays results saved before issue 9 lack: filled with these values, shaped (K, N)."""
 _COMPONENT = "component__"
 
 
@@ -105,6 +112,12 @@ class SimulationResult:
         The raw peak u_jd and |ω_jd| of every vehicle's desired horizon before they were
         saturated to [0, u_max] and [−ω_max, ω_max], shape (K, N): the transients of
         sharp corners and pattern switches stay visible.
+    current_covariance_trace
+        Trace of each estimator's current covariance (V_x, V_y block of P) with the
+        estimate of that step, shape (K, N); NaN for estimators without one.
+    measurement_missing
+        True where a vehicle's measurement after step k was missing (non-finite) and
+        its estimator made a predict-only step, shape (K, N).
     components
         Per-component solve wall times (ms) by name, each shape (K, N), for backends
         that report them (smc-pso: initialisation, collision_check, repair,
@@ -135,6 +148,8 @@ class SimulationResult:
     fallbacks: npt.NDArray[np.bool_]
     desired_speed_peak: FloatArray
     desired_yaw_rate_peak: FloatArray
+    current_covariance_trace: FloatArray
+    measurement_missing: npt.NDArray[np.bool_]
     components: Mapping[str, FloatArray]
     wall_time_s: float
     snapshots: tuple[Snapshot, ...] = ()
@@ -181,6 +196,15 @@ class SimulationResult:
             self.scenario.metrics.collision_windows,
         )
 
+    def current_rmse(self) -> FloatArray:
+        """Per-vehicle current-estimation RMSE over the whole run (m/s), shape (N,).
+
+        √(mean over steps k of |V̂_c(k) − V_c(k)|²), V̂_c(k) the estimate the controller
+        used at step k and V_c(k) the true current during that step.
+        """
+        K = self.current_estimate.shape[0]
+        return metrics.current_rmse(self.current_estimate, self.current_true[:K])
+
     def summary(self) -> dict[str, Any]:
         """The ``summary.json`` content (DESIGN.md §6)."""
         s = self.scenario
@@ -197,6 +221,13 @@ class SimulationResult:
             "estimator_options": dict(self.estimator_options),
             "mean_error": float(self.errors.mean()),
             "steady_error": metrics.steady_error(self.time, self.errors, s.metrics.steady_window),
+            "current_rmse": {
+                "per_vehicle": [float(v) for v in self.current_rmse()],
+                "mean": float(np.mean(self.current_rmse())),
+            },
+            "position_std": s.measurement.position_std,
+            "heading_std": s.measurement.heading_std,
+            "measurement_missing": int(self.measurement_missing.sum()),
             "collisions_per_window": list(self.collisions_per_window()),
             "collision_events": [e.to_dict() for e in self.collision_events()],
             "min_distance": float(self.distances.min()) if self.distances.size else None,
@@ -252,10 +283,12 @@ class SimulationResult:
         """Read a result written by :meth:`save`."""
         with np.load(Path(directory) / "result.npz", allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
-            arrays = {name: data[name] for name in _ARRAYS}
+            arrays = {name: data[name] for name in _ARRAYS if name in data.files}
             components = {
                 k[len(_COMPONENT) :]: data[k] for k in data.files if k.startswith(_COMPONENT)
             }
+        for name, fill in _ABSENT_BEFORE_ESTIMATORS.items():
+            arrays.setdefault(name, np.full(arrays["costs"].shape, fill))
         return cls(
             scenario=scenario_from_dict(meta["scenario"]),
             solver=meta["solver"],

@@ -4,7 +4,13 @@ At each step every vehicle builds its desired horizon from the reference and its
 neighbors' last broadcast predictions (shifted one step), solves its own RHC problem
 through the solver protocol, and applies the first input; then all vehicles broadcast
 their new predictions (a synchronous, Jacobi-style exchange). The plant integrates the
-true per-vehicle currents with RK4; an estimator supplies V̂_c to the controllers.
+true per-vehicle currents with RK4. Controllers and estimators see measurements only:
+the measured poses (with the scenario's noise) and the applied inputs. One estimator
+per vehicle supplies V̂_c to its controller (``predict`` with the step's known input,
+then ``update`` with the new measured pose); only the ``truth`` oracle is handed the true
+current, through its own channel (:meth:`~rhc_toolbox.estimators.TruthEstimator.reveal`).
+A missing (non-finite) measurement makes the estimator's step predict-only, is flagged
+in the result, and the controller uses the pose dead-reckoned from its last one.
 
 A failed solve (status not ``ok`` or non-finite inputs) never reaches the plant: the
 controller applies the shifted previous plan, or the terminal controller of Eq. 19
@@ -34,7 +40,14 @@ from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config import options_of
 from rhc_toolbox.currents import GaussMarkovCurrent
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.estimators import Estimator, Observation, make_estimator
+from rhc_toolbox.estimators import (
+    Estimator,
+    EstimatorSetup,
+    StepInput,
+    TruthEstimator,
+    is_missing,
+    make_estimator,
+)
 from rhc_toolbox.formation import DesiredHorizon, Formation, shift_trajectory
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.result import SimulationResult, Snapshot
@@ -135,6 +148,7 @@ def _fallback_plan(
 
 
 SolverFactory = Callable[[RHCProblem], Solver]
+EstimatorFactory = Callable[[EstimatorSetup], Estimator]
 
 
 @dataclass(frozen=True)
@@ -162,6 +176,12 @@ class StepRecord:
         True poses after the step, shape (N, 3).
     current_true
         True currents after the step, shape (N, 2).
+    covariance_trace
+        Trace of each estimator's current covariance (the V_x, V_y block of P) that
+        went with ``estimate``; NaN for estimators without a covariance, shape (N,).
+    measurement_missing
+        True where the measurement after the step was missing (non-finite), so that
+        vehicle's estimator made a predict-only step, shape (N,).
     """
 
     step: int
@@ -173,6 +193,17 @@ class StepRecord:
     desired_peaks: FloatArray
     state: FloatArray
     current_true: FloatArray
+    covariance_trace: FloatArray
+    measurement_missing: npt.NDArray[np.bool_]
+
+
+def covariance_trace(estimator: Estimator) -> float:
+    """Trace of the current block of ``estimator.P`` (its last 2 × 2), NaN without one."""
+    P = getattr(estimator, "P", None)
+    if P is None:
+        return float("nan")
+    block = np.asarray(P, dtype=float)[-2:, -2:]
+    return float(np.trace(block))
 
 
 class ClosedLoop:
@@ -187,7 +218,10 @@ class ClosedLoop:
         configured backend carry over), or a callable ``problem -> Solver`` for a
         custom backend.
     estimator
-        Override the scenario's estimator by name.
+        Override the scenario's estimator by name (its options from the scenario's
+        ``[estimator]`` table), or a callable ``setup -> Estimator`` building one
+        vehicle's custom estimator (:class:`~rhc_toolbox.estimators.EstimatorSetup`:
+        no true current); it is called for every vehicle at every ``reset``.
     snapshot_steps
         Control steps k at which every vehicle's problem is recorded in the step's
         :attr:`StepRecord.snapshots`.
@@ -211,10 +245,11 @@ class ClosedLoop:
         self,
         scenario: Scenario,
         solver: str | SolverFactory | None = None,
-        estimator: str | None = None,
+        estimator: str | EstimatorFactory | None = None,
         *,
         snapshot_steps: Collection[int] = (),
     ) -> None:
+        estimator_factory: EstimatorFactory | None = estimator if callable(estimator) else None
         if callable(solver):
             factory: SolverFactory | None = solver
         else:
@@ -222,9 +257,10 @@ class ClosedLoop:
             scenario = dataclasses.replace(
                 scenario, solver=scenario.solver.named(solver or scenario.solver.name)
             )
-        scenario = dataclasses.replace(
-            scenario, estimator=scenario.estimator.named(estimator or scenario.estimator.name)
-        )
+        if not callable(estimator):
+            scenario = dataclasses.replace(
+                scenario, estimator=scenario.estimator.named(estimator or scenario.estimator.name)
+            )
         self.scenario = scenario
         self.gain_report = warn_if_violated(scenario)  # one StabilityWarning, never fails
         self.steps = scenario.steps
@@ -243,8 +279,12 @@ class ClosedLoop:
             else solver_registry.make(scenario.solver.name, self.problem, scenario.solver.options)
         )
         self.solver_name = scenario.solver.name if factory is None else self.backend.name
-        self.estimator_name = scenario.estimator.name
+        self._estimator_factory = estimator_factory
         self.estimator_options = scenario.estimator.options
+        self.estimators = self._build_estimators()
+        self.estimator_name = (
+            scenario.estimator.name if estimator_factory is None else self.estimators[0].name
+        )
         self.formation = Formation.from_scenario(scenario)
         self.plant_step = model.plant_step_function(self.dt, self.n_vehicles)
         meas = scenario.measurement
@@ -257,7 +297,35 @@ class ClosedLoop:
         """True when every control step of the scenario has been taken."""
         return self.seed is None or self.k >= self.steps
 
-    def _measure(self, eta: FloatArray) -> FloatArray:
+    def _build_estimators(self) -> list[Estimator]:
+        """One fresh estimator per vehicle (registered by name, or the custom factory)."""
+        s = self.scenario
+        setups = [
+            EstimatorSetup(j, self.dt, s.current, s.measurement) for j in range(self.n_vehicles)
+        ]
+        if self._estimator_factory is not None:
+            return [self._estimator_factory(setup) for setup in setups]
+        return [make_estimator(s.estimator.name, setup, self.estimator_options) for setup in setups]
+
+    @property
+    def estimator(self) -> Estimator:
+        """Vehicle 1's estimator (all vehicles run the same kind)."""
+        return self.estimators[0]
+
+    def _reveal_truth(self) -> None:
+        """The oracle channel: only :class:`TruthEstimator` instances get the true current."""
+        for j, est in enumerate(self.estimators):
+            if type(est) is TruthEstimator:
+                est.reveal(self.current_true[j])
+
+    def _estimates(self) -> FloatArray:
+        return np.array([est.current for est in self.estimators], dtype=float).reshape(-1, 2)
+
+    def measure(self, eta: FloatArray) -> FloatArray:
+        """The measurement model: true poses plus the scenario's Gaussian noise, (N, 3).
+
+        A subclass may override it (e.g. to model dropouts with non-finite rows).
+        """
         if not self._noise_scale.any():
             return eta.copy()
         noise = self._noise_rng.standard_normal(eta.shape)
@@ -286,16 +354,38 @@ class ClosedLoop:
         if callable(reset_backend):
             reset_backend()
         self.currents = GaussMarkovCurrent(self.scenario.current, N, current_rng)
-        self.estimator: Estimator = make_estimator(
-            self.estimator_name, self.currents.velocity(), self.estimator_options
-        )
+        self.estimators = self._build_estimators()
         self.eta = np.array(self.scenario.vehicles.initial, dtype=float)
         self.current_true = self.currents.velocity()
         self.broadcasts = np.repeat(self.eta[:, None, :], M + 1, axis=1)  # still before t = 0
         self.plans: list[FloatArray | None] = [None] * N
-        self.measured = self._measure(self.eta)
+        self.measured = self.measure(self.eta)
+        self.pose = self._control_pose(self.measured, None, None, None)
+        for j, est in enumerate(self.estimators):
+            est.update(self.measured[j])
+        self._reveal_truth()
         self.k = 0
         return self.eta.copy(), self.current_true.copy()
+
+    def _control_pose(
+        self,
+        measured: FloatArray,
+        previous: FloatArray | None,
+        inputs: FloatArray | None,
+        estimate: FloatArray | None,
+    ) -> FloatArray:
+        """The pose each controller uses: its measurement, or, where that is missing,
+        the previous pose dead-reckoned over δt with the applied inputs and V̂_c."""
+        pose = np.array(measured, dtype=float)
+        for j in range(len(pose)):
+            if not is_missing(pose[j]) and np.isfinite(pose[j, 2]):
+                continue
+            if previous is None or inputs is None or estimate is None:
+                raise ValueError(f"vehicle {j + 1}: the first measurement is missing")
+            step = StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], self.dt)
+            xy = previous[j, :2] + self.dt * (step.water_velocity() + estimate[j])
+            pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * inputs[j, 1]]
+        return pose
 
     def step(self) -> StepRecord:
         """One control step of Alg. 1 for every vehicle, then one plant step."""
@@ -304,11 +394,12 @@ class ClosedLoop:
         if self.k >= self.steps:
             raise RuntimeError(f"the run is over ({self.steps} steps); call reset(seed)")
         k, N, M, dt = self.k, self.n_vehicles, self.horizon, self.dt
-        problem, backend, est = self.problem, self.backend, self.estimator
+        problem, backend = self.problem, self.backend
         t = k * dt
         believed = believed_positions(self.broadcasts, M)
         new_broadcasts = np.empty_like(self.broadcasts)
-        estimate = np.array(est.x, dtype=float)
+        estimate = self._estimates()
+        traces = np.array([covariance_trace(est) for est in self.estimators])
         inputs = np.zeros((N, 2))
         fallbacks = np.zeros(N, dtype=bool)
         peaks = np.zeros((N, 2))
@@ -316,7 +407,7 @@ class ClosedLoop:
         snapshots: list[Snapshot] = []
         for j in range(N):
             params, desired = vehicle_problem(
-                self.formation, j, t, dt, M, self.measured[j], believed, est.x[j]
+                self.formation, j, t, dt, M, self.pose[j], believed, estimate[j]
             )
             peaks[j] = desired.u_d_peak, desired.omega_d_peak
             previous_plan = self.plans[j]
@@ -335,15 +426,20 @@ class ClosedLoop:
             new_broadcasts[j] = (
                 predicted
                 if np.isfinite(predicted).all()
-                else np.repeat(self.measured[j][None], M + 1, axis=0)
+                else np.repeat(self.pose[j][None], M + 1, axis=0)
             )
         self.broadcasts = new_broadcasts
         applied_current = self.current_true
         self.eta = np.asarray(self.plant_step(self.eta.T, inputs.T, applied_current.T)).T
         self.currents.step()
         self.current_true = self.currents.velocity()
-        previous, self.measured = self.measured, self._measure(self.eta)
-        est.update(Observation(t + dt, dt, previous, self.measured, inputs, self.current_true))
+        previous, self.measured = self.pose, self.measure(self.eta)
+        self.pose = self._control_pose(self.measured, previous, inputs, estimate)
+        missing = np.array([is_missing(z) for z in self.measured], dtype=bool)
+        for j, est in enumerate(self.estimators):
+            est.predict(StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], dt))
+            est.update(self.measured[j])
+        self._reveal_truth()
         self.k += 1
         return StepRecord(
             step=k,
@@ -355,6 +451,8 @@ class ClosedLoop:
             desired_peaks=peaks,
             state=self.eta.copy(),
             current_true=self.current_true.copy(),
+            covariance_trace=traces,
+            measurement_missing=missing,
         )
 
 
@@ -379,6 +477,8 @@ class Recorder:
         self.statuses = np.empty((K, N), dtype="<U16")
         self.fallbacks = np.zeros((K, N), dtype=bool)
         self.desired_peaks = np.zeros((K, N, 2))
+        self.covariance_trace = np.zeros((K, N))
+        self.measurement_missing = np.zeros((K, N), dtype=bool)
         self.components: dict[str, FloatArray] = {}
         self.snapshots: list[Snapshot] = []
         self.states[0] = loop.eta
@@ -391,6 +491,8 @@ class Recorder:
         self.inputs[k] = step.inputs
         self.fallbacks[k] = step.fallbacks
         self.desired_peaks[k] = step.desired_peaks
+        self.covariance_trace[k] = step.covariance_trace
+        self.measurement_missing[k] = step.measurement_missing
         for j, result in enumerate(step.results):
             self.solve_times[k, j] = result.wall_time_s
             self.costs[k, j] = result.cost
@@ -427,6 +529,8 @@ class Recorder:
             fallbacks=self.fallbacks,
             desired_speed_peak=self.desired_peaks[..., 0],
             desired_yaw_rate_peak=self.desired_peaks[..., 1],
+            current_covariance_trace=self.covariance_trace,
+            measurement_missing=self.measurement_missing,
             components=types.MappingProxyType(self.components),
             wall_time_s=wall_time_s,
             snapshots=tuple(self.snapshots),
@@ -449,7 +553,7 @@ def run_loop(loop: ClosedLoop, seed: int | None = None, progress: bool = False) 
 def simulate(
     scenario: Scenario,
     solver: str | SolverFactory | None = None,
-    estimator: str | None = None,
+    estimator: str | EstimatorFactory | None = None,
     seed: int | None = None,
     *,
     progress: bool = False,
@@ -466,7 +570,8 @@ def simulate(
         configured backend carry over), or a callable ``problem -> Solver`` for a
         custom backend.
     estimator
-        Override the scenario's estimator by name.
+        Override the scenario's estimator by name, or a callable ``setup -> Estimator``
+        building one vehicle's custom estimator (see :class:`ClosedLoop`).
     seed
         Override the scenario's seed. Same seed → bit-identical run.
     progress
@@ -483,6 +588,7 @@ def simulate(
 
 __all__ = [
     "ClosedLoop",
+    "EstimatorFactory",
     "Recorder",
     "SimulationResult",
     "Snapshot",

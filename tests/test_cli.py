@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from rhc_toolbox import registry
 from rhc_toolbox.cli import main
 
 
@@ -38,7 +39,8 @@ def test_run_writes_results_and_figures(tmp_path: Path, capsys: pytest.CaptureFi
         ]
     )
     assert code == 0
-    for name in ("result.npz", "summary.json", "trajectories.png", "errors.png", "distances.png"):
+    figures = ("trajectories.png", "errors.png", "distances.png", "currents.png")
+    for name in ("result.npz", "summary.json", *figures):
         assert (out / name).stat().st_size > 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seed"] == 3 and summary["solver"] == "pso" and summary["duration"] == 1.0
@@ -67,7 +69,43 @@ def test_animate(tmp_path: Path) -> None:
 def test_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["list"]) == 0
     text = capsys.readouterr().out
-    assert "paper-square" in text and "pso" in text and "truth" in text
+    assert "paper-square" in text and "pso" in text
+    for name in registry.names(registry.ESTIMATORS):
+        assert f"  {name}  " in text
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--estimator", "nope"], "estimator.name"),
+        (["--estimator", "observer", "--set", "estimator.lambda_c=1.5"], "estimator.lambda_c"),
+        (["--estimator", "observer", "--set", "estimator.K_c=0"], "estimator.K_c"),
+        (["--estimator", "kalman", "--set", "estimator.Q=[1,1,1,-1]"], "estimator.Q"),
+        (["--estimator", "kalman", "--set", "estimator.R=[0,0]"], "estimator.R"),
+        (["--estimator", "kalman", "--set", "estimator.gain=1"], "estimator.gain"),
+        (["--set", "measurement.position_std=-1"], "measurement.position_std"),
+    ],
+)
+def test_bad_estimator_input_names_the_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], field: str
+) -> None:
+    out = tmp_path / "out"
+    assert main(["run", *args, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"rhc-toolbox: error: {field}: ")
+    assert not out.exists()
+
+
+def test_run_with_an_estimator_reports_its_current_rmse(tmp_path: Path) -> None:
+    out = tmp_path / "kalman"
+    args = ["run", "--estimator", "kalman", "--out", str(out), "--quiet", "--set", "duration=0.6"]
+    args += ["--set", "solver.particles=4", "--set", "solver.generations=1"]
+    args += ["--set", "measurement.position_std=0.05", "--set", "estimator.initial_current_std=0.1"]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["estimator"] == "kalman" and summary["position_std"] == 0.05
+    assert summary["estimator_options"]["initial_current_std"] == 0.1
+    assert len(summary["current_rmse"]["per_vehicle"]) == 4
 
 
 @pytest.mark.parametrize(
@@ -89,6 +127,19 @@ def test_list(capsys: pytest.CaptureFixture[str]) -> None:
         ["run", "--set", "current.speed=1.9"],
         ["compare-solvers", "--set", "current.speed=1.9"],
         ["compare-solvers", "--solvers", "ipopt", "--set", "solver.max_iter=0"],
+        ["run", "--estimator", "nope"],
+        ["run", "--estimator", "observer", "--set", "estimator.lambda_c=1.0"],
+        ["run", "--estimator", "observer", "--set", "estimator.lambda_c=0"],
+        ["run", "--estimator", "observer", "--set", "estimator.K_c=0"],
+        ["run", "--estimator", "observer", "--set", "estimator.K_c=-0.1"],
+        ["run", "--estimator", "kalman", "--set", "estimator.typo=1"],
+        ["run", "--estimator", "kalman", "--set", "estimator.Q=[1,1,1,-1]"],
+        ["run", "--estimator", "kalman", "--set", "estimator.Q=[1,1,1]"],
+        ["run", "--estimator", "kalman", "--set", "estimator.R=[1,2,3,1]"],
+        ["run", "--estimator", "kalman", "--set", "estimator.R=[0.01,0]"],
+        ["run", "--estimator", "kalman", "--set", "estimator.position_std_floor=0"],
+        ["run", "--estimator", "kalman", "--set", "measurement.position_std=-0.05"],
+        ["run", "--estimator", "kalman", "--set", "measurement.heading_std=nan"],
     ],
 )
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(
