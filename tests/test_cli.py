@@ -78,12 +78,32 @@ def test_list(capsys: pytest.CaptureFixture[str]) -> None:
     ("args", "field"),
     [
         (["--estimator", "nope"], "estimator.name"),
-        (["--estimator", "observer", "--set", "estimator.lambda_c=1.5"], "estimator.lambda_c"),
+        (["--estimator", "observer", "--set", "estimator.lambda_c=1.0"], "estimator.lambda_c"),
+        (["--estimator", "observer", "--set", "estimator.lambda_c=0"], "estimator.lambda_c"),
         (["--estimator", "observer", "--set", "estimator.K_c=0"], "estimator.K_c"),
+        (["--estimator", "observer", "--set", "estimator.K_c=-0.1"], "estimator.K_c"),
+        (["--set", "estimator.K_c=nan"], "estimator.K_c"),
         (["--estimator", "kalman", "--set", "estimator.Q=[1,1,1,-1]"], "estimator.Q"),
+        (["--estimator", "kalman", "--set", "estimator.Q=[1,1,1]"], "estimator.Q"),
         (["--estimator", "kalman", "--set", "estimator.R=[0,0]"], "estimator.R"),
+        (["--estimator", "kalman", "--set", "estimator.R=[1,2,3,1]"], "estimator.R"),
+        (
+            ["--estimator", "kalman", "--set", "estimator.position_std_floor=0"],
+            "estimator.position_std_floor",
+        ),
         (["--estimator", "kalman", "--set", "estimator.gain=1"], "estimator.gain"),
-        (["--set", "measurement.position_std=-1"], "measurement.position_std"),
+        (
+            ["--estimator", "kalman", "--set", "measurement.position_std=-1"],
+            "measurement.position_std",
+        ),
+        (
+            ["--estimator", "kalman", "--set", "measurement.position_std=inf"],
+            "measurement.position_std",
+        ),
+        (
+            ["--estimator", "kalman", "--set", "measurement.heading_std=nan"],
+            "measurement.heading_std",
+        ),
     ],
 )
 def test_bad_estimator_input_names_the_field(
@@ -128,17 +148,7 @@ def test_run_with_an_estimator_reports_its_current_rmse(tmp_path: Path) -> None:
         ["compare-solvers", "--set", "current.speed=1.9"],
         ["compare-solvers", "--solvers", "ipopt", "--set", "solver.max_iter=0"],
         ["run", "--estimator", "nope"],
-        ["run", "--estimator", "observer", "--set", "estimator.lambda_c=1.0"],
-        ["run", "--estimator", "observer", "--set", "estimator.lambda_c=0"],
-        ["run", "--estimator", "observer", "--set", "estimator.K_c=0"],
-        ["run", "--estimator", "observer", "--set", "estimator.K_c=-0.1"],
-        ["run", "--estimator", "kalman", "--set", "estimator.typo=1"],
         ["run", "--estimator", "kalman", "--set", "estimator.Q=[1,1,1,-1]"],
-        ["run", "--estimator", "kalman", "--set", "estimator.Q=[1,1,1]"],
-        ["run", "--estimator", "kalman", "--set", "estimator.R=[1,2,3,1]"],
-        ["run", "--estimator", "kalman", "--set", "estimator.R=[0.01,0]"],
-        ["run", "--estimator", "kalman", "--set", "estimator.position_std_floor=0"],
-        ["run", "--estimator", "kalman", "--set", "measurement.position_std=-0.05"],
         ["run", "--estimator", "kalman", "--set", "measurement.heading_std=nan"],
     ],
 )
