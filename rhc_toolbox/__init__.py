@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from rhc_toolbox.compare import Comparison, compare_solvers
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
+from rhc_toolbox.estimators import Estimator, EstimatorSetup, StepInput
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
@@ -21,6 +22,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Comparison",
+    "Estimator",
+    "EstimatorSetup",
     "GainReport",
     "ProblemParameters",
     "RHCProblem",
@@ -28,6 +31,7 @@ __all__ = [
     "ScenarioError",
     "SimulationResult",
     "StabilityWarning",
+    "StepInput",
     "__version__",
     "check_gains",
     "compare_solvers",

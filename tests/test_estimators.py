@@ -334,3 +334,29 @@ def test_truth_rmse_is_zero_and_none_rmse_is_the_current_speed(short: Scenario) 
     speeds = np.linalg.norm(none.current_true[:-1], axis=-1)
     np.testing.assert_allclose(none.current_rmse(), np.sqrt(np.mean(speeds**2, axis=0)))
     assert isinstance(make_estimator("truth", setup_for(short)), TruthEstimator)
+
+
+def test_current_rmse_is_the_root_mean_squared_vector_error() -> None:
+    from rhc_toolbox.metrics import current_rmse
+
+    true = np.zeros((4, 2, 2))
+    estimate = true.copy()
+    estimate[:, 0] = [0.3, 0.4]  # |error| = 0.5 at every step for vehicle 1
+    estimate[:2, 1] = [0.0, 1.0]  # vehicle 2: error 1 at half the steps → √0.5
+    np.testing.assert_allclose(current_rmse(estimate, true), [0.5, math.sqrt(0.5)])
+
+
+def test_results_saved_before_estimators_still_load(short: Scenario, tmp_path: Path) -> None:
+    result = simulate(short, solver=ConstantInputs, estimator="none", seed=0)
+    result.save(tmp_path)
+    with np.load(tmp_path / "result.npz") as data:
+        old = {
+            k: data[k]
+            for k in data.files
+            if k not in ("current_covariance_trace", "measurement_missing")
+        }
+    np.savez_compressed(tmp_path / "result.npz", **old)
+    loaded = SimulationResult.load(tmp_path)
+    assert np.isnan(loaded.current_covariance_trace).all()
+    assert not loaded.measurement_missing.any()
+    assert loaded.measurement_missing.shape == result.measurement_missing.shape
