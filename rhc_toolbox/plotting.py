@@ -4,11 +4,11 @@ state, never ``show()``).
 
 Of one run (this module): trajectories with formation polygons and the reference
 (Fig. 6), a time-window zoom of them (Fig. 7), e(t) of Eq. 29, pairwise distances with
-the 2ρ and d_safe lines (Fig. 10), and the animation. Of many runs or a study, from plain
-inputs, re-exported here: mean e(t) with its spread over runs (Fig. 8,
-:func:`plot_error_bands`), solve time against the horizon with components (Fig. 9,
-:func:`plot_solve_times`), and the admissible gain region of Eq. 21 and Eq. 25 over
-(K_x, K_ψ) (:func:`plot_gain_regions`).
+the 2ρ and d_safe lines (Fig. 10), true vs estimated currents, and the animation. Of
+many runs or a study, from plain inputs, re-exported here: mean e(t) with its spread
+over runs (Fig. 8, :func:`plot_error_bands`), solve time against the horizon with
+components (Fig. 9, :func:`plot_solve_times`), and the admissible gain region of
+Eq. 21 and Eq. 25 over (K_x, K_ψ) (:func:`plot_gain_regions`).
 
 Colours come from :func:`rhc_toolbox.plot_style.vehicle_colors`: distinct for up to 20
 vehicles (tab10, then tab20) and beyond; legends stay short for many vehicles.
@@ -201,8 +201,44 @@ def plot_distances(result: SimulationResult, closest: int = CLOSEST_PAIRS) -> Fi
     return fig
 
 
+def plot_currents(result: SimulationResult) -> Figure:
+    """True vs estimated current per vehicle: V_x and V_y over time, RMSE in the titles.
+
+    The estimate at step k is the one the controller used during [t_k, t_k+1); the true
+    current is drawn at the same steps.
+    """
+    n = result.current_true.shape[1]
+    K = result.current_estimate.shape[0]
+    fig = new_figure(8.0, 1.9 * n + 0.6)
+    axes = fig.subplots(n, 2, sharex=True, squeeze=False)
+    colors = vehicle_colors(n)
+    t = result.time[:K]
+    rmse = result.current_rmse()
+    for j in range(n):
+        for c, label in enumerate(("V_x", "V_y")):
+            ax = axes[j, c]
+            ax.plot(t, result.current_true[:K, j, c], color="0.2", lw=1.2, label="true")
+            ax.plot(
+                t,
+                result.current_estimate[:, j, c],
+                color=colors[j],
+                lw=1.0,
+                label=result.estimator,
+            )
+            ax.set_ylabel(f"{label} (m/s)")
+            ax.grid(alpha=0.3)
+            if c == 0:
+                ax.set_title(f"USV {j + 1}: current RMSE {rmse[j]:.3f} m/s", fontsize=9)
+            if j == 0:
+                ax.legend(fontsize=7, loc="lower right")
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    return fig
+
+
 def save_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
-    """Write ``trajectories.png``, ``errors.png`` and ``distances.png``; return their paths."""
+    """Write ``trajectories.png``, ``errors.png``, ``distances.png`` and ``currents.png``;
+    return their paths."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -210,6 +246,7 @@ def save_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
         ("trajectories", plot_trajectories),
         ("errors", plot_errors),
         ("distances", plot_distances),
+        ("currents", plot_currents),
     ):
         path = out / f"{name}.png"
         make(result).savefig(path, dpi=120)

@@ -6,7 +6,9 @@ the cell and the run index, never by execution order — and executes the runs t
 not done yet:
 
 - **serially** in this process (``workers = 1``), on a **local process pool**
-  (default: one worker per core), or on a **dask.distributed** cluster
+  (default: one worker per core; the runs of an included study that asks for
+  ``workers = 1``, such as the timing study ``fig9``, run alone after the others), or
+  on a **dask.distributed** cluster
   (``scheduler="tcp://…"``, the optional extra ``distributed``). A worker builds one
   :class:`~rhc_toolbox.simulate.ClosedLoop` per distinct scenario and resets it for
   every run; compiled code is shared through the on-disk cache.
@@ -332,21 +334,27 @@ def run_study(
     clean_staging(root)
     n_workers = workers or spec.workers or os.cpu_count() or 1
     pending: dict[tuple[str, int], RunTask] = {}
+    serial: set[tuple[str, int]] = set()  # tasks of studies that time things (workers = 1)
     for study in studies:
         for _, tasks in plan(study, quick):
             for t in tasks:
                 if store.load(t.cell, t.index, t.seed) is None:
                     pending.setdefault((t.cell, t.index), t)
-    todo = list(pending.values())
+                    if study.workers == 1 and workers is None and not scheduler:
+                        serial.add((t.cell, t.index))
+    parallel = [t for key, t in pending.items() if key not in serial]
+    alone = [pending[key] for key in pending if key in serial]
     failed = 0
-    bar = tqdm(total=len(todo), desc=f"study {spec.name}", unit="run", disable=not progress)
+    bar = tqdm(total=len(pending), desc=f"study {spec.name}", unit="run", disable=not progress)
     try:
-        for outcome in _outcomes(todo, n_workers, scheduler, runner):
-            store.save(outcome)
-            failed += outcome.summary is None
-            bar.update()
+        for batch, count in ((parallel, n_workers), (alone, 1)):
+            for outcome in _outcomes(batch, count, scheduler, runner):
+                store.save(outcome)
+                failed += outcome.summary is None
+                bar.update()
     finally:
         bar.close()
+    todo = list(pending.values())
     from rhc_toolbox.study_report import write_report
 
     result = StudyResult(spec, root, quick, collect_all(studies, root, quick), len(todo), failed)

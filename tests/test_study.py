@@ -219,7 +219,7 @@ def test_bad_study_file_on_the_command_line(tmp_path: Path) -> None:
 
 def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path) -> None:
     names = bundled_studies()
-    assert {"table1", "fig8", "ablation", "fig9", "paper"} <= set(names)
+    assert {"table1", "fig8", "ablation", "fig9", "paper", "estimators"} <= set(names)
     for name in names:
         read_study(name)
     result = run_study("paper", tmp_path, quick=True, progress=False)
