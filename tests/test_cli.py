@@ -176,6 +176,9 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path: Path) -> No
         [sys.executable, "-m", "rhc_toolbox.cli", "run", "--out", str(out), "--plot"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        # as from a terminal: a shell starts background jobs with SIGINT ignored, and a
+        # Python started so never installs its KeyboardInterrupt handler
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stderr is not None
     seen, deadline = b"", time.monotonic() + 120
@@ -185,14 +188,8 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path: Path) -> No
             break
         seen += chunk
     time.sleep(0.3)
-    rest = b""
-    for _ in range(10):  # Ctrl-C; once seen to be lost (1 in ~30 runs): press it again
-        proc.send_signal(signal.SIGINT)
-        try:
-            rest = proc.communicate(timeout=2)[1]
-            break
-        except subprocess.TimeoutExpired:
-            continue
+    proc.send_signal(signal.SIGINT)
+    rest = proc.communicate(timeout=60)[1]
     text = (seen + rest).decode()
     assert proc.returncode == 130, text[-500:]
     assert "Traceback" not in text
