@@ -18,6 +18,7 @@ runs, and ``report.md`` beside the paper's published numbers).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 from collections.abc import Callable, Sequence
@@ -162,7 +163,9 @@ def _save(fig: Figure, path: Path) -> None:
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
 
 
-def error_band_figure(result: StudyResult, cells: Sequence[CellRuns]) -> Figure:
+def error_band_figure(
+    result: StudyResult, cells: Sequence[CellRuns], title: str | None = None
+) -> Figure:
     """Fig. 8: mean e(t) over each cell's runs with a 10–90 % band
     (:func:`rhc_toolbox.plot_studies.plot_error_bands` on the stored traces)."""
     series: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]] = {}
@@ -171,7 +174,8 @@ def error_band_figure(result: StudyResult, cells: Sequence[CellRuns]) -> Figure:
             continue
         traces = [result.store.traces(cell_runs.cell.key, i) for i in cell_runs.indices]
         series[cell_runs.cell.title] = (traces[0]["time"], np.stack([t["errors"] for t in traces]))
-    return plot_error_bands(series, title=f"{result.spec.name}: mean formation error over runs")
+    name = title or result.spec.name
+    return plot_error_bands(series, title=f"{name}: mean formation error over runs")
 
 
 def timing_series(rows: Sequence[dict[str, Any]]) -> dict[str, dict[int, dict[str, float]]]:
@@ -201,8 +205,13 @@ def axes_of(study: StudySpec) -> list[str]:
 def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> dict[str, Any]:
     """``table.csv``, ``table.md``, ``timing.csv`` and the study's figure into ``folder``."""
     folder.mkdir(parents=True, exist_ok=True)
-    keys = {c.key for c in study.cells(result.quick)}
-    cells = [c for c in result.cells if c.cell.key in keys]
+    stored = {c.cell.key: c for c in result.cells}
+    # a cell shared with another study keeps this study's own label (its axes)
+    cells = [
+        dataclasses.replace(stored[own.key], cell=own)
+        for own in study.cells(result.quick)
+        if own.key in stored
+    ]
     rows = [cell_row(c) for c in cells]
     timing = [timing_row(c) for c in cells]
     _csv(rows, folder / "table.csv")
@@ -212,7 +221,7 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
     out: dict[str, Any] = {"rows": rows, "timing": timing, "cells": cells, "figure": None}
     if study.report == "timeseries":
         out["figure"] = folder / f"{study.name}.png"
-        _save(error_band_figure(result, cells), out["figure"])
+        _save(error_band_figure(result, cells, study.name), out["figure"])
     elif study.report == "timing":
         out["figure"] = folder / f"{study.name}.png"
         _save(timing_figure(timing), out["figure"])

@@ -230,3 +230,8 @@ def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path)
     for figure in ("fig8/fig8.png", "fig9/fig9.png", "fig6_smc_pso.png", "fig10_pso.png"):
         assert (tmp_path / figure).stat().st_size > 1000
     assert "re-simulated bit for bit" in report
+    # table1 and fig8 share the smc-pso cell at 0.4 m/s: computed once, labelled by each
+    fig8 = (tmp_path / "fig8" / "table.md").read_text()
+    assert "solver.generations" in fig8.splitlines()[2]
+    assert fig8.count("| smc-pso | 50 |") == 1
+    assert "current.speed" in (tmp_path / "table1" / "table.md").read_text()
