@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
@@ -24,3 +27,22 @@ def straight_params(problem: RHCProblem, others_far: bool = True) -> ProblemPara
         current=np.array([0.1, -0.05]),
         others=others,
     )
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``python -m rhc_toolbox.cli ARGS`` in a subprocess, output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "rhc_toolbox.cli", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess[str]) -> str:
+    """Bad input: exit 2, one ``rhc-toolbox: error:`` line on stderr, no traceback."""
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rhc-toolbox: error: "), proc.stderr
+    assert "Traceback" not in proc.stderr
+    return lines[0]

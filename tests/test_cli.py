@@ -14,6 +14,7 @@ import pytest
 
 from rhc_toolbox import registry
 from rhc_toolbox.cli import main
+from tests.helpers import assert_one_line_error, run_cli
 
 
 def test_run_writes_results_and_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -156,16 +157,7 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
     tmp_path: Path, args: list[str]
 ) -> None:
     out = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "rhc_toolbox.cli", *args, "--out", str(out)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rhc-toolbox: error: ")
-    assert "Traceback" not in proc.stderr
+    assert_one_line_error(run_cli(*args, "--out", str(out)))
     assert not out.exists()
 
 
@@ -254,16 +246,9 @@ def test_check_gains_json(capsys: pytest.CaptureFixture[str]) -> None:
     ],
 )
 def test_check_gains_bad_input_exits_2_with_one_line(args: list[str]) -> None:
-    proc = subprocess.run(
-        [sys.executable, "-m", "rhc_toolbox.cli", *args],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rhc-toolbox: error: ")
-    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    proc = run_cli(*args)
+    assert_one_line_error(proc)
+    assert proc.stdout == ""
 
 
 def test_run_warns_in_one_line_on_a_violated_condition(tmp_path: Path) -> None:

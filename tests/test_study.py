@@ -4,8 +4,6 @@ failures, truncated files, bootstrap intervals, bad study files."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +14,7 @@ from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.study import TIMING_KEYS, RunOutcome, RunTask, execute, run_seed, run_study
 from rhc_toolbox.study_report import bootstrap_interval
 from rhc_toolbox.studyfile import bundled_studies, read_study, study_from_dict
+from tests.helpers import assert_one_line_error, run_cli
 
 TINY: dict[str, Any] = {
     "name": "tiny",
@@ -205,15 +204,8 @@ def test_bad_study_file_on_the_command_line(tmp_path: Path) -> None:
     path = tmp_path / "bad.toml"
     path.write_text('name = "bad"\n[[axis]]\npath = "solver.particlez"\nvalues = [3]\n')
     out = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "rhc_toolbox.cli", "study", str(path), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "solver.particlez" in lines[0] and "Traceback" not in proc.stderr
+    line = assert_one_line_error(run_cli("study", str(path), "--out", str(out)))
+    assert "solver.particlez" in line
     assert not out.exists()
 
 
