@@ -22,9 +22,7 @@ snapshots without.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import math
 import statistics
 import types
@@ -40,7 +38,7 @@ from tqdm import tqdm
 from rhc_toolbox import registry, solvers
 from rhc_toolbox.config import options_of
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.files import atomic_write
+from rhc_toolbox.files import atomic_write_csv
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.simulate import Snapshot, simulate
@@ -162,11 +160,8 @@ class Comparison:
         """Write every row to ``path`` atomically."""
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
-        buffer = io.StringIO(newline="")
-        writer = csv.DictWriter(buffer, [f.name for f in fields(ComparisonRow)])
-        writer.writeheader()
-        writer.writerows(asdict(r) for r in self.rows)
-        atomic_write(target, lambda f: f.write(buffer.getvalue().encode("utf-8")))
+        columns = [f.name for f in fields(ComparisonRow)]
+        atomic_write_csv(target, (asdict(r) for r in self.rows), columns)
         return target
 
     def plot(self) -> Figure:

@@ -110,8 +110,7 @@ def event_times(formation: Formation) -> tuple[tuple[float, str], ...]:
     """Corner times of the reference polyline and pattern-switch times, with causes."""
     reference = formation.reference
     events: dict[float, set[str]] = {}
-    lengths = np.linalg.norm(np.diff(reference.waypoints, axis=0), axis=1)
-    for time in np.cumsum(lengths)[:-1] / reference.speed:
+    for time in reference.corner_times:
         events.setdefault(round(float(time), 9), set()).add("corner")
     for time in formation.starts[1:]:
         events.setdefault(round(float(time), 9), set()).add("pattern switch")

@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rhc_toolbox.files import atomic_write
-from rhc_toolbox.study_report import PAPER_TABLE1, _fmt, _save
+from rhc_toolbox.plot_style import save_png
+from rhc_toolbox.study_report import PAPER_TABLE1, format_value, interval
 
 if TYPE_CHECKING:
     from rhc_toolbox.study import CellRuns, StudyResult
@@ -37,8 +38,8 @@ def _ci(row: dict[str, Any] | None) -> str:
     if row is None:
         return "–"
     return (
-        f"{row['N_co']}/{row['N_total']}, {_fmt(row['p_ca'], 1)} % "
-        f"[{_fmt(row['p_ca_low'], 1)}, {_fmt(row['p_ca_high'], 1)}]"
+        f"{row['N_co']}/{row['N_total']}, {format_value(row['p_ca'], 1)} % "
+        f"[{format_value(row['p_ca_low'], 1)}, {format_value(row['p_ca_high'], 1)}]"
     )
 
 
@@ -89,8 +90,9 @@ def fig8_section(out: Mapping[str, Any]) -> list[str]:
     for r in ranked:
         label = ", ".join(f"{k}={r[k]}" for k in ("solver.name", "solver.generations") if k in r)
         lines.append(
-            f"| {label} | {r['runs']} | {_fmt(r['steady_error'])} "
-            f"[{_fmt(r['steady_low'])}, {_fmt(r['steady_high'])}] | {_fmt(r['mean_error'])} |"
+            f"| {label} | {r['runs']} "
+            f"| {interval(r['steady_error'], r['steady_low'], r['steady_high'])} "
+            f"| {format_value(r['mean_error'])} |"
         )
     order = " < ".join(
         f"{r.get('solver.name')}"
@@ -122,8 +124,8 @@ def ablation_section(out: Mapping[str, Any]) -> list[str]:
             f"| {'on' if r.get('solver.repair', True) else 'off'} "
             f"| {'on' if r.get('solver.warm_start', False) else 'off'} | {r['runs']} "
             f"| {r['N_co']} / {r['N_total']} "
-            f"| {_fmt(r['p_ca'], 1)} [{_fmt(r['p_ca_low'], 1)}, {_fmt(r['p_ca_high'], 1)}] "
-            f"| {_fmt(r['steady_error'])} [{_fmt(r['steady_low'])}, {_fmt(r['steady_high'])}] |"
+            f"| {interval(r['p_ca'], r['p_ca_low'], r['p_ca_high'], 1)} "
+            f"| {interval(r['steady_error'], r['steady_low'], r['steady_high'])} |"
         )
     return lines
 
@@ -142,8 +144,8 @@ def fig9_section(out: Mapping[str, Any]) -> list[str]:
             if k.startswith("component_")
         )
         lines.append(
-            f"| {r['solver']} | {r['horizon']} | {_fmt(r['solve_median_ms'], 2)} "
-            f"| {_fmt(r['solve_p95_ms'], 2)} | {comps} |"
+            f"| {r['solver']} | {r['horizon']} | {format_value(r['solve_median_ms'], 2)} "
+            f"| {format_value(r['solve_p95_ms'], 2)} | {comps} |"
         )
     steps = [r for r in out["timing"] if r["solve_median_ms"] == r["solve_median_ms"]]
     if steps:
@@ -182,7 +184,7 @@ def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> 
             f"fig10_{stem}.png": plot_distances(run),
         }
         for name, fig in figures.items():
-            _save(fig, root / name)
+            save_png(fig, root / name, dpi=120)
         same = math.isclose(run.summary()["steady_error"], best["steady_error"], rel_tol=1e-12)
         lines.append(
             f"**{method}**, seed {best['seed']} (steady_error {best['steady_error']:.3f}, "

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import io
 from collections.abc import Iterable
+from pathlib import Path
 
 import matplotlib as mpl
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from rhc_toolbox.files import atomic_write
 
 Color = tuple[float, float, float, float]
 
@@ -35,6 +38,12 @@ def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()
+
+
+def save_png(fig: Figure, path: Path, dpi: int = 100) -> None:
+    """Write the Figure as a PNG file atomically (a reader never sees half a file)."""
+    data = png_bytes(fig, dpi)
+    atomic_write(path, lambda f: f.write(data))
 
 
 def distinct_colors(n: int) -> list[Color]:

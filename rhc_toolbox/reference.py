@@ -54,6 +54,11 @@ class PolylineReference:
         return np.concatenate([[0.0], np.cumsum(lengths)])
 
     @property
+    def corner_times(self) -> FloatArray:
+        """Times at which the traversal reaches each interior waypoint of the polyline."""
+        return np.asarray(self._cumulative[1:-1] / self.speed, dtype=float)
+
+    @property
     def length(self) -> float:
         """Total path length (m), arcs included."""
         if self.corner_radius > 0:

@@ -23,8 +23,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from rhc_toolbox.metrics import success_rate
+
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -100,8 +103,8 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
     rows = []
     for cell, runs in groups.items():
         first = runs[0]
-        windows = [w for run in runs for w in run["collisions_per_window"]]
-        n_co, n_total = int(sum(windows)), len(windows)
+        per_run, n_total = corner_collisions(runs)
+        n_co = int(per_run.sum())
         rows.append(
             SolverRow(
                 solver=first["solver"],
@@ -125,6 +128,14 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
             )
         )
     return rows
+
+
+def corner_collisions(summaries: Sequence[dict[str, Any]]) -> tuple[FloatArray, int]:
+    """Per run, its collision observations in the corner windows, and N_total, the
+    number of observations (windows × runs) of these runs (DESIGN.md §3)."""
+    windows = [run["collisions_per_window"] for run in summaries]
+    per_run = np.array([sum(w) for w in windows], dtype=float)
+    return per_run, sum(len(w) for w in windows)
 
 
 def _mean_current_rmse(runs: Sequence[dict[str, Any]]) -> float | None:

@@ -214,9 +214,9 @@ class ClosedLoop:
     scenario
         A validated :class:`~rhc_toolbox.scenario.Scenario`.
     solver
-        A backend name overriding the scenario's (options shared with the scenario's
-        configured backend carry over), or a callable ``problem -> Solver`` for a
-        custom backend.
+        A backend name overriding the scenario's (it gets every key of the scenario's
+        ``[solver]`` table that applies to it), or a callable ``problem -> Solver``
+        for a custom backend.
     estimator
         Override the scenario's estimator by name (its options from the scenario's
         ``[estimator]`` table), or a callable ``setup -> Estimator`` building one
@@ -566,9 +566,9 @@ def simulate(
     scenario
         A validated :class:`~rhc_toolbox.scenario.Scenario`.
     solver
-        A backend name overriding the scenario's (options shared with the scenario's
-        configured backend carry over), or a callable ``problem -> Solver`` for a
-        custom backend.
+        A backend name overriding the scenario's (it gets every key of the scenario's
+        ``[solver]`` table that applies to it), or a callable ``problem -> Solver``
+        for a custom backend.
     estimator
         Override the scenario's estimator by name, or a callable ``setup -> Estimator``
         building one vehicle's custom estimator (see :class:`ClosedLoop`).

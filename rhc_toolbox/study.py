@@ -36,7 +36,7 @@ import shutil
 import traceback
 import zipfile
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -338,8 +338,9 @@ def run_study(
     for study in studies:
         for _, tasks in plan(study, quick):
             for t in tasks:
-                if store.load(t.cell, t.index, t.seed) is None:
-                    pending.setdefault((t.cell, t.index), t)
+                key = (t.cell, t.index)
+                if key not in pending and store.load(t.cell, t.index, t.seed) is None:
+                    pending[key] = t
                     if study.workers == 1 and workers is None and not scheduler:
                         serial.add((t.cell, t.index))
     parallel = [t for key, t in pending.items() if key not in serial]
@@ -372,8 +373,6 @@ def collect_all(studies: Iterable[StudySpec], root: Path, quick: bool) -> tuple[
 
 
 def _with_runs(spec: StudySpec, runs: int, quick: bool) -> StudySpec:
-    from dataclasses import replace
-
     return replace(spec, quick_runs=runs) if quick else replace(spec, runs=runs)
 
 

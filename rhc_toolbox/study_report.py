@@ -17,9 +17,7 @@ runs, and ``report.md`` beside the paper's published numbers).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -29,8 +27,11 @@ import numpy as np
 import numpy.typing as npt
 from matplotlib.figure import Figure
 
-from rhc_toolbox.files import atomic_write
+from rhc_toolbox.files import atomic_write, atomic_write_csv
+from rhc_toolbox.metrics import success_rate
 from rhc_toolbox.plot_studies import plot_error_bands, plot_solve_times
+from rhc_toolbox.plot_style import save_png
+from rhc_toolbox.report import corner_collisions
 
 if TYPE_CHECKING:
     from rhc_toolbox.study import CellRuns, StudyResult
@@ -81,12 +82,11 @@ def cell_row(cell_runs: CellRuns) -> dict[str, Any]:
         else f"incomplete ({len(summaries)}/{cell_runs.expected}"
         + (f", {len(cell_runs.failures)} failed)" if cell_runs.failures else ")")
     )
-    windows = np.array([s["collisions_per_window"] for s in summaries], dtype=float)
-    per_run = windows.sum(axis=1) if windows.size else np.zeros(0)
-    n_windows = windows.shape[1] if windows.ndim == 2 and windows.size else 0
-    n_co, n_total = int(per_run.sum()), n_windows * len(summaries)
+    per_run, n_total = corner_collisions(summaries)
+    n_windows = n_total // len(summaries) if summaries else 0
+    n_co = int(per_run.sum())
     row["N_co"], row["N_total"] = n_co, n_total
-    row["p_ca"] = 100 * (1 - n_co / n_total) if n_total else math.nan
+    row["p_ca"] = success_rate(n_co, n_total) if n_total else math.nan
     low, high = bootstrap_interval(
         per_run, lambda x: 100 * (1 - x.sum() / (n_windows * x.size)) if n_windows else math.nan
     )
@@ -123,18 +123,21 @@ def timing_row(cell_runs: CellRuns) -> dict[str, Any]:
 
 
 def _csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
-    columns = list(dict.fromkeys(k for r in rows for k in r))
-    buffer = io.StringIO(newline="")
-    writer = csv.DictWriter(buffer, columns)
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write(path, lambda f: f.write(buffer.getvalue().encode()))
+    atomic_write_csv(path, rows, list(dict.fromkeys(k for r in rows for k in r)))
 
 
-def _fmt(value: Any, digits: int = 3) -> str:
+def format_value(value: Any, digits: int = 3) -> str:
+    """A table cell: floats with ``digits`` decimals ("–" for NaN), anything else as is."""
     if isinstance(value, float):
         return "–" if math.isnan(value) else f"{value:.{digits}f}"
     return str(value)
+
+
+def interval(value: float, low: float, high: float, digits: int = 3) -> str:
+    """``value [low, high]`` for a table cell."""
+    return (
+        f"{format_value(value, digits)} [{format_value(low, digits)}, {format_value(high, digits)}]"
+    )
 
 
 def markdown(rows: Sequence[dict[str, Any]], axes: Sequence[str]) -> str:
@@ -143,24 +146,20 @@ def markdown(rows: Sequence[dict[str, Any]], axes: Sequence[str]) -> str:
     head += ["mean_error", "min distance (m)", "events", "current RMSE", "status"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [_fmt(r.get(a, "")) for a in axes]
+        cells = [format_value(r.get(a, "")) for a in axes]
         cells += [
             f"{r['runs']}",
             f"{r['N_co']} / {r['N_total']}",
-            f"{_fmt(r['p_ca'], 1)} [{_fmt(r['p_ca_low'], 1)}, {_fmt(r['p_ca_high'], 1)}]",
-            f"{_fmt(r['steady_error'])} [{_fmt(r['steady_low'])}, {_fmt(r['steady_high'])}]",
-            _fmt(r["mean_error"]),
-            _fmt(r["min_distance"], 2),
+            interval(r["p_ca"], r["p_ca_low"], r["p_ca_high"], 1),
+            interval(r["steady_error"], r["steady_low"], r["steady_high"]),
+            format_value(r["mean_error"]),
+            format_value(r["min_distance"], 2),
             str(r["collision_events"]),
-            _fmt(r["current_rmse"], 4),
+            format_value(r["current_rmse"], 4),
             r["status"],
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def _save(fig: Figure, path: Path) -> None:
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
 
 
 def error_band_figure(
@@ -221,10 +220,10 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
     out: dict[str, Any] = {"rows": rows, "timing": timing, "cells": cells, "figure": None}
     if study.report == "timeseries":
         out["figure"] = folder / f"{study.name}.png"
-        _save(error_band_figure(result, cells, study.name), out["figure"])
+        save_png(error_band_figure(result, cells, study.name), out["figure"], dpi=120)
     elif study.report == "timing":
         out["figure"] = folder / f"{study.name}.png"
-        _save(timing_figure(timing), out["figure"])
+        save_png(timing_figure(timing), out["figure"], dpi=120)
     return out
 
 

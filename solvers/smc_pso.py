@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from rhc_toolbox.options import SMCPSOOptions
-from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem
+from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.smc import SMCInitialiser, penultimate_function
@@ -66,8 +66,3 @@ class SMCPSOSolver(SwarmBackend):
         assert self._repair is not None
         repaired, flag = self._repair.evaluate(X, p)
         return repaired, flag
-
-    @property
-    def shared_cost(self) -> BatchEvaluator:
-        """The swarm objective over the swarm: (shared cost, colliding steps)."""
-        return self._cost
