@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Self
 
-from rhc_toolbox import geometry, registry
+from rhc_toolbox import geometry, layout, registry
 from rhc_toolbox.config import check, from_mapping, to_plain
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.registry import Spec
@@ -191,7 +191,13 @@ class MeasurementConfig:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """RHC parameters: horizon M, δt, weights of Eq. 10, gains of Eq. 19, d_safe."""
+    """RHC parameters: horizon M, δt, weights of Eq. 10, gains of Eq. 19, d_safe.
+
+    ``collision_slots`` (default 0: every other vehicle, the brute force) is the number
+    of other vehicles a solve's collision terms hold; the vehicles that cannot come
+    within d_safe over the horizon are left out, exactly (:mod:`rhc_toolbox.reach`),
+    and a step with more reachable vehicles than slots uses the full problem.
+    """
 
     horizon: int
     dt: float
@@ -202,6 +208,7 @@ class ControllerConfig:
     K_x: float
     K_psi: float
     d_safe: float
+    collision_slots: int = 0
 
     def __post_init__(self) -> None:
         check(self.horizon >= 1, "horizon", f"must be an integer ≥ 1 (got {self.horizon})")
@@ -217,6 +224,11 @@ class ControllerConfig:
         check(self.K_x > 0, "K_x", f"must be > 0 (got {self.K_x})")
         check(self.K_psi > 0, "K_psi", f"must be > 0 (got {self.K_psi})")
         check(self.d_safe > 0, "d_safe", f"must be > 0 m (got {self.d_safe})")
+        check(
+            self.collision_slots >= 0,
+            "collision_slots",
+            f"must be an integer ≥ 0 (0: all other vehicles) (got {self.collision_slots})",
+        )
 
 
 @dataclass(frozen=True)
@@ -391,7 +403,11 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     ------
     ScenarioError
         Naming the first offending field and what is allowed.
+
+    Generated formations, graphs and initial poses (:mod:`rhc_toolbox.layout`) are
+    expanded into explicit lists first.
     """
+    data = layout.expand(data)
     unknown = sorted(set(data) - set(_TOP_LEVEL))
     if unknown:
         raise ScenarioError(unknown[0], f"unknown key; allowed: {', '.join(_TOP_LEVEL)}")
@@ -425,6 +441,22 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     )
     _check_consistency(scenario)
     return scenario
+
+
+def _without_reference_path(
+    mu: tuple[int, ...], neighbors: tuple[tuple[int, ...], ...]
+) -> list[int]:
+    """0-based vehicles from which no chain of neighbor links (1-based ids) reaches a
+    vehicle with μ = 1."""
+    tied = {j for j, m in enumerate(mu) if m == 1}
+    grown = True
+    while grown:
+        new = {
+            j for j, nbrs in enumerate(neighbors) if j not in tied and tied & {i - 1 for i in nbrs}
+        }
+        grown = bool(new)
+        tied |= new
+    return sorted(set(range(len(mu))) - tied)
 
 
 def _check_consistency(s: Scenario) -> None:
@@ -462,6 +494,13 @@ def _check_consistency(s: Scenario) -> None:
             f"formation.graph.neighbors[{j}]",
             "vehicle has neither the reference (mu = 0) nor a neighbor; Eq. 2 is undefined",
         )
+    cut_off = _without_reference_path(graph.mu, graph.neighbors)
+    check(
+        not cut_off,
+        "formation.graph.neighbors",
+        f"vehicles {', '.join(str(j + 1) for j in cut_off)} have no neighbor path to a "
+        "vehicle with mu = 1, so their desired positions (Eq. 2) are not tied to the reference",
+    )
     top = s.current.speed * (1 + s.current.speed_spread)
     check(
         top < s.vehicles.u_max,
@@ -469,6 +508,12 @@ def _check_consistency(s: Scenario) -> None:
         f"the band's top speed speed·(1 + speed_spread) = {top:g} m/s must be below "
         f"vehicles.u_max = {s.vehicles.u_max:g} m/s, or the vehicles cannot make headway: "
         f"speed must be < {s.vehicles.u_max / (1 + s.current.speed_spread):.6g} m/s",
+    )
+    slots = s.controller.collision_slots
+    check(
+        slots <= n - 1,
+        "controller.collision_slots",
+        f"must be in [0, {n - 1}], at most the other vehicles (0: all) (got {slots})",
     )
     dt = s.controller.dt
     check(

@@ -35,7 +35,7 @@ import numpy as np
 import numpy.typing as npt
 from tqdm import tqdm
 
-from rhc_toolbox import metrics, model
+from rhc_toolbox import metrics, model, reach
 from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config import options_of
 from rhc_toolbox.currents import GaussMarkovCurrent
@@ -182,6 +182,9 @@ class StepRecord:
     measurement_missing
         True where the measurement after the step was missing (non-finite), so that
         vehicle's estimator made a predict-only step, shape (N,).
+    collision_others
+        How many other vehicles each vehicle's solve held in its collision terms:
+        ``controller.collision_slots`` when the reachable ones fit, else N − 1, shape (N,).
     """
 
     step: int
@@ -195,6 +198,7 @@ class StepRecord:
     current_true: FloatArray
     covariance_trace: FloatArray
     measurement_missing: npt.NDArray[np.bool_]
+    collision_others: npt.NDArray[np.int_]
 
 
 def covariance_trace(estimator: Estimator) -> float:
@@ -273,11 +277,11 @@ class ClosedLoop:
         self.n_vehicles = scenario.vehicles.count
         self.horizon, self.dt = scenario.controller.horizon, scenario.controller.dt
         self.problem = RHCProblem.from_scenario(scenario)
-        self.backend: Solver = (
-            factory(self.problem)
-            if factory is not None
-            else solver_registry.make(scenario.solver.name, self.problem, scenario.solver.options)
-        )
+        self._factory = factory
+        self._problems: dict[int, RHCProblem] = {self.problem.settings.n_others: self.problem}
+        self._backends: dict[int, Solver] = {}
+        slots = scenario.controller.collision_slots
+        self.collision_slots = slots if 0 < slots < self.n_vehicles - 1 else 0
         self.solver_name = scenario.solver.name if factory is None else self.backend.name
         self._estimator_factory = estimator_factory
         self.estimator_options = scenario.estimator.options
@@ -296,6 +300,31 @@ class ClosedLoop:
     def done(self) -> bool:
         """True when every control step of the scenario has been taken."""
         return self.seed is None or self.k >= self.steps
+
+    def problem_for(self, n_others: int) -> RHCProblem:
+        """The problem whose collision terms hold ``n_others`` other vehicles (built once)."""
+        if n_others not in self._problems:
+            settings = dataclasses.replace(self.problem.settings, n_others=n_others)
+            self._problems[n_others] = RHCProblem(settings)
+        return self._problems[n_others]
+
+    def backend_for(self, n_others: int) -> Solver:
+        """The backend of :meth:`problem_for` ``(n_others)``, built on first use."""
+        if n_others not in self._backends:
+            problem = self.problem_for(n_others)
+            s = self.scenario.solver
+            self._backends[n_others] = (
+                self._factory(problem)
+                if self._factory is not None
+                else solver_registry.make(s.name, problem, s.options)
+            )
+        return self._backends[n_others]
+
+    @property
+    def backend(self) -> Solver:
+        """The backend of the first solves: the pruned problem's with ``collision_slots``
+        (:mod:`rhc_toolbox.reach`), else the full problem's."""
+        return self.backend_for(self.collision_slots or self.problem.settings.n_others)
 
     def _build_estimators(self) -> list[Estimator]:
         """One fresh estimator per vehicle (registered by name, or the custom factory)."""
@@ -350,9 +379,10 @@ class ClosedLoop:
         streams = np.random.SeedSequence(self.seed).spawn(2 + N)
         current_rng, self._noise_rng = (np.random.default_rng(s) for s in streams[:2])
         self._solver_rngs = [np.random.default_rng(s) for s in streams[2:]]
-        reset_backend = getattr(self.backend, "reset", None)
-        if callable(reset_backend):
-            reset_backend()
+        for backend in self._backends.values():
+            reset_backend = getattr(backend, "reset", None)
+            if callable(reset_backend):
+                reset_backend()
         self.currents = GaussMarkovCurrent(self.scenario.current, N, current_rng)
         self.estimators = self._build_estimators()
         self.eta = np.array(self.scenario.vehicles.initial, dtype=float)
@@ -387,6 +417,16 @@ class ClosedLoop:
             pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * inputs[j, 1]]
         return pose
 
+    def _collision_terms(self, params: ProblemParameters) -> tuple[ProblemParameters, int]:
+        """The parameters to solve with and their number of other vehicles: pruned to the
+        reachable ones in ``collision_slots`` slots, or all N − 1 when more are reachable
+        (or without slots). Exact either way (:mod:`rhc_toolbox.reach`)."""
+        if self.collision_slots:
+            pruned = reach.prune(params, self.problem.settings, self.collision_slots)
+            if pruned is not None:
+                return pruned, self.collision_slots
+        return params, self.problem.settings.n_others
+
     def step(self) -> StepRecord:
         """One control step of Alg. 1 for every vehicle, then one plant step."""
         if self.seed is None:
@@ -394,7 +434,7 @@ class ClosedLoop:
         if self.k >= self.steps:
             raise RuntimeError(f"the run is over ({self.steps} steps); call reset(seed)")
         k, N, M, dt = self.k, self.n_vehicles, self.horizon, self.dt
-        problem, backend = self.problem, self.backend
+        problem = self.problem
         t = k * dt
         believed = believed_positions(self.broadcasts, M)
         new_broadcasts = np.empty_like(self.broadcasts)
@@ -403,6 +443,7 @@ class ClosedLoop:
         inputs = np.zeros((N, 2))
         fallbacks = np.zeros(N, dtype=bool)
         peaks = np.zeros((N, 2))
+        collision_others = np.zeros(N, dtype=int)
         results: list[SolveResult] = []
         snapshots: list[Snapshot] = []
         for j in range(N):
@@ -414,7 +455,9 @@ class ClosedLoop:
             warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
             if k in self.snapshot_steps:
                 snapshots.append(Snapshot(k, j, params, warm))
-            result = backend.solve(params, warm, self._solver_rngs[j])
+            solve_params, n_others = self._collision_terms(params)
+            collision_others[j] = n_others
+            result = self.backend_for(n_others).solve(solve_params, warm, self._solver_rngs[j])
             plan = result.inputs
             if not (result.status.ok and np.isfinite(plan).all()):
                 plan = _fallback_plan(self.plans[j], params, problem)
@@ -453,6 +496,7 @@ class ClosedLoop:
             current_true=self.current_true.copy(),
             covariance_trace=traces,
             measurement_missing=missing,
+            collision_others=collision_others,
         )
 
 
