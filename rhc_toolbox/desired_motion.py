@@ -92,13 +92,12 @@ def positions_on_desired(formation: Formation, times: FloatArray) -> FloatArray:
     """Desired positions (N, K, 2) with every vehicle on its own desired position.
 
     Solves the fixed point p_j = η_jd(p_{N_j}) of Eq. 2 by Jacobi iteration through
-    :meth:`Formation.desired_positions`; for a tree rooted at the reference it is exact
+    :meth:`Formation.desired_positions_all`; for a tree rooted at the reference it is exact
     after (depth + 1) sweeps, with cycles it converges geometrically.
     """
-    n = formation.n_vehicles
-    positions = np.zeros((n, len(times), 2))
+    positions = np.zeros((formation.n_vehicles, len(times), 2))
     for _ in range(_FIXED_POINT_MAX_ITER):
-        new = np.stack([formation.desired_positions(j, times, positions) for j in range(n)])
+        new = formation.desired_positions_all(times, positions)
         change = float(np.max(np.abs(new - positions)))
         positions = new
         if change < _FIXED_POINT_TOL:

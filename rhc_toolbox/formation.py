@@ -19,6 +19,7 @@ next, starting at the switch).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,15 @@ def _rotate(vectors: FloatArray, psi: FloatArray) -> FloatArray:
     c, s = np.cos(psi), np.sin(psi)
     return np.stack(
         [c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]], axis=1
+    )
+
+
+def _rotate_many(vectors: FloatArray, psi: FloatArray) -> FloatArray:
+    """Rotate 2-D vectors (N × K × 2) by angles ψ (K,), as :func:`_rotate` per vehicle."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.stack(
+        [c * vectors[..., 0] - s * vectors[..., 1], s * vectors[..., 0] + c * vectors[..., 1]],
+        axis=-1,
     )
 
 
@@ -61,6 +71,39 @@ class DesiredHorizon:
     omega_d: FloatArray
     u_d_peak: float = 0.0
     omega_d_peak: float = 0.0
+
+
+@dataclass(frozen=True)
+class DesiredHorizons:
+    """Desired states of every vehicle over a horizon of M steps (fleet-batched).
+
+    Attributes
+    ----------
+    eta_d
+        Desired poses at steps 0..M, shape (N, M+1, 3).
+    u_d
+        Desired speeds at steps 0..M (saturated), shape (N, M+1).
+    omega_d
+        Desired yaw rates at steps 0..M−1 (saturated), shape (N, M).
+    u_d_peak, omega_d_peak
+        The largest raw |ṗ_jd| and |ψ̇_jd| of each vehicle's horizon, shape (N,).
+    """
+
+    eta_d: FloatArray
+    u_d: FloatArray
+    omega_d: FloatArray
+    u_d_peak: FloatArray
+    omega_d_peak: FloatArray
+
+    def vehicle(self, j: int) -> DesiredHorizon:
+        """Vehicle ``j``'s :class:`DesiredHorizon`."""
+        return DesiredHorizon(
+            eta_d=self.eta_d[j],
+            u_d=self.u_d[j],
+            omega_d=self.omega_d[j],
+            u_d_peak=float(self.u_d_peak[j]),
+            omega_d_peak=float(self.omega_d_peak[j]),
+        )
 
 
 @dataclass(frozen=True)
@@ -161,6 +204,45 @@ class Formation:
         previous = self.pattern_offsets[np.maximum(entry - 1, 0)]
         return np.asarray((1.0 - alpha) * previous + alpha * offsets, dtype=float)
 
+    @functools.cached_property
+    def _neighbor_slots(self) -> npt.NDArray[np.intp]:
+        """N_j as a padded table (N × max |N_j|), −1 past each vehicle's last neighbour."""
+        width = max((len(n) for n in self.neighbors), default=0)
+        table = np.full((self.n_vehicles, width), -1, dtype=np.intp)
+        for j, nbrs in enumerate(self.neighbors):
+            table[j, : len(nbrs)] = nbrs
+        return table
+
+    def desired_positions_all(self, times: npt.ArrayLike, positions: FloatArray) -> FloatArray:
+        """Desired positions of every vehicle (Eq. 2, positions only), shape (N, K, 2).
+
+        The fleet-batched form of :meth:`desired_positions`: the reference pose and the
+        offsets are evaluated once for all vehicles, and the sum over N_j runs over
+        neighbour slots for all vehicles at once, with the same floating-point
+        operations in the same order as the per-vehicle form (so equal bit for bit).
+
+        Parameters
+        ----------
+        times
+            Times t (K,).
+        positions
+            Believed positions of every vehicle at ``times``, shape (N, K, 2).
+        """
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        p_r, psi_r = self.reference.pose(t)
+        own = self.offsets_at(t).transpose(1, 0, 2)  # (N, K, 2)
+        mu = np.asarray(self.mu, dtype=float)[:, None, None]
+        total = mu * (p_r[None] + _rotate_many(own, psi_r))
+        slots = self._neighbor_slots
+        for r in range(slots.shape[1]):
+            present = (slots[:, r] >= 0)[:, None, None]
+            i = np.maximum(slots[:, r], 0)
+            added = total + positions[i]
+            added = added + _rotate_many(own - own[i], psi_r)
+            total = np.where(present, added, total)
+        count = np.array([len(n) for n in self.neighbors], dtype=float) + mu[:, 0, 0]
+        return np.asarray(total / count[:, None, None], dtype=float)
+
     def desired_positions(self, j: int, times: npt.ArrayLike, positions: FloatArray) -> FloatArray:
         """Desired positions of vehicle ``j`` (Eq. 2, positions only).
 
@@ -187,16 +269,14 @@ class Formation:
             total = total + positions[i] + _rotate(offsets[:, j] - offsets[:, i], psi_r)
         return np.asarray(total / (len(self.neighbors[j]) + self.mu[j]), dtype=float)
 
-    def desired_horizon(
-        self, j: int, t: float, dt: float, horizon: int, positions: FloatArray
-    ) -> DesiredHorizon:
-        """Desired poses, speeds and yaw rates of vehicle ``j`` over the horizon, the
-        speeds saturated to [0, u_max] and the yaw rates to [−ω_max, ω_max].
+    def desired_horizons(
+        self, t: float, dt: float, horizon: int, positions: FloatArray
+    ) -> DesiredHorizons:
+        """Desired poses, speeds and yaw rates of every vehicle over the horizon (Eq. 2,
+        4), the speeds saturated to [0, u_max] and the yaw rates to [−ω_max, ω_max].
 
         Parameters
         ----------
-        j
-            0-based vehicle index.
         t
             Current time t_k.
         dt
@@ -208,29 +288,33 @@ class Formation:
             shape (N, M+2, 2) (neighbors' shifted broadcasts, Alg. 1 line 1).
         """
         times = t + dt * np.arange(horizon + 2)
-        p_d = self.desired_positions(j, times, positions)
-        velocity = np.diff(p_d, axis=0) / dt  # steps 0..M
-        speed = np.linalg.norm(velocity, axis=1)
+        p_d = self.desired_positions_all(times, positions)  # (N, M+2, 2)
+        velocity = np.diff(p_d, axis=1) / dt  # steps 0..M
+        speed = np.linalg.norm(velocity, axis=2)
         _, psi_r = self.reference.pose(times[:-1])
-        psi = np.where(speed > _STILL, np.arctan2(velocity[:, 1], velocity[:, 0]), psi_r)
-        psi = np.unwrap(psi)
-        eta_d = np.column_stack([p_d[:-1], psi])
-        rate = np.diff(psi) / dt
-        return DesiredHorizon(
-            eta_d=eta_d,
+        psi = np.where(speed > _STILL, np.arctan2(velocity[..., 1], velocity[..., 0]), psi_r[None])
+        psi = np.unwrap(psi, axis=1)
+        rate = np.diff(psi, axis=1) / dt
+        return DesiredHorizons(
+            eta_d=np.concatenate([p_d[:, :-1], psi[..., None]], axis=2),
             u_d=np.minimum(speed, self.u_max),
             omega_d=np.clip(rate, -self.omega_max, self.omega_max),
-            u_d_peak=float(speed.max()),
-            omega_d_peak=float(np.abs(rate).max()) if rate.size else 0.0,
+            u_d_peak=speed.max(axis=1),
+            omega_d_peak=np.abs(rate).max(axis=1) if horizon else np.zeros(len(p_d)),
         )
+
+    def desired_horizon(
+        self, j: int, t: float, dt: float, horizon: int, positions: FloatArray
+    ) -> DesiredHorizon:
+        """Vehicle ``j``'s part of :meth:`desired_horizons` (same arguments, 0-based ``j``)."""
+        return self.desired_horizons(t, dt, horizon, positions).vehicle(j)
 
     def desired_now(self, t: float, positions: FloatArray) -> FloatArray:
         """Desired positions (N × 2) of all vehicles at time ``t`` from actual positions.
 
         Used by the metric of Eq. 29: η_jd from Eq. 2 with the actual states.
         """
-        pos = positions[:, None, :]
-        return np.vstack([self.desired_positions(j, [t], pos) for j in range(self.n_vehicles)])
+        return self.desired_positions_all([t], positions[:, None, :])[:, 0]
 
 
 def shift_trajectory(trajectory: FloatArray, n_points: int) -> FloatArray:

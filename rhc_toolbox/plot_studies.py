@@ -185,3 +185,41 @@ def plot_solve_times(series: TimingSeries, *, title: str | None = None) -> Figur
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     return fig
+
+
+def plot_scaling(
+    vehicles: npt.ArrayLike, step_ms: npt.ArrayLike, *, title: str | None = None
+) -> Figure:
+    """Per-step wall time of the closed loop against the number of vehicles N.
+
+    Parameters
+    ----------
+    vehicles
+        N of every point.
+    step_ms
+        Median wall time per control step (ms) at each N: every vehicle's solve and the
+        loop's own work.
+    title
+        Axes title.
+
+    Returns
+    -------
+    Figure
+        The measured points and, dashed, linear growth from the smallest N (time ∝ N):
+        points below the dashed line grow slower than linearly.
+    """
+    n = np.asarray(vehicles, dtype=float)
+    t = np.asarray(step_ms, dtype=float)
+    order = np.argsort(n)
+    n, t = n[order], t[order]
+    fig = new_figure(5.5, 3.8)
+    ax = fig.add_subplot()
+    ax.plot(n, t, marker="o", label="measured (median over runs)")
+    ax.plot(n, t[0] * n / n[0], ls="--", color="0.5", label=f"linear from N = {n[0]:g}")
+    ax.set_xlabel("vehicles N")
+    ax.set_ylabel("wall time per control step (ms)")
+    ax.set_xticks(n)
+    ax.set_title(title or "Closed-loop cost of a larger swarm")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig

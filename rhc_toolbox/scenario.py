@@ -196,7 +196,8 @@ class ControllerConfig:
     ``collision_slots`` (default 0: every other vehicle, the brute force) is the number
     of other vehicles a solve's collision terms hold; the vehicles that cannot come
     within d_safe over the horizon are left out, exactly (:mod:`rhc_toolbox.reach`),
-    and a step with more reachable vehicles than slots uses the full problem.
+    and a step with more reachable vehicles than slots uses the full problem. Slots
+    ≥ N − 1 hold every vehicle anyway: no pruning (a study may vary N under one value).
     """
 
     horizon: int
@@ -508,12 +509,6 @@ def _check_consistency(s: Scenario) -> None:
         f"the band's top speed speed·(1 + speed_spread) = {top:g} m/s must be below "
         f"vehicles.u_max = {s.vehicles.u_max:g} m/s, or the vehicles cannot make headway: "
         f"speed must be < {s.vehicles.u_max / (1 + s.current.speed_spread):.6g} m/s",
-    )
-    slots = s.controller.collision_slots
-    check(
-        slots <= n - 1,
-        "controller.collision_slots",
-        f"must be in [0, {n - 1}], at most the other vehicles (0: all) (got {slots})",
     )
     dt = s.controller.dt
     check(

@@ -96,7 +96,16 @@ def vehicle_problem(
         Vehicle ``j``'s current estimate V̂_c.
     """
     desired = formation.desired_horizon(j, t, dt, horizon, believed)
-    params = ProblemParameters(
+    return problem_parameters(desired, j, eta, believed, current), desired
+
+
+def problem_parameters(
+    desired: DesiredHorizon, j: int, eta: FloatArray, believed: FloatArray, current: FloatArray
+) -> ProblemParameters:
+    """Vehicle ``j``'s problem data from its desired horizon (see :func:`vehicle_problem`):
+    its pose, desired states, current estimate and the others' believed positions."""
+    horizon = len(desired.omega_d)
+    return ProblemParameters(
         eta0=np.asarray(eta, dtype=float),
         eta_d=desired.eta_d,
         u_d=desired.u_d,
@@ -104,7 +113,6 @@ def vehicle_problem(
         current=np.asarray(current, dtype=float),
         others=np.delete(believed, j, axis=0)[:, : horizon + 1],
     )
-    return params, desired
 
 
 def vehicle_parameters(
@@ -442,15 +450,13 @@ class ClosedLoop:
         traces = np.array([covariance_trace(est) for est in self.estimators])
         inputs = np.zeros((N, 2))
         fallbacks = np.zeros(N, dtype=bool)
-        peaks = np.zeros((N, 2))
         collision_others = np.zeros(N, dtype=int)
         results: list[SolveResult] = []
         snapshots: list[Snapshot] = []
+        horizons = self.formation.desired_horizons(t, dt, M, believed)  # fleet-batched
+        peaks = np.column_stack([horizons.u_d_peak, horizons.omega_d_peak])
         for j in range(N):
-            params, desired = vehicle_problem(
-                self.formation, j, t, dt, M, self.pose[j], believed, estimate[j]
-            )
-            peaks[j] = desired.u_d_peak, desired.omega_d_peak
+            params = problem_parameters(horizons.vehicle(j), j, self.pose[j], believed, estimate[j])
             previous_plan = self.plans[j]
             warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
             if k in self.snapshot_steps:

@@ -11,7 +11,8 @@ runs were executed.
 
 Reports by kind: ``table`` (Table 1, ablations, estimators), ``timeseries`` (Fig. 8:
 mean e(t) with a 10–90 % band over runs), ``timing`` (Fig. 9: per-vehicle solve time
-and components vs M), ``paper`` (the included studies, Figs. 6, 7 and 10 from the best
+and components vs M), ``scaling`` (wall time per control step vs N with linear growth
+for comparison, ``scaling.md``), ``paper`` (the included studies, Figs. 6, 7 and 10 from the best
 runs, and ``report.md`` beside the paper's published numbers).
 """
 
@@ -29,7 +30,7 @@ from matplotlib.figure import Figure
 
 from rhc_toolbox.files import atomic_write, atomic_write_csv
 from rhc_toolbox.metrics import success_rate
-from rhc_toolbox.plot_studies import plot_error_bands, plot_solve_times
+from rhc_toolbox.plot_studies import plot_error_bands, plot_scaling, plot_solve_times
 from rhc_toolbox.plot_style import save_png
 from rhc_toolbox.report import corner_collisions
 
@@ -109,7 +110,12 @@ def timing_row(cell_runs: CellRuns) -> dict[str, Any]:
     row["cell"] = cell_runs.cell.key
     row["horizon"] = cell_runs.cell.scenario.controller.horizon
     row["solver"] = cell_runs.cell.scenario.solver.name
+    row["vehicles"] = cell_runs.cell.scenario.vehicles.count
     s = cell_runs.summaries
+    steps = cell_runs.cell.scenario.steps
+    row["step_wall_ms"] = (
+        float(np.median([1e3 * r["wall_time_s"] / steps for r in s])) if s else math.nan
+    )
     for key in ("median", "p95"):
         row[f"solve_{key}_ms"] = (
             float(np.median([r["solve_time_ms"][key] for r in s])) if s else math.nan
@@ -224,7 +230,44 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
     elif study.report == "timing":
         out["figure"] = folder / f"{study.name}.png"
         save_png(timing_figure(timing), out["figure"], dpi=120)
+    elif study.report == "scaling":
+        out["figure"] = folder / f"{study.name}.png"
+        scaling = scaling_markdown(rows, timing)
+        atomic_write(
+            folder / "scaling.md", lambda f: f.write(f"# {study.name}\n\n{scaling}\n".encode())
+        )
+        n = [t["vehicles"] for t in timing]
+        fig = plot_scaling(n, [t["step_wall_ms"] for t in timing], title=f"{study.name}: smc-pso")
+        save_png(fig, out["figure"], dpi=120)
     return out
+
+
+def scaling_markdown(rows: Sequence[dict[str, Any]], timing: Sequence[dict[str, Any]]) -> str:
+    """The scaling table: per N the median wall time per control step, its growth
+    against linear growth from the smallest N, the median solve time, the collision
+    events and the steady error with its interval."""
+    head = ["N", "runs", "step wall time (ms)", "× smallest N", "× linear", "solve median (ms)"]
+    head += ["collision events", "min distance (m)", "steady_error [95 % CI]"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    pairs = sorted(zip(timing, rows, strict=True), key=lambda p: p[0]["vehicles"])
+    if not pairs:
+        return "\n".join(lines)
+    n0, t0 = pairs[0][0]["vehicles"], pairs[0][0]["step_wall_ms"]
+    for t, r in pairs:
+        growth = t["step_wall_ms"] / t0
+        cells = [
+            str(t["vehicles"]),
+            str(r["runs"]),
+            format_value(t["step_wall_ms"], 1),
+            format_value(growth, 2),
+            format_value(growth / (t["vehicles"] / n0), 2),
+            format_value(t["solve_median_ms"], 2),
+            str(r["collision_events"]),
+            format_value(r["min_distance"], 2),
+            interval(r["steady_error"], r["steady_low"], r["steady_high"]),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def write_report(result: StudyResult, studies: Sequence[StudySpec]) -> None:

@@ -7,7 +7,7 @@ times ``runs`` seeds per cell::
     base = "paper-square"          # a bundled scenario or a TOML path
     runs = 30
     seed = 2020                    # root of every run's seed (SeedSequence)
-    report = "table"               # table | timeseries | timing | paper
+    report = "table"               # table | timeseries | timing | scaling | paper
     [set]                          # fixed overrides of every cell
     "solver.warm_start" = false
     [[axis]]                       # one path and its values ...
@@ -43,7 +43,7 @@ from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
 
-REPORTS = ("table", "timeseries", "timing", "paper")
+REPORTS = ("table", "timeseries", "timing", "scaling", "paper")
 _KEYS = ("name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers")
 
 

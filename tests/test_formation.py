@@ -5,9 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rhc_toolbox import layout
 from rhc_toolbox.formation import Formation, shift_trajectory
 from rhc_toolbox.reference import PolylineReference
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.scenario import (
+    FormationConfig,
+    GraphConfig,
+    ReferenceConfig,
+    Scenario,
+    ScheduleEntry,
+)
 
 
 @pytest.fixture()
@@ -81,3 +88,35 @@ def test_shift_trajectory_extrapolates_linearly() -> None:
     out = shift_trajectory(traj, 5)
     np.testing.assert_allclose(out, np.column_stack([np.arange(1.0, 6.0), 2 * np.arange(1.0, 6.0)]))
     np.testing.assert_allclose(shift_trajectory(traj, 2), traj[1:3])
+
+
+def test_fleet_batched_desired_motion_equals_the_per_vehicle_form_bit_for_bit() -> None:
+    """Eq. 2 for all vehicles at once (16 generated vehicles, k-nearest graph, mixed μ,
+    mid-transition offsets, a rounded corner) equals the per-vehicle sum exactly."""
+
+    n = 16
+    offsets_a = layout.pattern_offsets("grid", n, 3.0, columns=2)
+    offsets_b = layout.pattern_offsets("wedge", n, 3.0, angle_deg=30.0)
+    edges = layout.graph_edges("k-nearest", n, k=3, offsets=offsets_a)
+    config = FormationConfig(
+        patterns={"A": tuple(map(tuple, offsets_a)), "B": tuple(map(tuple, offsets_b))},
+        schedule=(ScheduleEntry(0.0, "A"), ScheduleEntry(30.0, "B")),
+        graph=GraphConfig(mu=tuple([1, 0, 1] + [0] * (n - 3)), neighbors=edges),
+        transition_time=10.0,
+    )
+    reference = PolylineReference.from_config(
+        ReferenceConfig("polyline", ((0.0, 0.0), (30.0, 0.0), (30.0, 30.0)), 0.5, 5.0)
+    )
+    formation = Formation.from_config(config, reference, 2.0, 1.5)
+    rng = np.random.default_rng(1)
+    M, dt = 10, 0.2
+    for t in (0.0, 29.0, 33.0, 55.0, 70.0):
+        believed = rng.normal(0.0, 20.0, (n, M + 2, 2))
+        batch = formation.desired_horizons(t, dt, M, believed)
+        times = t + dt * np.arange(M + 2)
+        for j in range(n):
+            single = formation.desired_positions(j, times, believed)
+            assert np.array_equal(formation.desired_positions_all(times, believed)[j], single)
+            assert np.array_equal(batch.eta_d[j, :, :2], single[:-1])
+        assert batch.eta_d.shape == (n, M + 1, 3) and batch.omega_d.shape == (n, M)
+        assert (batch.u_d <= 2.0).all() and (np.abs(batch.omega_d) <= 1.5).all()

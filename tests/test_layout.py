@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -14,6 +13,7 @@ from rhc_toolbox import layout, load_scenario
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.scenario import scenario_from_dict
 from rhc_toolbox.scenarios import apply_overrides, read_scenario
+from rhc_toolbox.simulate import ClosedLoop
 
 
 def pairwise(xy: np.ndarray) -> np.ndarray:
@@ -170,6 +170,9 @@ def test_a_graph_cycle_cut_off_from_the_reference_is_rejected() -> None:
 
 
 def test_collision_slots_range() -> None:
-    with pytest.raises(ScenarioError, match=r"controller.collision_slots: must be in \[0, 3\]"):
-        load_scenario("paper-square", **{"controller.collision_slots": 4})
-    assert math.isclose(load_scenario("paper-square").controller.collision_slots, 0)
+    with pytest.raises(ScenarioError, match=r"controller\.collision_slots: must be an integer ≥ 0"):
+        load_scenario("paper-square", **{"controller.collision_slots": -1})
+    assert load_scenario("paper-square").controller.collision_slots == 0
+    # slots beyond N − 1 hold every vehicle: no pruning
+    loop = ClosedLoop(load_scenario("paper-square", **{"controller.collision_slots": 9}), "pso")
+    assert loop.collision_slots == 0
