@@ -49,7 +49,7 @@ def test_paper_scenario_matches_design(paper: Scenario) -> None:
     assert [(e.start, e.pattern) for e in f.schedule] == [(0.0, "P1"), (80.0, "P2"), (120.0, "P3")]
     assert f.graph.mu == (1, 1, 1, 1) and f.graph.neighbors == ((), (1,), (1,), (2,))
     assert paper.current.speed == 0.4 and paper.current.direction_deg == 45.0
-    assert bundled() == ("paper-square",)
+    assert bundled() == ("paper-square", "swarm16-gyre")
 
 
 def test_overrides_reach_nested_fields() -> None:
