@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -123,7 +124,10 @@ class SimulationResult:
         that report them (smc-pso: initialisation, collision_check, repair,
         optimisation); empty otherwise.
     wall_time_s
-        Wall time of the whole run.
+        Wall time of the whole run, building the problem and the backends included.
+    loop_time_s
+        Wall time of the control steps alone (``reset`` and every ``step``): what the
+        closed loop costs once its backends are built (NaN in results saved before it).
     snapshots
         The problems recorded at the steps asked for with ``simulate(...,
         snapshot_steps=...)``, every vehicle's (in memory only; not saved).
@@ -152,6 +156,7 @@ class SimulationResult:
     measurement_missing: npt.NDArray[np.bool_]
     components: Mapping[str, FloatArray]
     wall_time_s: float
+    loop_time_s: float = math.nan
     snapshots: tuple[Snapshot, ...] = ()
     solver_options: Mapping[str, Any] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({})
@@ -254,6 +259,7 @@ class SimulationResult:
                 for v, c in zip(*np.unique(self.statuses, return_counts=True), strict=True)
             },
             "wall_time_s": self.wall_time_s,
+            "loop_time_s": self.loop_time_s,
         }
 
     def save(self, directory: str | Path) -> Path:
@@ -266,6 +272,7 @@ class SimulationResult:
             "estimator": self.estimator,
             "seed": self.seed,
             "wall_time_s": self.wall_time_s,
+            "loop_time_s": self.loop_time_s,
             "solver_options": dict(self.solver_options),
             "estimator_options": dict(self.estimator_options),
         }
@@ -295,6 +302,7 @@ class SimulationResult:
             estimator=meta["estimator"],
             seed=meta["seed"],
             wall_time_s=meta["wall_time_s"],
+            loop_time_s=meta.get("loop_time_s", math.nan),
             components=types.MappingProxyType(components),
             solver_options=types.MappingProxyType(meta.get("solver_options", {})),
             estimator_options=types.MappingProxyType(meta.get("estimator_options", {})),

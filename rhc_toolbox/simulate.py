@@ -290,6 +290,9 @@ class ClosedLoop:
         self._backends: dict[int, Solver] = {}
         slots = scenario.controller.collision_slots
         self.collision_slots = slots if 0 < slots < self.n_vehicles - 1 else 0
+        self.backend_for(self.problem.settings.n_others)  # built here, not inside a step
+        if self.collision_slots:
+            self.backend_for(self.collision_slots)
         self.solver_name = scenario.solver.name if factory is None else self.backend.name
         self._estimator_factory = estimator_factory
         self.estimator_options = scenario.estimator.options
@@ -317,7 +320,8 @@ class ClosedLoop:
         return self._problems[n_others]
 
     def backend_for(self, n_others: int) -> Solver:
-        """The backend of :meth:`problem_for` ``(n_others)``, built on first use."""
+        """The backend of :meth:`problem_for` ``(n_others)``, built on first use (the
+        loop builds those it uses, the full problem's and the pruned one's, up front)."""
         if n_others not in self._backends:
             problem = self.problem_for(n_others)
             s = self.scenario.solver
@@ -597,7 +601,8 @@ def run_loop(loop: ClosedLoop, seed: int | None = None, progress: bool = False) 
     label = f"{loop.scenario.name} [{loop.solver_name}]"
     for _ in tqdm(range(loop.steps), desc=label, disable=not progress, unit="step"):
         recorder.record(loop.step())
-    return recorder.result(wall_clock.perf_counter() - start)
+    elapsed = wall_clock.perf_counter() - start
+    return dataclasses.replace(recorder.result(elapsed), loop_time_s=elapsed)
 
 
 def simulate(

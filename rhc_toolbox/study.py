@@ -52,7 +52,7 @@ from rhc_toolbox.studyfile import Cell, StudySpec, read_study
 FloatArray = npt.NDArray[np.float64]
 Traces = dict[str, npt.NDArray[np.floating[Any]]]
 
-TIMING_KEYS = ("wall_time_s", "solve_time_ms", "solve_components_ms")
+TIMING_KEYS = ("wall_time_s", "loop_time_s", "solve_time_ms", "solve_components_ms")
 """Summary entries that measure time: they differ between executions, nothing else does."""
 
 

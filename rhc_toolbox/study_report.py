@@ -114,7 +114,9 @@ def timing_row(cell_runs: CellRuns) -> dict[str, Any]:
     s = cell_runs.summaries
     steps = cell_runs.cell.scenario.steps
     row["step_wall_ms"] = (
-        float(np.median([1e3 * r["wall_time_s"] / steps for r in s])) if s else math.nan
+        float(np.median([1e3 * r.get("loop_time_s", r["wall_time_s"]) / steps for r in s]))
+        if s
+        else math.nan
     )
     for key in ("median", "p95"):
         row[f"solve_{key}_ms"] = (

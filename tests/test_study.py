@@ -227,3 +227,20 @@ def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path)
     assert "solver.generations" in fig8.splitlines()[2]
     assert fig8.count("| smc-pso | 50 |") == 1
     assert "current.speed" in (tmp_path / "table1" / "table.md").read_text()
+
+
+def test_scaling_study_quick_reports_every_swarm_size(tmp_path: Path) -> None:
+    """The bundled scaling study (swarm16-gyre at N = 4, 8, 16) in quick mode: one row
+    per N in scaling.md and timing.csv, per-step loop times measured, and the figure."""
+    result = run_study("scaling", tmp_path / "s", quick=True, workers=1, progress=False)
+    assert all(c.complete for c in result.cells)
+    text = (tmp_path / "s" / "scaling.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [r.split("|")[1].strip() for r in rows] == ["4", "8", "16"]
+    assert rows[0].split("|")[4].strip() == "1.00"  # growth vs the smallest N
+    timing = (tmp_path / "s" / "timing.csv").read_text().splitlines()
+    head = timing[0].split(",")
+    for line in timing[1:]:
+        values = dict(zip(head, line.split(","), strict=True))
+        assert float(values["step_wall_ms"]) > 0 and values["vehicles"] in ("4", "8", "16")
+    assert (tmp_path / "s" / "scaling.png").stat().st_size > 10_000
