@@ -58,6 +58,33 @@ def reachable(params: ProblemParameters, settings: ProblemSettings) -> BoolArray
     return np.asarray(close.any(axis=1) | ~np.isfinite(distance).all(axis=1), dtype=bool)
 
 
+def reachable_fleet(
+    eta0: FloatArray, current: FloatArray, positions: FloatArray, settings: ProblemSettings
+) -> BoolArray:
+    """:func:`reachable` for every vehicle of one step at once, shape (N, N−1).
+
+    Parameters
+    ----------
+    eta0
+        Every vehicle's pose (N, 3) as its controller uses it.
+    current
+        Every vehicle's current estimate (N, 2).
+    positions
+        Every vehicle's believed positions at steps 0..M (N, M+1, 2); row j of the
+        result is about the others of vehicle j, in the order of
+        :attr:`ProblemParameters.others` (vehicle j left out).
+    """
+    n, M = len(eta0), settings.horizon
+    steps = np.arange(M + 1, dtype=float)[None, :, None]
+    centres = eta0[:, None, :2] + steps * settings.dt * current[:, None, :]  # (N, M+1, 2)
+    distance = np.linalg.norm(positions[None, :, 1:] - centres[:, None, 1:], axis=3)
+    close = (distance < reach_radii(settings)[None, None, 1:]).any(axis=2)
+    close |= ~np.isfinite(distance).all(axis=2)
+    close |= ~np.isfinite(centres).all(axis=(1, 2))[:, None]
+    keep = ~np.eye(n, dtype=bool)
+    return np.asarray(close[keep].reshape(n, n - 1), dtype=bool)
+
+
 def sentinel(params: ProblemParameters, settings: ProblemSettings) -> FloatArray:
     """A stand-in broadcast (M+1, 2) out of every admissible trajectory's reach."""
     radii = reach_radii(settings)
@@ -67,12 +94,17 @@ def sentinel(params: ProblemParameters, settings: ProblemSettings) -> FloatArray
 
 
 def prune(
-    params: ProblemParameters, settings: ProblemSettings, slots: int
+    params: ProblemParameters,
+    settings: ProblemSettings,
+    slots: int,
+    keep: BoolArray | None = None,
 ) -> ProblemParameters | None:
     """``params`` with only the reachable other vehicles, padded to ``slots`` with the
     :func:`sentinel`; None when more than ``slots`` are reachable (use the full problem).
+    ``keep`` is :func:`reachable` of ``params`` when already known (a row of
+    :func:`reachable_fleet`).
     """
-    keep = reachable(params, settings)
+    keep = reachable(params, settings) if keep is None else keep
     count = int(keep.sum())
     if count > slots:
         return None

@@ -290,6 +290,7 @@ class ClosedLoop:
         self._backends: dict[int, Solver] = {}
         slots = scenario.controller.collision_slots
         self.collision_slots = slots if 0 < slots < self.n_vehicles - 1 else 0
+        self._fleet_rollout = self.problem.rollout.map(self.n_vehicles)
         self.backend_for(self.problem.settings.n_others)  # built here, not inside a step
         if self.collision_slots:
             self.backend_for(self.collision_slots)
@@ -429,12 +430,14 @@ class ClosedLoop:
             pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * inputs[j, 1]]
         return pose
 
-    def _collision_terms(self, params: ProblemParameters) -> tuple[ProblemParameters, int]:
+    def _collision_terms(
+        self, params: ProblemParameters, keep: npt.NDArray[np.bool_] | None
+    ) -> tuple[ProblemParameters, int]:
         """The parameters to solve with and their number of other vehicles: pruned to the
-        reachable ones in ``collision_slots`` slots, or all N − 1 when more are reachable
-        (or without slots). Exact either way (:mod:`rhc_toolbox.reach`)."""
+        reachable ones (``keep``) in ``collision_slots`` slots, or all N − 1 when more are
+        reachable (or without slots). Exact either way (:mod:`rhc_toolbox.reach`)."""
         if self.collision_slots:
-            pruned = reach.prune(params, self.problem.settings, self.collision_slots)
+            pruned = reach.prune(params, self.problem.settings, self.collision_slots, keep)
             if pruned is not None:
                 return pruned, self.collision_slots
         return params, self.problem.settings.n_others
@@ -455,9 +458,16 @@ class ClosedLoop:
         inputs = np.zeros((N, 2))
         fallbacks = np.zeros(N, dtype=bool)
         collision_others = np.zeros(N, dtype=int)
+        plans = np.empty((N, problem.n_z))
+        packed = np.empty((N, problem.n_p))
         results: list[SolveResult] = []
         snapshots: list[Snapshot] = []
         horizons = self.formation.desired_horizons(t, dt, M, believed)  # fleet-batched
+        reachable = (
+            reach.reachable_fleet(self.pose, estimate, believed[:, : M + 1], problem.settings)
+            if self.collision_slots
+            else None
+        )
         peaks = np.column_stack([horizons.u_d_peak, horizons.omega_d_peak])
         for j in range(N):
             params = problem_parameters(horizons.vehicle(j), j, self.pose[j], believed, estimate[j])
@@ -465,7 +475,8 @@ class ClosedLoop:
             warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
             if k in self.snapshot_steps:
                 snapshots.append(Snapshot(k, j, params, warm))
-            solve_params, n_others = self._collision_terms(params)
+            keep = None if reachable is None else reachable[j]
+            solve_params, n_others = self._collision_terms(params, keep)
             collision_others[j] = n_others
             result = self.backend_for(n_others).solve(solve_params, warm, self._solver_rngs[j])
             plan = result.inputs
@@ -475,12 +486,13 @@ class ClosedLoop:
             self.plans[j] = plan
             inputs[j] = plan[0]
             results.append(result)
-            predicted = problem.trajectory(problem.join(plan), problem.pack(params))
-            new_broadcasts[j] = (
-                predicted
-                if np.isfinite(predicted).all()
-                else np.repeat(self.pose[j][None], M + 1, axis=0)
-            )
+            plans[j] = problem.join(plan)
+            packed[j] = problem.pack(params)
+        # every vehicle's broadcast prediction from one mapped rollout (fleet-batched)
+        predicted = np.asarray(self._fleet_rollout(plans.T, packed.T)).T.reshape(N, M + 1, 3)
+        for j in range(N):
+            finite = np.isfinite(predicted[j]).all()
+            new_broadcasts[j] = predicted[j] if finite else np.repeat(self.pose[j][None], M + 1, 0)
         self.broadcasts = new_broadcasts
         applied_current = self.current_true
         self.eta = np.asarray(self.plant_step(self.eta.T, inputs.T, applied_current.T)).T

@@ -155,3 +155,28 @@ def test_closed_loop_with_slots_equals_brute_force(solver: str) -> None:
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
     assert (counts[0] == 3).all()
     assert (counts[1] == 1).any() and (counts[1] == 3).any()  # pruned and fallen back
+
+
+def test_fleet_reachability_equals_the_per_vehicle_bound() -> None:
+    """reachable_fleet row j is reachable() of vehicle j's own problem, exactly."""
+    base = ProblemSettings.from_scenario(load_scenario("paper-square"))
+    n = 9
+    settings_ = dataclasses.replace(base, n_others=n - 1)
+    rng = np.random.default_rng(11)
+    M = settings_.horizon
+    eta = np.column_stack([rng.uniform(-8, 8, (n, 2)), rng.uniform(-3, 3, n)])
+    current = rng.uniform(-0.5, 0.5, (n, 2))
+    current[4] = np.nan  # a vehicle without an estimate keeps everyone
+    believed = eta[:, None, :2] + np.cumsum(rng.normal(0, 0.4, (n, M + 1, 2)), axis=1)
+    fleet = reach.reachable_fleet(eta, current, believed, settings_)
+    assert fleet.shape == (n, n - 1) and fleet[4].all() and not fleet.all()
+    for j in range(n):
+        params = ProblemParameters(
+            eta0=eta[j],
+            eta_d=np.zeros((M + 1, 3)),
+            u_d=np.zeros(M + 1),
+            omega_d=np.zeros(M),
+            current=current[j],
+            others=np.delete(believed, j, axis=0),
+        )
+        assert np.array_equal(fleet[j], reach.reachable(params, settings_))
