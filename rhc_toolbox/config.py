@@ -2,7 +2,8 @@
 
 One generic converter serves every scenario table and every backend's options: it
 follows the dataclass field annotations (``float``, ``int``, ``bool``, ``str``,
-``tuple[X, ...]``, fixed-length tuples, nested dataclasses and ``dict[str, X]``),
+``tuple[X, ...]``, fixed-length tuples, nested dataclasses, ``dict[str, X]`` and
+optional sub-tables ``X | None``, whose default is ``None``),
 rejects unknown keys, missing fields, wrong shapes and non-finite numbers, and prefixes
 every error with the dotted path of the offending field. Range checks live in each
 dataclass's ``__post_init__`` and raise :class:`~rhc_toolbox.errors.ScenarioError` with
@@ -31,6 +32,11 @@ def _describe(value: object) -> str:
 def _convert(value: object, annotation: Any, path: str) -> Any:
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
+    if origin in (types.UnionType, typing.Union) and type(None) in args:
+        if value is None:
+            return None
+        (inner,) = (a for a in args if a is not type(None))
+        return _convert(value, inner, path)
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ScenarioError(path, f"must be a number (got {_describe(value)})")

@@ -25,6 +25,14 @@ class ScenarioError(ValueError):
         return ScenarioError(field, self.message)
 
 
+class FieldExtentError(ScenarioError):
+    """A vehicle left a gridded current field whose ``edge`` policy is ``"error"``.
+
+    Raised during a run (not at load time); the message names the vehicle, its
+    position and time, and the grid's extent. The CLI reports it as one line, exit 2.
+    """
+
+
 class StabilityWarning(UserWarning):
     """The gains, weights or bounds of a scenario break a stability condition of Section 3.1.
 

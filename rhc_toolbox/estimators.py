@@ -31,7 +31,7 @@ import numpy.typing as npt
 
 from rhc_toolbox import registry
 from rhc_toolbox.options import NoCurrentOptions, TruthOptions
-from rhc_toolbox.scenario import CurrentConfig, MeasurementConfig
+from rhc_toolbox.scenario import CurrentBand, MeasurementConfig
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -47,17 +47,22 @@ class EstimatorSetup:
     dt
         Control step δt (s).
     current
-        The scenario's ``[current]`` table: the band (its centre V̄, spreads) and the
-        Gauss–Markov parameters λ, σ of Eq. 30–31, as every vehicle may know them; the
-        vehicle's own drawn mean and the realised current are *not* here.
+        The scenario's ``[current]`` band (its centre V̄, spreads) and the Gauss–Markov
+        parameters λ, σ of Eq. 30–31, as every vehicle may know them; the vehicle's own
+        drawn mean, the realised current and the true field (``current.kind`` and its
+        sub-table) are *not* here: a full ``[current]`` table given here is cut down to
+        its band (:attr:`~rhc_toolbox.scenario.CurrentBand.band`).
     measurement
         The scenario's measurement noise standard deviations.
     """
 
     vehicle: int
     dt: float
-    current: CurrentConfig
+    current: CurrentBand
     measurement: MeasurementConfig
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "current", self.current.band)
 
     @property
     def band_mean(self) -> FloatArray:

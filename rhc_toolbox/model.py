@@ -2,8 +2,8 @@
 
 There is one model: the functions below build CasADi expressions (they accept ``SX``
 or ``MX``), and numerical evaluation goes through :class:`casadi.Function` objects made
-from the same expressions (:func:`plant_step_function`, :func:`error_function`,
-:func:`terminal_control_function`). Conventions are pinned in DESIGN.md §3.
+from the same expressions (:func:`plant_step_function`, :func:`field_step_function`,
+:func:`error_function`, :func:`terminal_control_function`). Conventions are pinned in DESIGN.md §3.
 
 Pose η = [x, y, ψ]; inputs [u, ω] (surge speed relative to water, yaw rate); the
 current V_c = [V_x, V_y] in the global frame; sway relative velocity is zero (Eq. 6).
@@ -12,6 +12,7 @@ current V_c = [V_x, V_y] in the global frame; sway relative velocity is zero (Eq
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -60,11 +61,28 @@ def euler_step(eta: Expr, inputs: Expr, current: Expr, dt: float) -> Expr:
 
 
 def rk4_step(eta: Expr, inputs: Expr, current: Expr, dt: float) -> Expr:
-    """Classical RK4 step of Eq. 1 with zero-order hold on the inputs: the plant."""
-    k1 = kinematics(eta, inputs, current)
-    k2 = kinematics(eta + 0.5 * dt * k1, inputs, current)
-    k3 = kinematics(eta + 0.5 * dt * k2, inputs, current)
-    k4 = kinematics(eta + dt * k3, inputs, current)
+    """Classical RK4 step of Eq. 1 with zero-order hold on the inputs and a current
+    held over the step: :func:`rk4_field_step` with the constant field ``current``."""
+    return rk4_field_step(eta, inputs, lambda xy, t: current, 0.0, dt)
+
+
+FieldExpr = Callable[[Expr, Expr], Expr]
+"""A current field as CasADi: (position [x, y] 2 × 1, time t) → V_c [V_x, V_y] 2 × 1."""
+
+
+def rk4_field_step(eta: Expr, inputs: Expr, field: FieldExpr, t: Expr, dt: float) -> Expr:
+    """Classical RK4 step of Eq. 1 from time ``t``, the current sampled in every stage.
+
+    The stages see V_c(x, y, t) at their own positions and times t, t + δt/2, t + δt/2,
+    t + δt; the inputs are held (zero-order hold). This is the plant (DESIGN.md §3).
+    """
+    k1 = kinematics(eta, inputs, field(eta[:2], t))
+    eta2 = eta + 0.5 * dt * k1
+    k2 = kinematics(eta2, inputs, field(eta2[:2], t + 0.5 * dt))
+    eta3 = eta + 0.5 * dt * k2
+    k3 = kinematics(eta3, inputs, field(eta3[:2], t + 0.5 * dt))
+    eta4 = eta + dt * k3
+    k4 = kinematics(eta4, inputs, field(eta4[:2], t + dt))
     return eta + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
@@ -117,6 +135,36 @@ def plant_step_function(dt: float, n_vehicles: int) -> ca.Function:
     current = ca.SX.sym("current", 2)
     step = ca.Function("plant_step", [eta, inputs, current], [rk4_step(eta, inputs, current, dt)])
     return step.map(n_vehicles)
+
+
+def field_step_function(
+    dt: float, n_vehicles: int, field: Callable[[Expr, Expr, Expr], Expr], n_params: int
+) -> ca.Function:
+    """RK4 plant step through a current field for ``n_vehicles`` at once.
+
+    Parameters
+    ----------
+    dt
+        Step δt (s).
+    n_vehicles
+        Number of vehicles N the Function is mapped over.
+    field
+        V_c(xy, t, θ) as a CasADi expression; θ (``n_params`` × 1) are one vehicle's
+        field parameters (its own current for the uniform Gauss–Markov field).
+    n_params
+        Length of θ (may be 0).
+
+    Returns
+    -------
+    casadi.Function
+        (η 3×N, inputs 2×N, θ n_params×N, t 1×N) → η⁺ 3×N, :func:`rk4_field_step`.
+    """
+    eta = ca.SX.sym("eta", 3)
+    inputs = ca.SX.sym("inputs", 2)
+    theta = ca.SX.sym("theta", n_params)
+    t = ca.SX.sym("t")
+    step = rk4_field_step(eta, inputs, lambda xy, time: field(xy, time, theta), t, dt)
+    return ca.Function("field_plant_step", [eta, inputs, theta, t], [step]).map(n_vehicles)
 
 
 @functools.cache

@@ -15,7 +15,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Self
 
-from rhc_toolbox import geometry, registry
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox import geometry, gridfile, registry
 from rhc_toolbox.config import check, from_mapping, to_plain
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.registry import Spec
@@ -144,14 +147,108 @@ class FormationConfig:
         )
 
 
+CURRENT_KINDS = ("gauss-markov", "double-gyre", "vortex", "grid")
+"""Values of ``current.kind``; each kind but gauss-markov has its own sub-table."""
+
+GRID_EDGES = ("error", "clamp")
+"""Values of ``current.grid.edge``."""
+
+
 @dataclass(frozen=True)
-class CurrentConfig:
-    """Gauss–Markov ocean current of Eq. 30–31 (DESIGN.md §3).
+class DoubleGyreConfig:
+    """``[current.double_gyre]``: the time-periodic double gyre (Shadden et al. 2005).
+
+    ψ̂ = sin(π f(x̂, t)) sin(π ŷ), f = a x̂² + b x̂, a = ε sin ωt, b = 1 − 2ε sin ωt,
+    ω = 2π/period, on [0, 2] × [0, 1], mapped onto ``domain = [x0, y0, x1, y1]`` (m).
+    ``amplitude`` U (m/s) is the peak of the x velocity; see :mod:`rhc_toolbox.fields`.
+    """
+
+    amplitude: float
+    period: float
+    epsilon: float
+    domain: tuple[float, float, float, float]
+
+    def __post_init__(self) -> None:
+        check(self.amplitude > 0, "amplitude", f"must be > 0 m/s (got {self.amplitude})")
+        check(self.period > 0, "period", f"must be > 0 s (got {self.period})")
+        check(0 <= self.epsilon < 0.5, "epsilon", f"must be in [0, 0.5) (got {self.epsilon})")
+        x0, y0, x1, y1 = self.domain
+        check(x1 > x0, "domain", f"[x0, y0, x1, y1] needs x1 > x0 (got x0 = {x0}, x1 = {x1})")
+        check(y1 > y0, "domain", f"[x0, y0, x1, y1] needs y1 > y0 (got y0 = {y0}, y1 = {y1})")
+
+    @property
+    def peak_speed(self) -> float:
+        """An upper bound of |V_c| on the domain: U·√(1 + ((s_y/s_x)(1 + 2ε))²)."""
+        x0, y0, x1, y1 = self.domain
+        ratio = (y1 - y0) / ((x1 - x0) / 2.0)
+        return self.amplitude * math.hypot(1.0, ratio * (1.0 + 2.0 * self.epsilon))
+
+
+@dataclass(frozen=True)
+class VortexConfig:
+    """``[current.vortex]``: a Lamb–Oseen vortex drifting with a uniform background.
+
+    V = drift + Γ/(2π r²)(1 − exp(−r²/r_c²))·(−(y − c_y), x − c_x), with the centre
+    c(t) = centre + drift·t; ``circulation`` Γ (m²/s, counter-clockwise),
+    ``core_radius`` r_c (m), ``centre`` (m) at t = 0 and ``drift`` (m/s).
+    """
+
+    circulation: float
+    core_radius: float
+    centre: Vec2
+    drift: Vec2 = (0.0, 0.0)
+
+    #: max over s of (1 − exp(−s²))/s = 0.638172686…, at s = r/r_c = 1.120906…
+    PEAK_FACTOR: ClassVar[float] = 0.6381726863389515
+
+    def __post_init__(self) -> None:
+        check(self.circulation > 0, "circulation", f"must be > 0 m²/s (got {self.circulation})")
+        check(self.core_radius > 0, "core_radius", f"must be > 0 m (got {self.core_radius})")
+
+    @property
+    def peak_speed(self) -> float:
+        """|drift| + 0.6382·Γ/(2π r_c), a bound of |V_c| anywhere (reached with the swirl
+        along the drift)."""
+        swirl = self.PEAK_FACTOR * self.circulation / (2.0 * math.pi * self.core_radius)
+        return math.hypot(*self.drift) + swirl
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """``[current.grid]``: a gridded field V_c(x, y, t) from a file.
+
+    ``file`` is a netCDF file (read through xarray, the ``fields`` extra) or an ``.npz``
+    holding 1-D coordinates ``x``, ``y`` (m), ``t`` (s from the run's start) and the
+    components ``u``, ``v`` (m/s) shaped (t, y, x); a relative path is relative to the
+    scenario file's folder. Interpolation is bilinear in space and linear in time.
+    ``edge`` is what happens outside the grid: ``"error"`` stops the run naming the
+    vehicle, ``"clamp"`` holds the edge values. ``margin`` (m) grows the used region
+    (:func:`current_region`) that the grid must cover without NaN.
+    """
+
+    file: str
+    edge: str = "error"
+    margin: float = 5.0
+
+    def __post_init__(self) -> None:
+        check(bool(self.file), "file", "must be a path to a .nc or .npz file")
+        check(
+            self.edge in GRID_EDGES,
+            "edge",
+            f"must be one of {', '.join(repr(e) for e in GRID_EDGES)} (got {self.edge!r})",
+        )
+        check(self.margin >= 0, "margin", f"must be ≥ 0 m (got {self.margin})")
+
+
+@dataclass(frozen=True)
+class CurrentBand:
+    """The published current band and Gauss–Markov parameters of Eq. 30–31 (DESIGN.md §3).
 
     Each vehicle's mean speed is drawn uniformly in speed·(1 ± speed_spread), its mean
     direction in direction_deg·(1 ± direction_spread); the bands are also the clip
     ranges. ``lambda_*`` are the per-step correlation factors, ``sigma_*`` the
-    stationary standard deviations of the driving noise.
+    stationary standard deviations of the driving noise. This is all an estimator is
+    told about the current (:class:`rhc_toolbox.estimators.EstimatorSetup`).
     """
 
     speed: float
@@ -174,6 +271,58 @@ class CurrentConfig:
         for name in ("sigma_speed", "sigma_direction_deg"):
             value = getattr(self, name)
             check(value >= 0, name, f"must be ≥ 0 (got {value})")
+
+    @property
+    def band(self) -> CurrentBand:
+        """Only the band's keys (what an estimator may know)."""
+        return CurrentBand(
+            **{f.name: getattr(self, f.name) for f in dataclasses.fields(CurrentBand)}
+        )
+
+
+@dataclass(frozen=True)
+class CurrentConfig(CurrentBand):
+    """The ``[current]`` table: the band keys of :class:`CurrentBand` and the ``kind``.
+
+    ``kind`` (default ``"gauss-markov"``: the per-vehicle Gauss–Markov current drawn
+    from the band) selects the true current field (see :mod:`rhc_toolbox.currents` and
+    :mod:`rhc_toolbox.fields`); every other kind takes its keys from its own sub-table
+    (``double_gyre``, ``vortex``, ``grid``). The band keys stay required under every
+    kind: they are what the estimators may know of the current (the Kalman filter's
+    process model), and only gauss-markov draws the true current from them.
+    """
+
+    kind: str = "gauss-markov"
+    double_gyre: DoubleGyreConfig | None = None
+    vortex: VortexConfig | None = None
+    grid: GridConfig | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check(
+            self.kind in CURRENT_KINDS,
+            "kind",
+            f"must be one of {', '.join(CURRENT_KINDS)} (got {self.kind!r})",
+        )
+        for table in ("double_gyre", "vortex", "grid"):
+            wanted = table.replace("_", "-") == self.kind
+            present = getattr(self, table) is not None
+            check(
+                present == wanted,
+                table,
+                f"required with kind = {self.kind!r}"
+                if wanted
+                else f"only allowed with kind = {table.replace('_', '-')!r} "
+                f"(kind is {self.kind!r})",
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (TOML layout): a default kind and absent sub-tables are left out,
+        so a gauss-markov scenario's data (and its hash) are what they were before kinds."""
+        data: dict[str, Any] = to_plain(self)
+        if self.kind == "gauss-markov":
+            del data["kind"]
+        return {k: v for k, v in data.items() if v is not None}
 
 
 @dataclass(frozen=True)
@@ -367,6 +516,7 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """Plain nested data (TOML layout) that :func:`scenario_from_dict` reads back."""
         data: dict[str, Any] = to_plain(self)
+        data["current"] = self.current.to_dict()
         data["solver"] = self.solver.to_dict()
         data["estimator"] = self.estimator.to_dict()
         return data
@@ -462,17 +612,131 @@ def _check_consistency(s: Scenario) -> None:
             f"formation.graph.neighbors[{j}]",
             "vehicle has neither the reference (mu = 0) nor a neighbor; Eq. 2 is undefined",
         )
-    top = s.current.speed * (1 + s.current.speed_spread)
-    check(
-        top < s.vehicles.u_max,
-        "current.speed",
-        f"the band's top speed speed·(1 + speed_spread) = {top:g} m/s must be below "
-        f"vehicles.u_max = {s.vehicles.u_max:g} m/s, or the vehicles cannot make headway: "
-        f"speed must be < {s.vehicles.u_max / (1 + s.current.speed_spread):.6g} m/s",
-    )
+    _check_current(s)
     dt = s.controller.dt
     check(
         s.duration >= dt,
         "duration",
         f"must be at least one step, controller.dt = {dt} s (got {s.duration})",
     )
+
+
+def current_region(s: Scenario, margin: float) -> tuple[float, float, float, float]:
+    """The region [x0, y0, x1, y1] the vehicles use, for a current field's checks.
+
+    The bounding box of the reference waypoints and the initial positions, grown on
+    every side by the largest formation offset |p_j| (any pattern) plus ``margin`` (m).
+    """
+    points = [*s.reference.waypoints, *((x, y) for x, y, _ in s.vehicles.initial)]
+    offsets = [math.hypot(*p) for pattern in s.formation.patterns.values() for p in pattern]
+    grow = max(offsets, default=0.0) + margin
+    xs, ys = [p[0] for p in points], [p[1] for p in points]
+    return min(xs) - grow, min(ys) - grow, max(xs) + grow, max(ys) + grow
+
+
+def _check_current(s: Scenario) -> None:
+    """The current kind's peak speed must leave the vehicles headway; a grid file must
+    be readable and cover the used region without NaN."""
+    c, u_max = s.current, s.vehicles.u_max
+    if c.kind == "gauss-markov":
+        top = c.speed * (1 + c.speed_spread)
+        check(
+            top < u_max,
+            "current.speed",
+            f"the band's top speed speed·(1 + speed_spread) = {top:g} m/s must be below "
+            f"vehicles.u_max = {u_max:g} m/s, or the vehicles cannot make headway: "
+            f"speed must be < {u_max / (1 + c.speed_spread):.6g} m/s",
+        )
+    elif c.double_gyre is not None:
+        gyre = c.double_gyre
+        peak = gyre.peak_speed
+        check(
+            peak < u_max,
+            "current.double_gyre.amplitude",
+            f"the gyre's peak speed bound U·√(1 + ((2(y1 − y0)/(x1 − x0))(1 + 2ε))²) = "
+            f"{peak:g} m/s must be below vehicles.u_max = {u_max:g} m/s, or the vehicles "
+            f"cannot make headway: amplitude must be < {gyre.amplitude * u_max / peak:.6g} m/s",
+        )
+    elif c.vortex is not None:
+        vortex = c.vortex
+        peak = vortex.peak_speed
+        check(
+            peak < u_max,
+            "current.vortex.circulation",
+            f"the peak speed |drift| + 0.6382·Γ/(2π r_c) = {peak:g} m/s must be below "
+            f"vehicles.u_max = {u_max:g} m/s, or the vehicles cannot make headway",
+        )
+    elif c.grid is not None:
+        _check_grid(s, c.grid)
+
+
+def _used_nodes(
+    data: gridfile.GridData, region: tuple[float, float, float, float]
+) -> tuple[slice, slice]:
+    """(y, x) index slices of the grid nodes of every cell that meets ``region``."""
+    x0, y0, x1, y1 = region
+
+    def nodes(c: npt.NDArray[np.float64], lo: float, hi: float) -> slice:
+        first = max(int(np.searchsorted(c, lo, "right")) - 1, 0)
+        return slice(first, int(np.searchsorted(c, hi, "left")) + 1)
+
+    return nodes(data.y, y0, y1), nodes(data.x, x0, x1)
+
+
+def _check_grid(s: Scenario, grid: GridConfig) -> None:
+    data = gridfile.read_grid(grid.file)
+    field = gridfile.FIELD
+    x0, y0, x1, y1 = current_region(s, grid.margin)
+    gx0, gy0, gx1, gy1 = data.extent
+    region = (
+        f"the used region x ∈ [{x0:g}, {x1:g}] m, y ∈ [{y0:g}, {y1:g}] m (waypoints and "
+        f"initial positions grown by the largest formation offset plus "
+        f"current.grid.margin = {grid.margin:g} m)"
+    )
+    check(
+        gx0 <= x0 and gy0 <= y0 and gx1 >= x1 and gy1 >= y1,
+        field,
+        f"{grid.file}: the grid covers x ∈ [{gx0:g}, {gx1:g}] m, y ∈ [{gy0:g}, {gy1:g}] m "
+        f"but must cover {region}",
+    )
+    t = data.t
+    check(
+        grid.edge == "clamp" or t.size == 1 or (t[0] <= 0.0 and t[-1] >= s.duration),
+        field,
+        f"{grid.file}: the grid's times t ∈ [{t[0]:g}, {t[-1]:g}] s must cover the run "
+        f"[0, {s.duration:g}] s (or set current.grid.edge = 'clamp' to hold the edge values)",
+    )
+    iy, ix = _used_nodes(data, (x0, y0, x1, y1))
+    for name in gridfile.COMPONENTS:
+        values = getattr(data, name)[:, iy, ix]
+        bad = ~np.isfinite(values)
+        if bad.any():
+            k, j, i = (int(a[0]) for a in np.nonzero(bad))
+            raise ScenarioError(
+                field,
+                f"{grid.file}: {name} is not finite (NaN) at x = {data.x[ix][i]:g} m, "
+                f"y = {data.y[iy][j]:g} m, t = {t[k]:g} s, inside {region}",
+            )
+    peak = float(np.hypot(data.u[:, iy, ix], data.v[:, iy, ix]).max())
+    check(
+        peak < s.vehicles.u_max,
+        field,
+        f"{grid.file}: the grid's peak speed in the used region, {peak:g} m/s, must be below "
+        f"vehicles.u_max = {s.vehicles.u_max:g} m/s, or the vehicles cannot make headway",
+    )
+
+
+def current_peak_speed(s: Scenario) -> float:
+    """The largest true current speed the scenario's field can give (m/s): the band's top
+    for gauss-markov, the analytic bound of the other kinds, the grid's largest speed
+    in the used region (:func:`current_region`)."""
+    c = s.current
+    if c.double_gyre is not None:
+        return c.double_gyre.peak_speed
+    if c.vortex is not None:
+        return c.vortex.peak_speed
+    if c.grid is not None:
+        data = gridfile.read_grid(c.grid.file)
+        iy, ix = _used_nodes(data, current_region(s, c.grid.margin))
+        return float(np.nanmax(np.hypot(data.u[:, iy, ix], data.v[:, iy, ix])))
+    return c.speed * (1 + c.speed_spread)

@@ -35,10 +35,10 @@ import numpy as np
 import numpy.typing as npt
 from tqdm import tqdm
 
-from rhc_toolbox import metrics, model
+from rhc_toolbox import metrics
 from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config import options_of
-from rhc_toolbox.currents import GaussMarkovCurrent
+from rhc_toolbox.currents import plant_step
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimators import (
     Estimator,
@@ -48,6 +48,7 @@ from rhc_toolbox.estimators import (
     is_missing,
     make_estimator,
 )
+from rhc_toolbox.fields import make_field
 from rhc_toolbox.formation import DesiredHorizon, Formation, shift_trajectory
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.result import SimulationResult, Snapshot
@@ -128,9 +129,9 @@ def initial_snapshot(scenario: Scenario, j: int = 0) -> ProblemParameters:
     formation = Formation.from_scenario(scenario)
     eta = np.array(scenario.vehicles.initial, dtype=float)
     broadcasts = np.repeat(eta[:, None, :], M + 1, axis=1)
-    current = GaussMarkovCurrent(
-        scenario.current, len(eta), np.random.default_rng(scenario.seed)
-    ).velocity()
+    field = make_field(scenario.current)
+    field.reset(len(eta), np.random.default_rng(scenario.seed))
+    current = field.velocity(eta[:, :2], 0.0)
     return vehicle_parameters(
         formation, j, 0.0, dt, M, eta[j], believed_positions(broadcasts, M), current[j]
     )
@@ -286,7 +287,8 @@ class ClosedLoop:
             scenario.estimator.name if estimator_factory is None else self.estimators[0].name
         )
         self.formation = Formation.from_scenario(scenario)
-        self.plant_step = model.plant_step_function(self.dt, self.n_vehicles)
+        self.currents = make_field(scenario.current)
+        self.plant_step = plant_step(self.currents, self.dt, self.n_vehicles)
         meas = scenario.measurement
         self._noise_scale = np.array([meas.position_std, meas.position_std, meas.heading_std])
         self.seed: int | None = None
@@ -353,10 +355,10 @@ class ClosedLoop:
         reset_backend = getattr(self.backend, "reset", None)
         if callable(reset_backend):
             reset_backend()
-        self.currents = GaussMarkovCurrent(self.scenario.current, N, current_rng)
+        self.currents.reset(N, current_rng)
         self.estimators = self._build_estimators()
         self.eta = np.array(self.scenario.vehicles.initial, dtype=float)
-        self.current_true = self.currents.velocity()
+        self.current_true = self.currents.velocity(self.eta[:, :2], 0.0)
         self.broadcasts = np.repeat(self.eta[:, None, :], M + 1, axis=1)  # still before t = 0
         self.plans: list[FloatArray | None] = [None] * N
         self.measured = self.measure(self.eta)
@@ -429,10 +431,10 @@ class ClosedLoop:
                 else np.repeat(self.pose[j][None], M + 1, axis=0)
             )
         self.broadcasts = new_broadcasts
-        applied_current = self.current_true
-        self.eta = np.asarray(self.plant_step(self.eta.T, inputs.T, applied_current.T)).T
-        self.currents.step()
-        self.current_true = self.currents.velocity()
+        theta, start = self.currents.parameters(), np.full((1, N), t)
+        self.eta = np.asarray(self.plant_step(self.eta.T, inputs.T, theta.T, start)).T
+        self.currents.advance()
+        self.current_true = self.currents.velocity(self.eta[:, :2], (k + 1) * dt)
         previous, self.measured = self.pose, self.measure(self.eta)
         self.pose = self._control_pose(self.measured, previous, inputs, estimate)
         missing = np.array([is_missing(z) for z in self.measured], dtype=bool)
