@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.formation import Formation
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.scenario import Scenario, current_peak_speed
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -73,7 +73,8 @@ class MotionBounds:
     sup_omega_d
         sup |ω_jd| over the steady part (saturated to ω_max), rad/s.
     top_current
-        Top current speed of the band, V̄·(1 + speed_spread), m/s.
+        Top current speed: the band's V̄·(1 + speed_spread) for gauss-markov, the
+        field's peak for the other kinds (:func:`~rhc_toolbox.scenario.current_peak_speed`), m/s.
     transients
         One-step peaks at corners and pattern switches, raw sizes.
     samples
@@ -189,7 +190,7 @@ def motion_bounds(scenario: Scenario, formation: Formation | None = None) -> Mot
                 transients.append(
                     Transient(time, cause, quantity, int(j) + 1, peak, float(sat[j, k]))
                 )
-    top = scenario.current.speed * (1.0 + scenario.current.speed_spread)
+    top = current_peak_speed(scenario)
     return MotionBounds(
         sup_u_d=sup_u,
         sup_u_d_raw=sup_u_raw,

@@ -94,8 +94,11 @@ def _read_netcdf(path: Path) -> dict[str, Any]:
     try:
         dataset = xr.open_dataset(path)
     except Exception as error:
+        reason = _one_line(error).split(". ")[0].rstrip(".:")
         raise ScenarioError(
-            FIELD, f"{path} is not a readable netCDF file: {_one_line(error)}"
+            FIELD,
+            f"{path} is not a readable netCDF file ({reason}); netCDF4/HDF5 files need "
+            f"the netCDF4 or h5netcdf package beside xarray",
         ) from None
     with dataset:
         out: dict[str, Any] = {}
@@ -163,7 +166,7 @@ def read_grid(file: str) -> GridData:
             raise ScenarioError(
                 FIELD,
                 f"{path}: coordinate {name!r} must be strictly increasing "
-                f"(entry {i + 1} = {c[i + 1]:g} follows {c[i]:g})",
+                f"({name}[{i + 1}] = {c[i + 1]:g} follows {name}[{i}] = {c[i]:g})",
             )
     shape = (arrays["t"].size, arrays["y"].size, arrays["x"].size)
     for name in COMPONENTS:

@@ -422,8 +422,17 @@ def eq24_condition(
 
 
 def sampling_bands(scenario: Scenario, motion: MotionBounds) -> SamplingBands:
-    """Bands of the empirical check: steady desired motion and the scenario's current."""
+    """Bands of the empirical check: steady desired motion and the scenario's current
+    (the Gauss–Markov band, or, for another ``current.kind``, every direction and the
+    speeds up to the field's peak, :func:`rhc_toolbox.scenario.current_peak_speed`)."""
     c = scenario.current
+    if c.kind != "gauss-markov":  # a field: any direction, speeds up to its peak
+        return SamplingBands(
+            u_d=(0.0, motion.sup_u_d),
+            omega_d=motion.sup_omega_d,
+            current_speed=(0.0, motion.top_current),
+            current_direction=(-math.pi, math.pi),
+        )
     direction = math.radians(c.direction_deg)
     spread = abs(direction) * c.direction_spread
     return SamplingBands(

@@ -3,6 +3,11 @@
 Scenario files are TOML (DESIGN.md §6). Bundled ones ship as package data and are
 addressed by name (``paper-square`` ↔ ``paper_square.toml``); anything else is a path.
 Overrides use dotted paths, ``solver.generations=100``, and reach every field.
+
+A relative ``current.grid.file`` is resolved against the scenario file's folder (the
+package's scenario folder for a bundled one) when the file is loaded, so the resolved
+scenario holds an absolute path; a path given as an override is taken as it is (relative
+to the working directory).
 """
 
 from __future__ import annotations
@@ -17,7 +22,14 @@ from typing import Any
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.scenario import Scenario, scenario_from_dict
 
-__all__ = ["apply_overrides", "bundled", "load_scenario", "parse_assignment", "read_scenario"]
+__all__ = [
+    "apply_overrides",
+    "bundled",
+    "load_scenario",
+    "parse_assignment",
+    "read_scenario",
+    "resolve_paths",
+]
 
 
 def bundled() -> tuple[str, ...]:
@@ -29,6 +41,8 @@ def bundled() -> tuple[str, ...]:
 
 def read_scenario(name_or_path: str | Path) -> dict[str, Any]:
     """Read a bundled scenario by name, or a TOML file by path, into plain data.
+
+    A relative ``current.grid.file`` is made absolute against the scenario's folder.
 
     Raises
     ------
@@ -42,18 +56,31 @@ def read_scenario(name_or_path: str | Path) -> dict[str, Any]:
     if not text.endswith(".toml") and candidate.is_file():
         raw = candidate.read_text(encoding="utf-8")
         origin = text
+        folder = Path(str(root))
     elif path.is_file():
         raw = path.read_text(encoding="utf-8")
         origin = str(path)
+        folder = path.resolve().parent
     else:
         raise ScenarioError(
             "scenario",
             f"no bundled scenario or file named {text!r}; bundled: {', '.join(bundled())}",
         )
     try:
-        return tomllib.loads(raw)
+        data = tomllib.loads(raw)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError("scenario", f"{origin} is not valid TOML: {error}") from None
+    return resolve_paths(data, folder)
+
+
+def resolve_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """``data`` with a relative ``current.grid.file`` made absolute against ``folder``."""
+    current = data.get("current")
+    grid = current.get("grid") if isinstance(current, dict) else None
+    file = grid.get("file") if isinstance(grid, dict) else None
+    if isinstance(grid, dict) and isinstance(file, str) and file and not Path(file).is_absolute():
+        grid["file"] = str(folder / file)
+    return data
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
