@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 
 from rhc_toolbox import ScenarioError, cli, load_scenario, model
 from rhc_toolbox.currents import CurrentField, GaussMarkovCurrent, GaussMarkovField
+from rhc_toolbox.desired_motion import motion_bounds
 from rhc_toolbox.errors import FieldExtentError
 from rhc_toolbox.estimators import EstimatorSetup
 from rhc_toolbox.fields import DoubleGyreField, GridField, VortexField, make_field
@@ -27,6 +28,7 @@ from rhc_toolbox.scenario import (
 )
 from rhc_toolbox.simulate import simulate
 from rhc_toolbox.solvers import SolveResult, SolveStatus
+from rhc_toolbox.stability import sampling_bands
 from tests.helpers import assert_one_line_error, run_cli
 
 GOLDEN = Path(__file__).parent / "data" / "golden_paper_runs.npz"
@@ -513,3 +515,45 @@ def test_the_console_script_reports_a_bad_grid_in_one_line(tmp_path: Path) -> No
     path.write_text(scenario_text("grid", {"file": "missing.nc"}))
     line = assert_one_line_error(run_cli("run", str(path), "--out", str(tmp_path / "o")))
     assert f"current.grid.file: no such file: {tmp_path / 'missing.nc'}" in line
+
+
+def test_a_vehicle_leaving_the_grid_stops_the_run_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # One vehicle at the corner (-4, -6) of the used region (no offsets, no margin), the
+    # grid exactly that region, a current of 0.4 m/s towards -x: out in the first step.
+    x, y, t = np.linspace(-4, 20, 7), np.linspace(-6, 20, 5), np.array([0.0, 10.0])
+    u, v = np.full((2, 5, 7), -0.4), np.zeros((2, 5, 7))
+    np.savez(tmp_path / "edge.npz", x=x, y=y, t=t, u=u, v=v)
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_text("grid", {"file": "edge.npz", "margin": 0.0}))
+    sets = {
+        "duration": "2.0",
+        "vehicles.initial": "[[-4.0, -6.0, 1.5707963267948966]]",
+        "formation.patterns": "{P1 = [[0.0, 0.0]], P2 = [[0.0, 0.0]], P3 = [[0.0, 0.0]]}",
+        "formation.graph": "{mu = [1], neighbors = [[]]}",
+        "solver.particles": "6",
+        "solver.generations": "2",
+    }
+    args = ["run", str(path), "--solver", "pso", "--out", str(tmp_path / "out"), "--quiet"]
+    for key, value in sets.items():
+        args += ["--set", f"{key}={value}"]
+    assert cli.main(args) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("rhc-toolbox: error: current.grid: vehicle 1 at (x, y) = (-4.0")
+    assert "t = 0.2 s is outside the grid's extent x ∈ [-4, 20] m" in lines[0]
+    assert not (tmp_path / "out").exists()
+    # with edge = "clamp" the same run completes
+    clamp = [*args, "--set", "current.grid.edge=clamp"]
+    assert cli.main(clamp) == 0
+
+
+def test_stability_bounds_use_the_field_peak_speed() -> None:
+    scenario = kind_scenario("vortex", VORTEX)
+    assert scenario.current.vortex is not None
+    bounds = motion_bounds(scenario)
+    assert bounds.top_current == scenario.current.vortex.peak_speed
+    bands = sampling_bands(scenario, bounds)
+    assert bands.current_direction == (-np.pi, np.pi)
+    assert bands.current_speed == (0.0, scenario.current.vortex.peak_speed)
