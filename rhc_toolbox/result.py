@@ -216,6 +216,7 @@ class SimulationResult:
             "duration": s.duration,
             "config_hash": self.config_hash,
             "current_speed": s.current.speed,
+            "current_kind": s.current.kind,
             "horizon": s.controller.horizon,
             "solver_options": dict(self.solver_options),
             "estimator_options": dict(self.estimator_options),

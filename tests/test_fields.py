@@ -24,6 +24,7 @@ from rhc_toolbox.scenario import (
     GridConfig,
     Scenario,
     VortexConfig,
+    current_peak_speed,
     scenario_from_dict,
 )
 from rhc_toolbox.simulate import simulate
@@ -557,3 +558,28 @@ def test_stability_bounds_use_the_field_peak_speed() -> None:
     bands = sampling_bands(scenario, bounds)
     assert bands.current_direction == (-np.pi, np.pi)
     assert bands.current_speed == (0.0, scenario.current.vortex.peak_speed)
+
+
+def test_the_readme_examples_load(tmp_path: Path) -> None:
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    section = readme.split("## Current fields", 1)[1].split("\n## ", 1)[0]
+    blocks = [b.split("```", 1)[0] for b in section.split("```toml\n")[1:]]
+    assert len(blocks) == 3
+    grid = grid_file(tmp_path, "currents.nc")
+    assert grid.exists()
+    paper = (Path(__file__).parents[1] / "scenarios" / "paper_square.toml").read_text()
+    kinds = []
+    for block in blocks:
+        kind_line, rest = block.split("\n", 2)[1:]
+        kinds.append(kind_line.split('"')[1])
+        path = tmp_path / "readme.toml"
+        path.write_text(paper.replace("[current]\n", f"[current]\n{kind_line}\n", 1) + rest)
+        scenario = load_scenario(path)
+        assert scenario.current.kind == kinds[-1]
+        assert current_peak_speed(scenario) < 0.45
+    assert kinds == ["double-gyre", "vortex", "grid"]
+
+
+def test_the_summary_names_the_kind() -> None:
+    result = simulate(kind_scenario("vortex", VORTEX, **SHORT), solver="pso", seed=0)
+    assert result.summary()["current_kind"] == "vortex"
