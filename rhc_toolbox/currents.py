@@ -1,14 +1,15 @@
 """Ocean-current fields V_c(x, y, t) and the per-vehicle Gauss–Markov current.
 
 **The field protocol** (:class:`CurrentField`). The plant samples the true current at
-the vehicles' true positions *inside every RK4 stage* (:func:`rhc_toolbox.model.
-rk4_field_step`), so a field is given to the plant as one CasADi expression
-V_c(xy, t, θ), where θ are per-vehicle parameters the field updates between steps. Per
-run the loop calls ``reset(n_vehicles, rng)``; each control step it integrates with
-``parameters()`` held, then calls ``advance()`` and records ``velocity(positions, t)``
-at the new true positions and time (what the ``truth`` estimator gets). The
-controllers' prediction model is unchanged: it holds each vehicle's estimate V̂_c
-constant over the horizon, whatever the field; the estimators work per vehicle as before.
+the vehicles' true positions *inside every RK4 stage*
+(:func:`rhc_toolbox.model.rk4_field_step`), so a field is given to the plant as one
+CasADi expression V_c(xy, t, θ), where θ are per-vehicle parameters the field updates
+between steps. Per run the loop calls ``reset(n_vehicles, rng)``; each control step it
+integrates with ``parameters()`` held, then calls ``advance()`` and records
+``velocity(positions, t)`` at the new true positions and time (what the ``truth``
+estimator gets). The controllers' prediction model is unchanged: it holds each
+vehicle's estimate V̂_c constant over the horizon, whatever the field; the estimators
+work per vehicle as before.
 
 ``current.kind`` selects the field (:func:`rhc_toolbox.fields.make_field`):
 ``gauss-markov`` (here, the default), ``double-gyre``, ``vortex`` and ``grid``

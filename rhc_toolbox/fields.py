@@ -24,8 +24,8 @@ over the horizon; only the plant (and the ``truth`` estimator's channel) sees th
   edge inside the expression (CasADi's interpolant would extrapolate linearly); with
   ``edge = "error"`` (the default) :meth:`GridField.velocity` raises
   :class:`~rhc_toolbox.errors.FieldExtentError` when a vehicle is outside the grid's
-  space or time extent at a control step, ``"clamp"`` holds the edge values. A grid with
-  one time slice is steady.
+  space or time extent at a control step, ``"clamp"`` holds the edge values; a vehicle
+  where the grid is NaN is an error under both. A grid with one time slice is steady.
 """
 
 from __future__ import annotations
@@ -166,10 +166,23 @@ class GridField(ExpressionField):
 
     def velocity(self, positions: FloatArray, t: float) -> FloatArray:
         """V_c at ``positions`` and ``t``; with ``edge = "error"`` every vehicle must be
-        inside the grid's extent (and ``t`` inside its times, unless steady)."""
+        inside the grid's extent (and ``t`` inside its times, unless steady). A vehicle
+        where the grid has no value (NaN, e.g. land outside the checked region) is an
+        error under either policy."""
         if self.config.edge == "error":
             self.check_inside(positions, t)
-        return super().velocity(positions, t)
+        out = super().velocity(positions, t)
+        bad = ~np.isfinite(out).all(axis=1)
+        if bad.any():
+            j = int(np.argmax(bad))
+            x, y = np.asarray(positions, dtype=float).reshape(-1, 2)[j]
+            raise FieldExtentError(
+                "current.grid",
+                f"vehicle {j + 1} at (x, y) = ({x:.6g}, {y:.6g}) m, t = {t:.6g} s is where "
+                f"the grid has no value (NaN); only the used region is checked for NaN at "
+                f"load time (current.grid.margin grows it)",
+            )
+        return out
 
     def check_inside(self, positions: FloatArray, t: float) -> None:
         """Raise :class:`FieldExtentError` naming the first vehicle outside the grid."""
