@@ -265,6 +265,13 @@ def test_grid_edge_policies(tmp_path: Path) -> None:
     edge = np.array([[0.0, 0.0], [40.0, 30.0]])
     np.testing.assert_array_equal(clamp.velocity(outside, 5.0), clamp.velocity(edge, 5.0))
     np.testing.assert_array_equal(clamp.velocity(inside, 99.0), clamp.velocity(inside, 10.0))
+    # NaN (say land) where a vehicle is: an error under either policy
+    data = dict(np.load(path))
+    data["u"][:, -1, -1] = np.nan
+    np.savez(tmp_path / "land.npz", **data)
+    land = ready(GridField(GridConfig(str(tmp_path / "land.npz"), edge="clamp")), 2)
+    with pytest.raises(FieldExtentError, match=r"vehicle 2 at \(x, y\) = \(45, 40\) m.*NaN"):
+        land.velocity(np.array([[0.0, 0.0], [45.0, 40.0]]), 5.0)
 
 
 # --- the plant samples the field inside every RK4 stage ------------------------------
