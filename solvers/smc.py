@@ -16,51 +16,78 @@ Eq. 27 is checked with the current: the step from η^{M−1} to η_jd(T) needs a
 water-relative displacement of η_jd(T) − η^{M−1} − δtV̂_c, i.e. a speed |·|/δt below
 u_max, and a heading change |ψ_jd(T) − ψ^{M−1}|/δt below ω_max.
 
-filterpy's resampling draws from numpy's legacy global generator. To keep runs
-bit-identical per seed and leave no global state changed, it is seeded from the
-solver's generator before every resampling inside :func:`legacy_random_from`, which
-restores the previous global state afterwards (not thread-safe; the toolbox runs
-solvers in one thread per process).
+Two implementations consume the same random numbers (:class:`SMCRandoms`) in the same
+way and give the same particles, bit for bit:
+
+- :class:`SMCInitialiser`, in Python with filterpy's ``systematic_resample``: the
+  reference, and what runs on the CasADi virtual machine when there is no compiler;
+- ``rhc_smc_initialise`` in ``swarm_driver.c``, compiled with the backend's functions:
+  what a compiled smc-pso solve runs, in the same C call as the PSO generations
+  (:class:`CompiledSMC`), with the driver's xoshiro256** generator.
+
+The kernel weight (Eq. 26 with the Eq. 27 factor) is an output of the generated
+:func:`penultimate_function`, so both evaluate the same ``exp``; the normalising sum is
+sequential (as ``np.cumsum``) in both. filterpy's resampling draws its offset from
+numpy's legacy global generator: the reference seeds it from :attr:`SMCRandoms.seeds`
+inside :func:`legacy_random_state`, which restores the previous global state afterwards
+(not thread-safe; the toolbox runs solvers in one thread per process), and
+:meth:`SMCRandoms.offsets` gives the offsets so drawn, for the compiled code.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 from filterpy.monte_carlo import systematic_resample
 
 from rhc_toolbox import model
-from rhc_toolbox.options import SMCPSOOptions
+from rhc_toolbox.codegen import CompiledLibrary
+from rhc_toolbox.options import PSOOptions, SMCPSOOptions
 from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
-from rhc_toolbox.solvers.swarm import uniform_particles
+from rhc_toolbox.solvers.swarm import SwarmOutcome
+
+IntArray = npt.NDArray[np.int64]
+
+PENULTIMATE_OUTPUTS = 8
+"""Entries per candidate of :func:`penultimate_function`'s output."""
 
 
 @contextlib.contextmanager
-def legacy_random_from(rng: np.random.Generator) -> Iterator[Callable[[], None]]:
-    """Seed numpy's legacy global generator from ``rng``; restore it on exit.
+def legacy_random_state() -> Iterator[Callable[[int], None]]:
+    """Yield ``seed(s)``, which seeds numpy's legacy global generator; restore it on exit.
 
-    Yields a function that reseeds the legacy generator from ``rng`` again (2 µs),
-    so several resamplings share one save/restore of the global state (~120 µs).
+    filterpy's resamplers draw from the legacy generator; several seedings share one
+    save/restore of the global state (~120 µs).
     """
 
-    def reseed() -> None:
-        np.random.seed(int(rng.integers(2**32)))  # noqa: NPY002
+    def seed(value: int) -> None:
+        np.random.seed(value)  # noqa: NPY002
 
     # the legacy API is the point here: filterpy's resamplers draw from it
     saved = np.random.get_state()  # noqa: NPY002
-    reseed()
     try:
-        yield reseed
+        yield seed
     finally:
         np.random.set_state(saved)  # noqa: NPY002
 
 
-def penultimate_function(problem: RHCProblem) -> ca.Function:
-    """(z, p) → [η^{M−1} (3), Eq. 19 input at M−1 (2, clipped), Eq. 27 speed, turn rate]."""
+def penultimate_function(problem: RHCProblem, options: SMCPSOOptions | None = None) -> ca.Function:
+    """(z, p) → one candidate's Alg. 2 quantities, 8 entries.
+
+    [η^{M−1} (3), Eq. 19 input at M−1 (2, clipped), Eq. 27 speed and turn rate, kernel
+    weight]. The weight is Eq. 26 before normalisation,
+    exp(−|p^{M−1} − η_μ|² / (2σ²)) with η_μ = η_jd(T) − R(ψ_jd(T))[u_jd(T)δt, 0]ᵀ (see
+    :func:`kernel_centre`), times ``violation_weight`` when Eq. 27 fails (speed ≥ u_max
+    or turn rate ≥ ω_max); σ and the factor come from ``options`` (defaults if omitted).
+    """
+    o = options or SMCPSOOptions()
     sym, s = problem.symbols, problem.settings
     M, dt = s.horizon, s.dt
     eta = sym.etas[M - 1]
@@ -73,7 +100,14 @@ def penultimate_function(problem: RHCProblem) -> ca.Function:
     step = sym.eta_d[:2, M] - eta[:2] - dt * sym.current
     need_speed = ca.norm_2(step) / dt
     need_turn = ca.fabs(model.wrap_angle(sym.eta_d[2, M] - eta[2])) / dt
-    out = ca.vertcat(eta, u, w, need_speed, need_turn)
+    psi_d, back = sym.eta_d[2, M], sym.u_d[M] * dt
+    centre = sym.eta_d[:2, M] - back * ca.vertcat(ca.cos(psi_d), ca.sin(psi_d))
+    dist2 = ca.sumsqr(eta[:2] - centre)
+    violates = ca.logic_or(need_speed >= s.u_max, need_turn >= s.omega_max)
+    weight = ca.exp(-0.5 * dist2 / o.kernel_sigma**2) * ca.if_else(
+        violates, o.violation_weight, 1.0
+    )
+    out = ca.vertcat(eta, u, w, need_speed, need_turn, weight)
     return ca.Function("smc_penultimate", [sym.z, sym.p], [out], ["z", "p"], ["out"], {"cse": True})
 
 
@@ -84,10 +118,94 @@ def kernel_centre(params: ProblemParameters, dt: float) -> FloatArray:
     return np.array([x - step * np.cos(psi), y - step * np.sin(psi)])
 
 
+def free_inputs(horizon: int) -> IntArray:
+    """Columns of z that Alg. 2 samples and jitters: u_0..u_{M−2}, ω_0..ω_{M−2}."""
+    return np.concatenate(
+        [
+            np.arange(horizon - 1, dtype=np.int64),
+            np.arange(horizon, 2 * horizon - 1, dtype=np.int64),
+        ]
+    )
+
+
+def normalised_weights(raw: FloatArray) -> FloatArray:
+    """Kernel weights divided by their sequential sum; uniform if that is not positive.
+
+    The sum is taken left to right (``np.cumsum``), as the compiled driver does, so both
+    give the same weights bit for bit.
+    """
+    total = float(np.cumsum(raw)[-1]) if raw.size else 0.0
+    if not np.isfinite(total) or total <= 0:
+        return np.full(raw.size, 1.0 / raw.size)
+    return np.asarray(raw / total, dtype=float)
+
+
+def selection_sample(uniforms: FloatArray, k: int) -> IntArray:
+    """Sorted ``k`` of ``len(uniforms)`` indices without replacement (Knuth's Algorithm S).
+
+    Index i is taken when u_i·(n − i) < (still needed), i.e. with probability
+    needed / remaining; the compiled driver applies the same rule.
+    """
+    n = uniforms.size
+    chosen: list[int] = []
+    needed = k
+    for i in range(n):
+        remaining = n - i
+        if needed > 0 and (remaining <= needed or uniforms[i] * remaining < needed):
+            chosen.append(i)
+            needed -= 1
+    return np.asarray(chosen, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class SMCRandoms:
+    """Every random number one run of Alg. 2 consumes.
+
+    Attributes
+    ----------
+    box
+        (candidates × 2M) uniforms in [0, 1): the initial candidates, lower + (upper −
+        lower)·box.
+    seeds
+        (rounds,) seeds of the legacy generator before each ``systematic_resample``.
+    select
+        (candidates,) uniforms: which resampled candidates of the last round become the
+        swarm (:func:`selection_sample`).
+    normals
+        (rounds × candidates × 2(M−1)) standard normals: the jitter of each round (the
+        last round uses the first ``particles`` rows).
+    """
+
+    box: FloatArray
+    seeds: IntArray
+    select: FloatArray
+    normals: FloatArray
+
+    @classmethod
+    def draw(
+        cls, rng: np.random.Generator, candidates: int, horizon: int, rounds: int
+    ) -> SMCRandoms:
+        """Draw them from ``rng`` (in the order of the attributes)."""
+        return cls(
+            box=rng.random((candidates, 2 * horizon)),
+            seeds=rng.integers(2**32, size=rounds, dtype=np.int64),
+            select=rng.random(candidates),
+            normals=rng.standard_normal((rounds, candidates, 2 * (horizon - 1))),
+        )
+
+    def offsets(self) -> FloatArray:
+        """The offset u0 each ``systematic_resample`` draws after its seeding."""
+        return np.array(
+            [np.random.RandomState(int(s)).random_sample() for s in self.seeds],
+            dtype=float,
+        )
+
+
 class SMCInitialiser:
     """Alg. 2 for one problem structure and swarm size (evaluators built once).
 
-    ``candidates`` and ``swarm`` are evaluators of :func:`penultimate_function` over
+    The reference implementation (see the module docstring). ``candidates`` and
+    ``swarm`` are evaluators of :func:`penultimate_function` over
     ``options.candidates`` and ``options.particles`` (compiled ones from the backend);
     by default the problem's virtual-machine evaluators.
     """
@@ -101,49 +219,162 @@ class SMCInitialiser:
     ) -> None:
         self.problem = problem
         self.options = options
-        function = penultimate_function(problem)
+        function = penultimate_function(problem, options)
         self._candidates = candidates or problem.batch(function, options.candidates)
         self._swarm = swarm or problem.batch(function, options.particles)
 
-    def weights(self, out: FloatArray, centre: FloatArray) -> FloatArray:
-        """Normalised kernel weights (Eq. 26) with the Eq. 27 violation factor."""
-        o, s = self.options, self.problem.settings
-        dist2 = np.sum((out[:, :2] - centre) ** 2, axis=1)
-        weights = np.exp(-0.5 * dist2 / o.kernel_sigma**2)
-        weights[(out[:, 5] >= s.u_max) | (out[:, 6] >= s.omega_max)] *= o.violation_weight
-        total = weights.sum()
-        if not np.isfinite(total) or total <= 0:
-            return np.full(len(out), 1.0 / len(out))
-        return np.asarray(weights / total, dtype=float)
+    def weights(self, out: FloatArray) -> FloatArray:
+        """Normalised kernel weights (Eq. 26 with the Eq. 27 factor) of candidates ``out``.
+
+        ``out`` holds :func:`penultimate_function`'s rows; its last column is the
+        unnormalised weight.
+        """
+        return normalised_weights(np.ascontiguousarray(out[:, PENULTIMATE_OUTPUTS - 1]))
+
+    def draw(self, rng: np.random.Generator) -> SMCRandoms:
+        """The random numbers of one initialisation, from ``rng``."""
+        o = self.options
+        return SMCRandoms.draw(rng, o.candidates, self.problem.horizon, o.smc_iterations)
 
     def __call__(
-        self, params: ProblemParameters, p: FloatArray, rng: np.random.Generator
+        self,
+        params: ProblemParameters,
+        p: FloatArray,
+        rng: np.random.Generator,
+        randoms: SMCRandoms | None = None,
     ) -> FloatArray:
         """Initial particles (particles × 2M), every one within the bounds.
 
-        ``candidates`` sequences go through ``smc_iterations`` rounds of weighting,
-        resampling and jitter; the last round resamples ``particles`` of them.
+        ``candidates`` sequences go through ``smc_iterations`` rounds of weighting
+        (Eq. 26–27), systematic resampling and Gaussian jitter of the free inputs,
+        clipped to the bounds; the last round keeps ``particles`` of the resampled
+        candidates. Finally the last input is the clipped Eq. 19 controller.
+
+        Parameters
+        ----------
+        params, p
+            The problem data (``params`` is kept for the interface; ``p`` is used).
+        rng
+            Source of :class:`SMCRandoms` when ``randoms`` is not given.
+        randoms
+            Pre-drawn random numbers (to check the compiled initialisation against this
+            one).
         """
         problem, o = self.problem, self.options
-        M, dt = problem.horizon, problem.settings.dt
+        M = problem.horizon
         lower, upper = problem.lower, problem.upper
-        X = uniform_particles(o.candidates, lower, upper, rng)
-        centre = kernel_centre(params, dt)
-        free = np.r_[0 : M - 1, M : 2 * M - 1]  # inputs 0..M−2; the last comes from Eq. 19
+        draws = randoms if randoms is not None else self.draw(rng)
+        X = lower + (upper - lower) * draws.box
+        free = free_inputs(M)
         scale = o.jitter * (upper - lower)[free]
-        with legacy_random_from(rng) as reseed:
+        with legacy_random_state() as seed:
             for round_ in range(o.smc_iterations):
-                weights = self.weights(self._candidates(X, p), centre)
-                if round_:
-                    reseed()
+                weights = self.weights(self._candidates(X, p))
+                seed(int(draws.seeds[round_]))
                 index = systematic_resample(weights)
                 if round_ == o.smc_iterations - 1:
-                    index = index[np.sort(rng.choice(len(index), o.particles, replace=False))]
+                    index = index[selection_sample(draws.select, o.particles)]
                 X = X[index]
-                X[:, free] += scale * rng.standard_normal((len(X), free.size))
+                X[:, free] += scale * draws.normals[round_, : len(X)]
                 np.clip(X, lower, upper, out=X)
-        X = X[: o.particles]
+        X = np.ascontiguousarray(X[: o.particles])
         out = self._swarm(X, p)
         X[:, M - 1] = out[:, 3]
         X[:, 2 * M - 1] = out[:, 4]
         return X
+
+
+class CompiledSMC:
+    """ctypes front of the compiled Alg. 2 (``rhc_smc_initialise``) and of one smc-pso
+    solve, Alg. 2 and the generation loop in one call (``rhc_smc_pso_run``)."""
+
+    def __init__(self, library: CompiledLibrary, problem: RHCProblem, options: SMCPSOOptions):
+        ptr, c_int, c_double, c_ull = (
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_double,
+            ctypes.c_ulonglong,
+        )
+        self.problem = problem
+        self.options = options
+        init = library.cdll.rhc_smc_initialise
+        init.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr, c_ull]
+        init.argtypes += [ptr, ptr, ptr, ptr, ptr]
+        init.restype = c_int
+        self._init = init
+        run = library.cdll.rhc_smc_pso_run
+        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr]
+        run.argtypes += [*[c_double] * 5, c_int, c_ull, ptr, ptr, ptr, ptr]
+        run.restype = c_int
+        self._run = run
+        resample = library.cdll.rhc_systematic_resample
+        resample.argtypes = [c_int, ptr, c_double, ptr]
+        resample.restype = None
+        self._resample = resample
+        self._best = np.zeros(problem.n_z)
+        self._best_cost = np.zeros(1)
+        self._seconds = np.zeros(3)
+
+    def systematic_resample(self, weights: FloatArray, u0: float) -> npt.NDArray[np.int32]:
+        """The driver's systematic resampling with offset ``u0`` (what filterpy's
+        ``systematic_resample`` returns when its ``random()`` gives ``u0``)."""
+        w = np.ascontiguousarray(weights, dtype=float)
+        out = np.zeros(w.size, dtype=np.int32)
+        self._resample(w.size, w.ctypes.data, u0, out.ctypes.data)
+        return out
+
+    def initialise(self, p: FloatArray, seed: int, randoms: SMCRandoms | None = None) -> FloatArray:
+        """Alg. 2 in C: initial particles (particles × 2M).
+
+        With ``randoms`` the C code consumes those numbers (the offsets of
+        :meth:`SMCRandoms.offsets`) and gives what :class:`SMCInitialiser` gives with
+        them; otherwise xoshiro256** seeded with ``seed``.
+        """
+        o, problem = self.options, self.problem
+        X = np.zeros((o.particles, problem.n_z))
+        arrays: list[FloatArray | None] = [None] * 4
+        if randoms is not None:
+            arrays = [
+                np.ascontiguousarray(randoms.box, dtype=float),
+                np.ascontiguousarray(randoms.offsets(), dtype=float),
+                np.ascontiguousarray(randoms.select, dtype=float),
+                np.ascontiguousarray(randoms.normals, dtype=float),
+            ]
+        pointers = [None if a is None else a.ctypes.data for a in arrays]
+        status = self._init(
+            o.particles, o.candidates, problem.horizon, o.smc_iterations,
+            problem.lower.ctypes.data, problem.upper.ctypes.data, o.jitter, p.ctypes.data,
+            seed, *pointers, X.ctypes.data,
+        )  # fmt: skip
+        if status != 0:
+            raise RuntimeError(f"rhc_smc_initialise failed with status {status}")
+        return X
+
+    def run(
+        self,
+        p: FloatArray,
+        warm: FloatArray | None,
+        options: PSOOptions,
+        seed: int,
+        use_repair: bool,
+    ) -> tuple[SwarmOutcome, FloatArray]:
+        """One smc-pso solve in C: Alg. 2 (``warm``, if given, replaces particle 0), then
+        L_max generations of Eq. 13 with collision repair, from one xoshiro256** stream.
+
+        Returns the outcome and [collision check, repair, initialisation] seconds.
+        """
+        o, problem = self.options, self.problem
+        n, L = o.particles, options.generations
+        self._seconds[:] = 0.0
+        warm_ptr = None if warm is None else np.ascontiguousarray(warm, dtype=float)
+        status = self._run(
+            n, o.candidates, problem.horizon, o.smc_iterations, L,
+            problem.lower.ctypes.data, problem.upper.ctypes.data, o.jitter, p.ctypes.data,
+            options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
+            int(use_repair), seed, None if warm_ptr is None else warm_ptr.ctypes.data,
+            self._best.ctypes.data, self._best_cost.ctypes.data, self._seconds.ctypes.data,
+        )  # fmt: skip
+        if status != 0:
+            raise RuntimeError(f"rhc_smc_pso_run failed with status {status}")
+        outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
+        return outcome, self._seconds.copy()

@@ -1,17 +1,21 @@
 """The paper's SMC-PSO backend (Alg. 1 with Alg. 2 initialisation and Alg. 3 repair).
 
 Per solve: the SMC initialisation of :mod:`rhc_toolbox.solvers.smc` (Eq. 26–27 and the
-Eq. 19 last input) builds the initial swarm; at every generation the collision check
-finds particles with predicted steps closer than d_safe to another vehicle's broadcast
-position, and the repair of :mod:`rhc_toolbox.solvers.collision` (Eq. 28) moves those
-waypoints out and re-fits the inputs. The swarm ranks particles by the one shared cost
+Eq. 19 last input) builds the initial swarm — compiled, in the same C call as the
+generations (``rhc_smc_pso_run``, one xoshiro256** stream per solve), or, on the CasADi
+virtual machine, the Python reference :class:`~rhc_toolbox.solvers.smc.SMCInitialiser`;
+at every generation the collision check finds particles with predicted steps closer
+than d_safe to another vehicle's broadcast position, and the repair of
+:mod:`rhc_toolbox.solvers.collision` (Eq. 28) moves those waypoints out and re-fits the
+inputs. The swarm ranks particles by the one shared cost
 of Eq. 10 (``problem.cost_and_count``: δt·P per colliding step m = 1..M that remains),
 evaluated on the repaired particle, so a particle pays the collision penalty only when
 its repair would violate Eq. 12b–c. Repaired particles replace the originals.
 
 Component wall times (ms) in the result, for the paper's Fig. 9:
 
-- ``initialisation``: the SMC initialisation (Alg. 2);
+- ``initialisation``: the SMC initialisation (Alg. 2; timed inside the C call when
+  compiled);
 - ``collision_check``: every generation's pass that evaluates each particle's cost and,
   from the same rollout, counts its predicted collisions (fused: the check itself costs
   next to nothing, so this component is mostly cost evaluation);
@@ -27,8 +31,8 @@ from rhc_toolbox.options import SMCPSOOptions
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.collision import collision_repair_function
-from rhc_toolbox.solvers.smc import SMCInitialiser, penultimate_function
-from rhc_toolbox.solvers.swarm import Clock, Mode, SwarmBackend, SwarmFunctions
+from rhc_toolbox.solvers.smc import CompiledSMC, SMCInitialiser, penultimate_function
+from rhc_toolbox.solvers.swarm import Clock, Mode, SwarmBackend, SwarmFunctions, SwarmOutcome
 
 
 class SMCPSOSolver(SwarmBackend):
@@ -38,12 +42,13 @@ class SMCPSOSolver(SwarmBackend):
 
     def __init__(self, problem: RHCProblem, options: SMCPSOOptions | None = None) -> None:
         opts = options or SMCPSOOptions()
-        penultimate = penultimate_function(problem)
+        penultimate = penultimate_function(problem, opts)
         functions = SwarmFunctions(
             Mode.REPAIR_COLLIDING,
             problem.cost_and_count,
             repair=collision_repair_function(problem, opts.repair_margin),
             extra=((penultimate, opts.candidates), (penultimate, opts.particles)),
+            initialise=penultimate,
         )
         self.use_repair = opts.repair and problem.settings.n_others > 0
         super().__init__(problem, opts, functions)
@@ -53,6 +58,10 @@ class SMCPSOSolver(SwarmBackend):
             self.evaluator(penultimate, opts.candidates),
             self.evaluator(penultimate, opts.particles),
         )
+        self.smc_options = opts
+        self.compiled_smc = (
+            CompiledSMC(self.library, problem, opts) if self.library is not None else None
+        )
 
     def initial_particles(
         self, params: ProblemParameters, p: FloatArray, rng: np.random.Generator, clock: Clock
@@ -60,6 +69,22 @@ class SMCPSOSolver(SwarmBackend):
         """Alg. 2: SMC-initialised particles."""
         with clock.time("initialisation"):
             return self._smc(params, p, rng)
+
+    def run_compiled(
+        self,
+        params: ProblemParameters,
+        p: FloatArray,
+        warm: FloatArray | None,
+        rng: np.random.Generator,
+        clock: Clock,
+    ) -> tuple[SwarmOutcome, FloatArray]:
+        """Alg. 2 and the generations in one C call, seeded from ``rng``."""
+        assert self.compiled_smc is not None
+        outcome, seconds = self.compiled_smc.run(
+            p, warm, self.options, int(rng.integers(2**63)), self.use_repair
+        )
+        clock["initialisation"] = clock.get("initialisation", 0.0) + seconds[2]
+        return outcome, seconds
 
     def repair(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Alg. 3 on particles ``X``: (repaired copies, 1 where unrepairable)."""

@@ -123,15 +123,19 @@ class SwarmFunctions:
     """The (z, p) Functions one PSO-family backend evaluates per particle.
 
     In the repairing modes ``cost`` has a second output, the number of colliding
-    predicted steps: the collision check, fused with the evaluation. ``extra`` lists
-    further Functions with the particle counts they are evaluated at from Python (e.g.
-    the SMC initialisation), compiled alongside.
+    predicted steps: the collision check, fused with the evaluation. ``initialise``,
+    when given, is the per-candidate Function of the SMC initialisation
+    (:func:`~rhc_toolbox.solvers.smc.penultimate_function`), compiled into the driver's
+    Alg. 2 (``RHC_SMC``). ``extra`` lists further Functions with the particle counts they
+    are evaluated at from Python (e.g. the reference SMC initialisation), compiled
+    alongside.
     """
 
     mode: Mode
     cost: ca.Function
     repair: ca.Function | None = None
     extra: tuple[tuple[ca.Function, int], ...] = ()
+    initialise: ca.Function | None = None
 
 
 class Clock(dict[str, float]):
@@ -211,6 +215,8 @@ def _driver_source(functions: SwarmFunctions) -> str:
     ]
     if functions.repair is not None:
         defines.append(f"#define RHC_REPAIR {functions.repair.name()}")
+    if functions.initialise is not None:
+        defines.append(f"#define RHC_SMC {functions.initialise.name()}")
     driver = resources.files("rhc_toolbox.solvers").joinpath("swarm_driver.c").read_text("utf-8")
     return "\n".join([*defines, driver])
 
@@ -235,7 +241,7 @@ class SwarmBackend:
         self.options = options
         self.functions = functions
         n = options.particles
-        own = [f for f in (functions.cost, functions.repair) if f is not None]
+        own = [f for f in (functions.cost, functions.repair, functions.initialise) if f is not None]
         batches = list(
             {
                 (f.name(), k): (f, k) for f, k in [(f, n) for f in own] + list(functions.extra)
@@ -272,6 +278,29 @@ class SwarmBackend:
         return uniform_particles(
             self.options.particles, self.problem.lower, self.problem.upper, rng
         )
+
+    def run_compiled(
+        self,
+        params: ProblemParameters,
+        p: FloatArray,
+        warm: FloatArray | None,
+        rng: np.random.Generator,
+        clock: Clock,
+    ) -> tuple[SwarmOutcome, FloatArray]:
+        """One solve in the compiled driver: (outcome, [check, repair, …] seconds).
+
+        Initial particles from :meth:`initial_particles` (``warm``, if given, as
+        particle 0), then the generation loop seeded from ``rng``.
+        """
+        assert self.driver is not None
+        problem = self.problem
+        X = self.initial_particles(params, p, rng, clock)
+        if warm is not None:
+            X[0] = warm
+        return self.driver.run(
+            X, p, problem.lower, problem.upper, self.options,
+            int(rng.integers(2**63)), self.use_repair,
+        )  # fmt: skip
 
     def particle_costs(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """What this backend ranks particles by: (costs, the particles as ranked).
@@ -315,19 +344,21 @@ class SwarmBackend:
         problem = self.problem
         p = problem.pack(params)
         clock = Clock()
-        X = self.initial_particles(params, p, rng, clock)
-        if warm_start is not None and self.options.warm_start:
-            X[0] = problem.clip(np.asarray(warm_start, dtype=float))
+        warm = (
+            problem.clip(np.asarray(warm_start, dtype=float))
+            if warm_start is not None and self.options.warm_start
+            else None
+        )
         if self.driver is not None:
-            outcome, seconds = self.driver.run(
-                X, p, problem.lower, problem.upper, self.options,
-                int(rng.integers(2**63)), self.use_repair,
-            )  # fmt: skip
+            outcome, seconds = self.run_compiled(params, p, warm, rng, clock)
             if self.functions.mode is Mode.REPAIR_COLLIDING:
                 clock["collision_check"] = clock.get("collision_check", 0.0) + seconds[0]
             if self.functions.mode is not Mode.PLAIN and self.use_repair:
                 clock["repair"] = clock.get("repair", 0.0) + seconds[1]
         else:
+            X = self.initial_particles(params, p, rng, clock)
+            if warm is not None:
+                X[0] = warm
             outcome = run_swarm(
                 lambda Z: self.objective(Z, p, clock), X, problem.lower, problem.upper,
                 self.options, rng,

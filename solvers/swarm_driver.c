@@ -6,8 +6,11 @@
  *              2: (J, n) = COST(z); if n > 0: z = REPAIR(z), J = COST(z)  (smc-pso)
  *   RHC_COST, RHC_REPAIR  names of generated functions of (z, p); in modes 1 and 2
  *   COST has a second output, the number of colliding steps (the collision check).
- * Semantics match rhc_toolbox.solvers.swarm.run_swarm operation for operation, so with
- * the same random numbers both give the same swarm (compile with -ffp-contract=off).
+ *   RHC_SMC    (optional) name of smc.penultimate_function: enables the SMC
+ *              initialisation of Alg. 2 (rhc_smc_initialise, rhc_smc_pso_run).
+ * Semantics match rhc_toolbox.solvers.swarm.run_swarm and smc.SMCInitialiser operation
+ * for operation, so with the same random numbers both give the same swarm (compile with
+ * -ffp-contract=off).
  */
 #include <math.h>
 #include <stdint.h>
@@ -18,7 +21,11 @@
 #define RHC_CAT2(a, b) a##b
 #define RHC_CAT(a, b) RHC_CAT2(a, b)
 
-typedef struct { uint64_t s[4]; } rhc_rng;
+typedef struct {
+  uint64_t s[4];
+  double spare; /* second normal of the last polar pair */
+  int has_spare;
+} rhc_rng;
 
 static uint64_t rhc_splitmix(uint64_t* x) {
   uint64_t z = (*x += 0x9e3779b97f4a7c15ULL);
@@ -34,6 +41,31 @@ static double rhc_uniform(rhc_rng* r) { /* xoshiro256**, 53-bit uniform in [0, 1
   uint64_t out = rhc_rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
   s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3]; s[2] ^= t; s[3] = rhc_rotl(s[3], 45);
   return (double)(out >> 11) * 0x1.0p-53;
+}
+
+static void rhc_seed(rhc_rng* r, unsigned long long seed) {
+  uint64_t sm = (uint64_t)seed;
+  int i;
+  for (i = 0; i < 4; ++i) r->s[i] = rhc_splitmix(&sm);
+  r->spare = 0.0;
+  r->has_spare = 0;
+}
+
+static double rhc_normal(rhc_rng* r) { /* standard normal, Marsaglia's polar method */
+  double a, b, q, f;
+  if (r->has_spare) {
+    r->has_spare = 0;
+    return r->spare;
+  }
+  do {
+    a = 2.0 * rhc_uniform(r) - 1.0;
+    b = 2.0 * rhc_uniform(r) - 1.0;
+    q = a * a + b * b;
+  } while (q >= 1.0 || q == 0.0);
+  f = sqrt(-2.0 * log(q) / q);
+  r->spare = b * f;
+  r->has_spare = 1;
+  return a * f;
 }
 
 static double rhc_now(void) {
@@ -55,6 +87,10 @@ static int rhc_work_alloc(rhc_work* wk) {
   a = a1; r = r1; i = i1; w = w1;
 #if RHC_MODE > 0
   RHC_CAT(RHC_REPAIR, _work)(&a1, &r1, &i1, &w1);
+  if (a1 > a) a = a1; if (r1 > r) r = r1; if (i1 > i) i = i1; if (w1 > w) w = w1;
+#endif
+#ifdef RHC_SMC
+  RHC_CAT(RHC_SMC, _work)(&a1, &r1, &i1, &w1);
   if (a1 > a) a = a1; if (r1 > r) r = r1; if (i1 > i) i = i1; if (w1 > w) w = w1;
 #endif
   wk->arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
@@ -113,28 +149,24 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
   return 0;
 }
 
-/* Run L generations from particles X (n x d, row-major, modified in place).
- * randoms: NULL (xoshiro256** seeded with `seed`) or L*2*n*d uniforms laid out as
- * numpy's rng.random((2, n, d)) drawn once per generation.
+/* L generations of Eq. 13 from particles X (n x d, row-major, modified in place), with
+ * R1, R2 from `randoms` (L*2*n*d uniforms laid out as numpy's rng.random((2, n, d))
+ * drawn once per generation) or, when NULL, from `rng`.
  * seconds[0..1]: accumulated evaluation-with-check (mode 2) and repair time.
  * Returns 0 on success. */
-CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
-                                       const double* upper, double c1, double c2,
-                                       double w_start, double w_end, double vclamp,
-                                       int use_repair, double* X, const double* p,
-                                       unsigned long long seed, const double* randoms,
-                                       double* best, double* best_cost, double* seconds) {
+static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double* upper,
+                          double c1, double c2, double w_start, double w_end, double vclamp,
+                          int use_repair, double* X, const double* p, rhc_rng* rng,
+                          const double* randoms, double* best, double* best_cost,
+                          double* seconds) {
   size_t nd = (size_t)n * (size_t)d, k;
   int i, j, gen, g, status = 1;
-  rhc_rng rng;
-  uint64_t sm = (uint64_t)seed;
   rhc_work wk;
   double *V = calloc(nd, sizeof(double)), *Y = malloc(nd * sizeof(double));
   double *J = malloc((size_t)n * sizeof(double)), *yJ = malloc((size_t)n * sizeof(double));
   double *count = malloc((size_t)n * sizeof(double));
   double *tmp = malloc((size_t)d * sizeof(double)), *vmax = malloc((size_t)d * sizeof(double));
   double *r = randoms ? NULL : malloc(2 * nd * sizeof(double));
-  for (i = 0; i < 4; ++i) rng.s[i] = rhc_splitmix(&sm);
   if (rhc_work_alloc(&wk) || !V || !Y || !J || !yJ || !count || !tmp || !vmax || (!randoms && !r)) goto done;
   for (j = 0; j < d; ++j) vmax[j] = vclamp * (upper[j] - lower[j]);
   if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds))) goto done;
@@ -147,7 +179,7 @@ CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
     if (randoms) {
       r0 = randoms + (size_t)gen * 2 * nd;
     } else {
-      for (k = 0; k < 2 * nd; ++k) r[k] = rhc_uniform(&rng);
+      for (k = 0; k < 2 * nd; ++k) r[k] = rhc_uniform(rng);
       r0 = r;
     }
     r1 = r0 + nd;
@@ -187,6 +219,23 @@ done:
   return status;
 }
 
+/* Run L generations from particles X (n x d, row-major, modified in place).
+ * randoms: NULL (xoshiro256** seeded with `seed`) or L*2*n*d uniforms laid out as
+ * numpy's rng.random((2, n, d)) drawn once per generation.
+ * seconds[0..1]: accumulated evaluation-with-check (mode 2) and repair time.
+ * Returns 0 on success. */
+CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
+                                       const double* upper, double c1, double c2,
+                                       double w_start, double w_end, double vclamp,
+                                       int use_repair, double* X, const double* p,
+                                       unsigned long long seed, const double* randoms,
+                                       double* best, double* best_cost, double* seconds) {
+  rhc_rng rng;
+  rhc_seed(&rng, seed);
+  return rhc_swarm_loop(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair, X,
+                        p, &rng, randoms, best, best_cost, seconds);
+}
+
 /* One evaluation of the swarm objective on particles X (n x d, repaired in place as the
  * mode says) into J: exactly what the generation loop ranks particles by. */
 CASADI_SYMBOL_EXPORT int rhc_swarm_objective(int n, int d, double* X, const double* p, double* J,
@@ -201,3 +250,159 @@ CASADI_SYMBOL_EXPORT int rhc_swarm_objective(int n, int d, double* X, const doub
   free(count); free(tmp);
   return status;
 }
+
+/* filterpy.monte_carlo.systematic_resample with its offset u0 given: positions
+ * (u0 + i)/n against the left-to-right cumulative sum of the weights (as np.cumsum),
+ * out[i] = the first j with position i < cumsum[j]. Where rounding leaves a position at
+ * or above the total (filterpy would index past the end), the last index is used. */
+static void rhc_resample(int n, const double* weights, double u0, int* out) {
+  int i = 0, j = 0;
+  double c = n > 0 ? weights[0] : 0.0;
+  while (i < n) {
+    double position = (u0 + (double)i) / (double)n;
+    if (position < c || j == n - 1) {
+      out[i++] = j;
+    } else {
+      c = c + weights[++j];
+    }
+  }
+}
+
+CASADI_SYMBOL_EXPORT void rhc_systematic_resample(int n, const double* weights, double u0,
+                                                  int* out_indices) {
+  rhc_resample(n, weights, u0, out_indices);
+}
+
+#ifdef RHC_SMC
+/* Alg. 2 (smc.SMCInitialiser, operation for operation) into X (n x 2M).
+ * C candidates, R rounds. Random numbers: pre-drawn arrays as smc.SMCRandoms lays them
+ * out (box C x 2M, offsets R, select C, normals R x C x 2(M-1)); each NULL array is
+ * drawn from `rng` instead. Returns 0 on success. */
+static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* lower,
+                        const double* upper, double jitter, const double* p, rhc_rng* rng,
+                        const double* box, const double* offsets, const double* select,
+                        const double* normals, double* X) {
+  int d = 2 * M, nf = 2 * (M - 1), i, j, f, q, rows = C, round, status = 1;
+  size_t k;
+  double out[8];
+  double *A = malloc((size_t)C * d * sizeof(double)), *B = malloc((size_t)C * d * sizeof(double));
+  double *w = malloc((size_t)C * sizeof(double)), *scale = malloc((size_t)d * sizeof(double));
+  int *index = malloc((size_t)C * sizeof(int)), *chosen = malloc((size_t)C * sizeof(int));
+  int *column = malloc((size_t)(nf + 1) * sizeof(int));
+  if (!A || !B || !w || !scale || !index || !chosen || !column) goto done;
+  for (f = 0, j = 0; j < d; ++j) {
+    if (j != M - 1 && j != d - 1) column[f++] = j;
+    scale[j] = jitter * (upper[j] - lower[j]);
+  }
+  for (k = 0; k < (size_t)C * d; ++k) {
+    j = (int)(k % (size_t)d);
+    A[k] = lower[j] + (upper[j] - lower[j]) * (box ? box[k] : rhc_uniform(rng));
+  }
+  for (round = 0; round < R; ++round) {
+    double total = 0.0, u0;
+    int last = round == R - 1, needed = n;
+    for (i = 0; i < C; ++i) { /* Eq. 26 kernel weights with the Eq. 27 factor */
+      wk->arg[0] = A + (size_t)i * d; wk->arg[1] = p; wk->res[0] = out;
+      if (RHC_SMC(wk->arg, wk->res, wk->iw, wk->w, 0)) { status = 2; goto done; }
+      w[i] = out[7];
+    }
+    for (i = 0; i < C; ++i) total = total + w[i];
+    if (!isfinite(total) || total <= 0) {
+      for (i = 0; i < C; ++i) w[i] = 1.0 / (double)C;
+    } else {
+      for (i = 0; i < C; ++i) w[i] = w[i] / total;
+    }
+    u0 = offsets ? offsets[round] : rhc_uniform(rng);
+    rhc_resample(C, w, u0, index);
+    rows = C;
+    if (last) { /* keep n of the C resampled candidates: selection sampling */
+      for (rows = 0, i = 0; i < C; ++i) {
+        int remaining = C - i;
+        double u = select ? select[i] : rhc_uniform(rng);
+        if (needed > 0 && (remaining <= needed || u * (double)remaining < (double)needed)) {
+          chosen[rows++] = index[i];
+          --needed;
+        }
+      }
+    } else {
+      memcpy(chosen, index, (size_t)C * sizeof(int));
+    }
+    for (q = 0; q < rows; ++q) {
+      double* row = B + (size_t)q * d;
+      memcpy(row, A + (size_t)chosen[q] * d, (size_t)d * sizeof(double));
+      for (f = 0; f < nf; ++f) { /* jitter of the free inputs */
+        double z = normals ? normals[((size_t)round * C + q) * nf + f] : rhc_normal(rng);
+        j = column[f];
+        row[j] = row[j] + scale[j] * z;
+      }
+      for (j = 0; j < d; ++j) {
+        if (row[j] < lower[j]) row[j] = lower[j];
+        if (row[j] > upper[j]) row[j] = upper[j];
+      }
+    }
+    { double* t = A; A = B; B = t; }
+  }
+  for (i = 0; i < n; ++i) { /* the last input from Eq. 19 */
+    double* row = X + (size_t)i * d;
+    memcpy(row, A + (size_t)i * d, (size_t)d * sizeof(double));
+    wk->arg[0] = row; wk->arg[1] = p; wk->res[0] = out;
+    if (RHC_SMC(wk->arg, wk->res, wk->iw, wk->w, 0)) { status = 2; goto done; }
+    row[M - 1] = out[3];
+    row[d - 1] = out[4];
+  }
+  status = 0;
+done:
+  free(A); free(B); free(w); free(scale); free(index); free(chosen); free(column);
+  return status;
+}
+
+/* Alg. 2 alone: n initial particles into X (n x 2M); see rhc_smc_init. */
+CASADI_SYMBOL_EXPORT int rhc_smc_initialise(int n, int C, int M, int R, const double* lower,
+                                            const double* upper, double jitter,
+                                            const double* p, unsigned long long seed,
+                                            const double* box, const double* offsets,
+                                            const double* select, const double* normals,
+                                            double* X) {
+  int status = 1;
+  rhc_rng rng;
+  rhc_work wk;
+  rhc_seed(&rng, seed);
+  if (!rhc_work_alloc(&wk))
+    status = rhc_smc_init(&wk, n, C, M, R, lower, upper, jitter, p, &rng, box, offsets, select,
+                          normals, X);
+  rhc_work_free(&wk);
+  return status;
+}
+
+/* One smc-pso solve: Alg. 2, then `warm` (if not NULL) as particle 0, then L generations
+ * (rhc_swarm_loop), all from one xoshiro256** stream seeded with `seed`.
+ * seconds[0..2]: collision check, repair, initialisation. Returns 0 on success. */
+CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, const double* lower,
+                                         const double* upper, double jitter, const double* p,
+                                         double c1, double c2, double w_start, double w_end,
+                                         double vclamp, int use_repair,
+                                         unsigned long long seed, const double* warm,
+                                         double* best, double* best_cost, double* seconds) {
+  int d = 2 * M, status = 1;
+  rhc_rng rng;
+  rhc_work wk;
+  double t0 = rhc_now();
+  double* X = malloc((size_t)n * d * sizeof(double));
+  rhc_seed(&rng, seed);
+  if (!X || rhc_work_alloc(&wk)) {
+    if (X) rhc_work_free(&wk);
+    free(X);
+    return 1;
+  }
+  status = rhc_smc_init(&wk, n, C, M, R, lower, upper, jitter, p, &rng, NULL, NULL, NULL, NULL,
+                        X);
+  rhc_work_free(&wk);
+  if (!status && warm) memcpy(X, warm, (size_t)d * sizeof(double));
+  seconds[2] = rhc_now() - t0;
+  if (!status)
+    status = rhc_swarm_loop(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair,
+                            X, p, &rng, NULL, best, best_cost, seconds);
+  free(X);
+  return status;
+}
+#endif
