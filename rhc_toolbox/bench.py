@@ -6,10 +6,21 @@ each component (the paper's Fig. 9). It also reports the wall time of the full p
 run with smc-pso at M = 10, the resident-memory growth over many consecutive solves,
 and — when pyswarms is installed — pyswarms' GlobalBestPSO on the same cost and swarm
 size as a reference ratio.
+
+**The limit.** For every row it also times a plain scalar C loop, compiled with the
+backends' compiler and flags (:mod:`rhc_toolbox.codegen`), that does a solve's work and
+nothing else: the backend's generated swarm cost function of the same problem called
+(L_max + 1)·particles times and, for smc-pso, its generated Alg. 2 candidate function
+(:func:`~rhc_toolbox.solvers.smc.penultimate_function`) called candidates·rounds +
+particles times (the rounds' candidate rollouts and the Eq. 19 last input) — no PSO
+update, no resampling, no collision repair, no Python. Each row reports ``limit_ms`` and
+``vs_limit`` = median solve time / limit (ipopt is set against the pso loop of the
+same M). :func:`limit_loop` measures one loop.
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import platform
@@ -24,15 +35,149 @@ import numpy as np
 from tqdm import tqdm
 
 from rhc_toolbox import solvers
-from rhc_toolbox.codegen import find_compiler
+from rhc_toolbox.codegen import compile_library, find_compiler
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
 from rhc_toolbox.simulate import initial_snapshot, simulate
+from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
 
 DEFAULT_HORIZONS = (10, 15, 20, 25, 30)
 DEFAULT_BACKENDS = solvers.available()
 """Every registered backend, the IPOPT reference included."""
+SWARM_BACKENDS = ("pso", "rhpso", "smc-pso")
+"""Backends with a limit loop of their own; the others are set against pso's."""
+
+
+LIMIT_SOURCE = r"""
+/* The limit loop (rhc_toolbox.bench): LIMIT_COST called n_cost times and, if defined,
+ * LIMIT_INIT n_init times per repetition, on particles cycled from Z (n_z x d). */
+#include <stdlib.h>
+#include <time.h>
+
+static double rhc_limit_now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static void rhc_limit_work(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w) {
+  casadi_int a1, r1, i1, w1;
+  LIMIT_COST_WORK(a, r, i, w);
+#ifdef LIMIT_INIT
+  LIMIT_INIT_WORK(&a1, &r1, &i1, &w1);
+  if (a1 > *a) *a = a1; if (r1 > *r) *r = r1; if (i1 > *i) *i = i1; if (w1 > *w) *w = w1;
+#endif
+  (void)a1; (void)r1; (void)i1; (void)w1;
+}
+
+/* seconds[k]: wall time of repetition k; *sink: sum of the first outputs (kept so the
+ * calls cannot be dropped). Returns 0 on success. */
+CASADI_SYMBOL_EXPORT int rhc_limit_run(int n_cost, int n_init, int n_z, int d, const double* Z,
+                                       const double* p, int reps, double* seconds,
+                                       double* sink) {
+  casadi_int a, r, i, w;
+  int k, c, status = 1;
+  double acc = 0.0, out[64];
+  const casadi_real** arg;
+  casadi_real** res;
+  casadi_int* iw;
+  casadi_real* work;
+  rhc_limit_work(&a, &r, &i, &w);
+  arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
+  res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
+  iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
+  work = malloc(sizeof(casadi_real) * (size_t)(w + 1));
+  if (!arg || !res || !iw || !work) goto done;
+  for (k = 0; k < reps; ++k) {
+    double t0 = rhc_limit_now();
+    for (c = 0; c < n_cost; ++c) {
+      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out; res[1] = out + 1;
+      if (LIMIT_COST(arg, res, iw, work, 0)) goto done;
+      acc += out[0];
+    }
+#ifdef LIMIT_INIT
+    for (c = 0; c < n_init; ++c) {
+      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out;
+      if (LIMIT_INIT(arg, res, iw, work, 0)) goto done;
+      acc += out[0];
+    }
+#endif
+    seconds[k] = rhc_limit_now() - t0;
+  }
+  *sink = acc;
+  status = 0;
+done:
+  free(arg); free(res); free(iw); free(work);
+  return status;
+}
+"""
+
+
+def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dict[str, Any] | None:
+    """Time the plain C loop of one solve's work for swarm backend ``solver``.
+
+    The loop calls the backend's own generated swarm cost Function (``cost`` or
+    ``cost_and_count``) (L_max + 1)·particles times and, for smc-pso, the Alg. 2
+    candidate Function candidates·smc_iterations + particles times, on random particles
+    within the bounds at the scenario's initial snapshot (module docstring).
+
+    Returns
+    -------
+    dict or None
+        ``ms`` (median of ``reps`` repetitions), ``min_ms``, ``cost_calls``,
+        ``initialisation_calls`` and ``reps``; ``None`` for a backend that is not a
+        swarm or when no compiler works.
+    """
+    problem = RHCProblem.from_scenario(scenario)
+    options = scenario.solver.options_for(solver)
+    backend = solvers.make(solver, problem, options)
+    if not isinstance(backend, SwarmBackend):
+        return None
+    functions = backend.functions
+    n, L = backend.options.particles, backend.options.generations
+    cost_calls = (L + 1) * n
+    init = functions.initialise
+    init_calls = 0
+    if init is not None:
+        init_calls = options.candidates * options.smc_iterations + n
+    defines = [
+        f"#define LIMIT_COST {functions.cost.name()}",
+        f"#define LIMIT_COST_WORK {functions.cost.name()}_work",
+    ]
+    if init is not None:
+        defines += [
+            f"#define LIMIT_INIT {init.name()}",
+            f"#define LIMIT_INIT_WORK {init.name()}_work",
+        ]
+    library = compile_library(
+        [functions.cost, *([init] if init is not None else [])],
+        f"rhc_limit_{solver.replace('-', '_')}",
+        "\n".join([*defines, LIMIT_SOURCE]),
+    )
+    if library is None:
+        return None
+    run = library.cdll.rhc_limit_run
+    ptr, c_int = ctypes.c_void_p, ctypes.c_int
+    run.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
+    run.restype = c_int
+    Z = uniform_particles(n, problem.lower, problem.upper, np.random.default_rng(seed))
+    p = problem.pack(initial_snapshot(scenario))
+    seconds = np.zeros(reps)
+    sink = np.zeros(1)
+    status = run(
+        cost_calls, init_calls, n, problem.n_z, Z.ctypes.data, p.ctypes.data, reps,
+        seconds.ctypes.data, sink.ctypes.data,
+    )  # fmt: skip
+    if status != 0:
+        raise RuntimeError(f"rhc_limit_run failed with status {status}")
+    return {
+        "ms": 1e3 * float(np.median(seconds)),
+        "min_ms": 1e3 * float(seconds.min()),
+        "cost_calls": cost_calls,
+        "initialisation_calls": init_calls,
+        "reps": reps,
+    }
 
 
 def machine_info() -> dict[str, Any]:
@@ -165,7 +310,8 @@ def run_bench(
     """All measurements as one JSON-ready object (see the module docstring).
 
     ``quick`` runs 10 s of the scenario instead of 160 s, 100 memory solves instead of
-    1,000 and 3 pyswarms repeats instead of 20: a smoke test of the harness.
+    10,000, 20 limit-loop repetitions instead of 200 and 3 pyswarms repeats instead of
+    20: a smoke test of the harness.
     """
     scenario = load_scenario("paper-square", **({"duration": 10.0} if quick else {}))
     jobs = [(s, m) for s in backends for m in horizons]
@@ -186,9 +332,21 @@ def run_bench(
         "results": results,
         "full_run_s": None if quick else full,
         "run_s": full,
-        "memory": bench_memory(scenario, "smc-pso", 100 if quick else 1000),
+        "memory": bench_memory(scenario, "smc-pso", 100 if quick else 10_000),
         "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
     }
+    limits: dict[tuple[str, int], dict[str, Any] | None] = {}
+    for row in results:
+        name = row["solver"] if row["solver"] in SWARM_BACKENDS else "pso"
+        key = (name, row["horizon"])
+        if key not in limits:
+            limits[key] = limit_loop(
+                load_scenario_like(scenario, row["horizon"]), name, 20 if quick else 200
+            )
+        limit = limits[key]
+        row["limit"] = None if limit is None else {"of": name, **limit}
+        row["limit_ms"] = None if limit is None else limit["ms"]
+        row["vs_limit"] = None if limit is None else row["median_ms"] / limit["ms"]
     for row in results:
         if row["horizon"] == 30:
             base = next(r for r in results if r["solver"] == row["solver"] and r["horizon"] == 10)
@@ -199,8 +357,9 @@ def run_bench(
 def format_table(report: dict[str, Any]) -> str:
     """A human-readable summary of :func:`run_bench`'s report."""
     lines = [
-        "| solver | M | median (ms) | p95 (ms) | components, median (ms) |",
-        "|---|---|---|---|---|",
+        "| solver | M | median (ms) | p95 (ms) | C limit (ms) | × limit "
+        "| components, median (ms) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in report["results"]:
         comps = ", ".join(f"{k} {v:.2f}" for k, v in r["components_ms"].items())
@@ -209,10 +368,18 @@ def format_table(report: dict[str, Any]) -> str:
             str(r["horizon"]),
             f"{r['median_ms']:.2f}",
             f"{r['p95_ms']:.2f}",
+            "—" if r.get("limit_ms") is None else f"{r['limit_ms']:.3f}",
+            "—"
+            if r.get("vs_limit") is None
+            else f"{r['vs_limit']:.2f}" + ("" if r["limit"]["of"] == r["solver"] else " (pso's)"),
             comps,
         ]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
+    lines.append(
+        "C limit: the backend's generated cost (and, for smc-pso, Alg. 2 candidate) "
+        "function called in a plain C loop as often as in one solve"
+    )
     run = report["full_run_s"] if report["full_run_s"] is not None else report["run_s"]
     duration = report["scenario_duration_s"]
     lines.append(f"smc-pso closed-loop run ({duration:.0f} s scenario): {run:.1f} s wall")

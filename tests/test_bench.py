@@ -6,7 +6,9 @@ import json
 
 import pytest
 
+from rhc_toolbox.bench import limit_loop, load_scenario_like
 from rhc_toolbox.cli import main
+from rhc_toolbox.scenario import Scenario
 
 
 def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
@@ -20,6 +22,13 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     for row in rows.values():
         assert 0 < row["median_ms"] <= row["p95_ms"] <= row["max_ms"]
         assert row["solves"] == 50 * 4
+        assert row["limit"]["of"] == row["solver"] and row["limit"]["reps"] == 20
+        assert 0 < row["limit"]["min_ms"] <= row["limit_ms"] == row["limit"]["ms"]
+        assert row["vs_limit"] == pytest.approx(row["median_ms"] / row["limit_ms"])
+    assert rows["pso", 10]["limit"]["cost_calls"] == 51 * 50
+    assert rows["pso", 10]["limit"]["initialisation_calls"] == 0
+    assert rows["smc-pso", 10]["limit"]["cost_calls"] == 51 * 50
+    assert rows["smc-pso", 10]["limit"]["initialisation_calls"] == 100 * 3 + 50
     assert set(rows["smc-pso", 10]["components_ms"]) >= {
         "initialisation",
         "collision_check",
@@ -34,6 +43,17 @@ def test_bench_without_smc_pso_still_times_the_paper_run(
     assert main(["bench", "--quick", "--horizons", "10", "--solvers", "ipopt"]) == 0
     out = capsys.readouterr().out
     assert "| ipopt | 10 |" in out and "smc-pso closed-loop run (10 s scenario)" in out
+    assert "(pso's) |" in out  # ipopt is set against the pso limit loop
+
+
+def test_limit_loop_runs_and_counts(paper: Scenario) -> None:
+    short = load_scenario_like(paper, 5)
+    for name, init_calls in (("pso", 0), ("rhpso", 0), ("smc-pso", 100 * 3 + 50)):
+        limit = limit_loop(short, name, reps=3)
+        assert limit is not None
+        assert limit["cost_calls"] == 51 * 50 and limit["initialisation_calls"] == init_calls
+        assert limit["reps"] == 3 and 0 < limit["min_ms"] <= limit["ms"] < 1e4
+    assert limit_loop(short, "ipopt", reps=3) is None
 
 
 @pytest.mark.parametrize(
