@@ -304,7 +304,7 @@ class CompiledSMC:
         self._init = init
         run = library.cdll.rhc_smc_pso_run
         run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr]
-        run.argtypes += [*[c_double] * 5, c_int, c_ull, ptr, ptr, ptr, ptr]
+        run.argtypes += [*[c_double] * 5, c_int, c_ull, ptr, ptr, ptr, ptr, ptr]
         run.restype = c_int
         self._run = run
         resample = library.cdll.rhc_systematic_resample
@@ -314,6 +314,7 @@ class CompiledSMC:
         self._best = np.zeros(problem.n_z)
         self._best_cost = np.zeros(1)
         self._seconds = np.zeros(3)
+        self._X = np.zeros((options.particles, problem.n_z))  # the swarm, C's workspace
 
     def systematic_resample(self, weights: FloatArray, u0: float) -> npt.NDArray[np.int32]:
         """The driver's systematic resampling with offset ``u0`` (what filterpy's
@@ -372,7 +373,8 @@ class CompiledSMC:
             problem.lower.ctypes.data, problem.upper.ctypes.data, o.jitter, p.ctypes.data,
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
             int(use_repair), seed, None if warm_ptr is None else warm_ptr.ctypes.data,
-            self._best.ctypes.data, self._best_cost.ctypes.data, self._seconds.ctypes.data,
+            self._X.ctypes.data, self._best.ctypes.data, self._best_cost.ctypes.data,
+            self._seconds.ctypes.data,
         )  # fmt: skip
         if status != 0:
             raise RuntimeError(f"rhc_smc_pso_run failed with status {status}")

@@ -285,11 +285,12 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
   int d = 2 * M, nf = 2 * (M - 1), i, j, f, q, rows = C, round, status = 1;
   size_t k;
   double out[8];
-  double *A = malloc((size_t)C * d * sizeof(double)), *B = malloc((size_t)C * d * sizeof(double));
-  double *w = malloc((size_t)C * sizeof(double)), *scale = malloc((size_t)d * sizeof(double));
-  int *index = malloc((size_t)C * sizeof(int)), *chosen = malloc((size_t)C * sizeof(int));
-  int *column = malloc((size_t)(nf + 1) * sizeof(int));
-  if (!A || !B || !w || !scale || !index || !chosen || !column) goto done;
+  /* one block: A, B (C x d), w (C), scale (d); then index, chosen (C), column (nf) */
+  size_t doubles = (size_t)C * d * 2 + (size_t)C + (size_t)d;
+  double* block = malloc(doubles * sizeof(double) + (size_t)(2 * C + nf + 1) * sizeof(int));
+  double *A = block, *B = A + (size_t)C * d, *w = B + (size_t)C * d, *scale = w + C;
+  int *index = (int*)(block + doubles), *chosen = index + C, *column = chosen + C;
+  if (!block) return 1;
   for (f = 0, j = 0; j < d; ++j) {
     if (j != M - 1 && j != d - 1) column[f++] = j;
     scale[j] = jitter * (upper[j] - lower[j]);
@@ -352,7 +353,7 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
   }
   status = 0;
 done:
-  free(A); free(B); free(w); free(scale); free(index); free(chosen); free(column);
+  free(block);
   return status;
 }
 
@@ -374,35 +375,30 @@ CASADI_SYMBOL_EXPORT int rhc_smc_initialise(int n, int C, int M, int R, const do
   return status;
 }
 
-/* One smc-pso solve: Alg. 2, then `warm` (if not NULL) as particle 0, then L generations
- * (rhc_swarm_loop), all from one xoshiro256** stream seeded with `seed`.
- * seconds[0..2]: collision check, repair, initialisation. Returns 0 on success. */
+/* One smc-pso solve: Alg. 2 into X (n x 2M, the caller's workspace), then `warm` (if not
+ * NULL) as particle 0, then L generations (rhc_swarm_loop), all from one xoshiro256**
+ * stream seeded with `seed`. seconds[0..2]: collision check, repair, initialisation.
+ * Returns 0 on success. */
 CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, const double* lower,
                                          const double* upper, double jitter, const double* p,
                                          double c1, double c2, double w_start, double w_end,
                                          double vclamp, int use_repair,
-                                         unsigned long long seed, const double* warm,
+                                         unsigned long long seed, const double* warm, double* X,
                                          double* best, double* best_cost, double* seconds) {
   int d = 2 * M, status = 1;
   rhc_rng rng;
   rhc_work wk;
   double t0 = rhc_now();
-  double* X = malloc((size_t)n * d * sizeof(double));
   rhc_seed(&rng, seed);
-  if (!X || rhc_work_alloc(&wk)) {
-    if (X) rhc_work_free(&wk);
-    free(X);
-    return 1;
-  }
-  status = rhc_smc_init(&wk, n, C, M, R, lower, upper, jitter, p, &rng, NULL, NULL, NULL, NULL,
-                        X);
+  if (!rhc_work_alloc(&wk))
+    status = rhc_smc_init(&wk, n, C, M, R, lower, upper, jitter, p, &rng, NULL, NULL, NULL,
+                          NULL, X);
   rhc_work_free(&wk);
   if (!status && warm) memcpy(X, warm, (size_t)d * sizeof(double));
   seconds[2] = rhc_now() - t0;
   if (!status)
     status = rhc_swarm_loop(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair,
                             X, p, &rng, NULL, best, best_cost, seconds);
-  free(X);
   return status;
 }
 #endif
