@@ -15,7 +15,8 @@ nothing else: the backend's generated swarm cost function of the same problem ca
 particles times (the rounds' candidate rollouts and the Eq. 19 last input) — no PSO
 update, no resampling, no collision repair, no Python. Each row reports ``limit_ms`` and
 ``vs_limit`` = median solve time / limit (ipopt is set against the pso loop of the
-same M). :func:`limit_loop` measures one loop.
+same M). :func:`limit_loop` measures one loop, right after the row's closed-loop run
+(:func:`with_limit`), so a shared machine's load moves both alike.
 """
 
 from __future__ import annotations
@@ -229,6 +230,23 @@ def bench_closed_loop(scenario: Scenario, solver: str, horizon: int) -> dict[str
     }
 
 
+def with_limit(row: dict[str, Any], scenario: Scenario, reps: int) -> dict[str, Any]:
+    """``row`` of :func:`bench_closed_loop` with its limit loop, timed right after the run.
+
+    Timed in the same window as the run it is compared with, so that a shared machine's
+    changing load moves both alike. Backends other than the swarms are set against the
+    pso loop of the same M.
+    """
+    name = row["solver"] if row["solver"] in SWARM_BACKENDS else "pso"
+    limit = limit_loop(load_scenario_like(scenario, row["horizon"]), name, reps)
+    return {
+        **row,
+        "limit": None if limit is None else {"of": name, **limit},
+        "limit_ms": None if limit is None else limit["ms"],
+        "vs_limit": None if limit is None else row["median_ms"] / limit["ms"],
+    }
+
+
 def load_scenario_like(scenario: Scenario, horizon: int) -> Scenario:
     """``scenario`` with another horizon (re-validated)."""
     data = scenario.to_dict()
@@ -315,8 +333,9 @@ def run_bench(
     """
     scenario = load_scenario("paper-square", **({"duration": 10.0} if quick else {}))
     jobs = [(s, m) for s in backends for m in horizons]
+    reps = 20 if quick else 200
     results = [
-        bench_closed_loop(scenario, s, m)
+        with_limit(bench_closed_loop(scenario, s, m), scenario, reps)
         for s, m in tqdm(jobs, desc="bench", disable=not progress, unit="run")
     ]
     full = next(
@@ -335,18 +354,6 @@ def run_bench(
         "memory": bench_memory(scenario, "smc-pso", 100 if quick else 10_000),
         "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
     }
-    limits: dict[tuple[str, int], dict[str, Any] | None] = {}
-    for row in results:
-        name = row["solver"] if row["solver"] in SWARM_BACKENDS else "pso"
-        key = (name, row["horizon"])
-        if key not in limits:
-            limits[key] = limit_loop(
-                load_scenario_like(scenario, row["horizon"]), name, 20 if quick else 200
-            )
-        limit = limits[key]
-        row["limit"] = None if limit is None else {"of": name, **limit}
-        row["limit_ms"] = None if limit is None else limit["ms"]
-        row["vs_limit"] = None if limit is None else row["median_ms"] / limit["ms"]
     for row in results:
         if row["horizon"] == 30:
             base = next(r for r in results if r["solver"] == row["solver"] and r["horizon"] == 10)

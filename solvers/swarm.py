@@ -217,6 +217,7 @@ def _driver_source(functions: SwarmFunctions) -> str:
         defines.append(f"#define RHC_REPAIR {functions.repair.name()}")
     if functions.initialise is not None:
         defines.append(f"#define RHC_SMC {functions.initialise.name()}")
+        defines.append(f"#define RHC_SMC_OUT {functions.initialise.nnz_out(0)}")
     driver = resources.files("rhc_toolbox.solvers").joinpath("swarm_driver.c").read_text("utf-8")
     return "\n".join([*defines, driver])
 

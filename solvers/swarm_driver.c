@@ -7,7 +7,8 @@
  *   RHC_COST, RHC_REPAIR  names of generated functions of (z, p); in modes 1 and 2
  *   COST has a second output, the number of colliding steps (the collision check).
  *   RHC_SMC    (optional) name of smc.penultimate_function: enables the SMC
- *              initialisation of Alg. 2 (rhc_smc_initialise, rhc_smc_pso_run).
+ *              initialisation of Alg. 2 (rhc_smc_initialise, rhc_smc_pso_run);
+ *              RHC_SMC_OUT is the length of its output (the weight last).
  * Semantics match rhc_toolbox.solvers.swarm.run_swarm and smc.SMCInitialiser operation
  * for operation, so with the same random numbers both give the same swarm (compile with
  * -ffp-contract=off).
@@ -284,13 +285,15 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
                         const double* normals, double* X) {
   int d = 2 * M, nf = 2 * (M - 1), i, j, f, q, rows = C, round, status = 1;
   size_t k;
-  double out[8];
+  double out[RHC_SMC_OUT];
   /* one block: A, B (C x d), w (C), scale (d); then index, chosen (C), column (nf) */
   size_t doubles = (size_t)C * d * 2 + (size_t)C + (size_t)d;
-  double* block = malloc(doubles * sizeof(double) + (size_t)(2 * C + nf + 1) * sizeof(int));
-  double *A = block, *B = A + (size_t)C * d, *w = B + (size_t)C * d, *scale = w + C;
-  int *index = (int*)(block + doubles), *chosen = index + C, *column = chosen + C;
+  double *block = malloc(doubles * sizeof(double) + (size_t)(2 * C + nf + 1) * sizeof(int));
+  double *A, *B, *w, *scale;
+  int *index, *chosen, *column;
   if (!block) return 1;
+  A = block; B = A + (size_t)C * d; w = B + (size_t)C * d; scale = w + C;
+  index = (int*)(block + doubles); chosen = index + C; column = chosen + C;
   for (f = 0, j = 0; j < d; ++j) {
     if (j != M - 1 && j != d - 1) column[f++] = j;
     scale[j] = jitter * (upper[j] - lower[j]);
@@ -305,7 +308,7 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
     for (i = 0; i < C; ++i) { /* Eq. 26 kernel weights with the Eq. 27 factor */
       wk->arg[0] = A + (size_t)i * d; wk->arg[1] = p; wk->res[0] = out;
       if (RHC_SMC(wk->arg, wk->res, wk->iw, wk->w, 0)) { status = 2; goto done; }
-      w[i] = out[7];
+      w[i] = out[RHC_SMC_OUT - 1]; /* the last output: the weight */
     }
     for (i = 0; i < C; ++i) total = total + w[i];
     if (!isfinite(total) || total <= 0) {
