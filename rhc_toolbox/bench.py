@@ -328,12 +328,12 @@ def run_bench(
     """All measurements as one JSON-ready object (see the module docstring).
 
     ``quick`` runs 10 s of the scenario instead of 160 s, 100 memory solves instead of
-    10,000, 20 limit-loop repetitions instead of 200 and 3 pyswarms repeats instead of
+    10,000, 20 limit-loop repetitions instead of 1,000 and 3 pyswarms repeats instead of
     20: a smoke test of the harness.
     """
     scenario = load_scenario("paper-square", **({"duration": 10.0} if quick else {}))
     jobs = [(s, m) for s in backends for m in horizons]
-    reps = 20 if quick else 200
+    reps = 20 if quick else 1000  # full: a window of seconds, like the run's
     results = [
         with_limit(bench_closed_loop(scenario, s, m), scenario, reps)
         for s, m in tqdm(jobs, desc="bench", disable=not progress, unit="run")

@@ -286,9 +286,22 @@ class SMCInitialiser:
 
 class CompiledSMC:
     """ctypes front of the compiled Alg. 2 (``rhc_smc_initialise``) and of one smc-pso
-    solve, Alg. 2 and the generation loop in one call (``rhc_smc_pso_run``)."""
+    solve, Alg. 2 and the generation loop in one call (``rhc_smc_pso_run``).
 
-    def __init__(self, library: CompiledLibrary, problem: RHCProblem, options: SMCPSOOptions):
+    Parameters
+    ----------
+    library
+        A swarm library built with ``RHC_SMC`` (the smc-pso backend's).
+    problem
+        The problem it was generated for.
+    options
+        Swarm size, candidates, rounds and jitter are read from here at each call; σ and
+        ``violation_weight`` are compiled into the library's kernel weight.
+    """
+
+    def __init__(
+        self, library: CompiledLibrary, problem: RHCProblem, options: SMCPSOOptions
+    ) -> None:
         ptr, c_int, c_double, c_ull = (
             ctypes.c_void_p,
             ctypes.c_int,
