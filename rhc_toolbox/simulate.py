@@ -54,6 +54,7 @@ from rhc_toolbox.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.result import SimulationResult, Snapshot
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.solvers import Solver, SolveResult, SolveStatus
+from rhc_toolbox.solvers.base import FleetJob, solve_fleet
 from rhc_toolbox.stability import warn_if_violated
 
 FloatArray = npt.NDArray[np.float64]
@@ -471,8 +472,11 @@ class ClosedLoop:
             else None
         )
         peaks = np.column_stack([horizons.u_d_peak, horizons.omega_d_peak])
+        every: list[ProblemParameters] = []
+        groups: dict[int, list[tuple[int, FleetJob]]] = {}
         for j in range(N):
             params = problem_parameters(horizons.vehicle(j), j, self.pose[j], believed, estimate[j])
+            every.append(params)
             previous_plan = self.plans[j]
             warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
             if k in self.snapshot_steps:
@@ -480,7 +484,14 @@ class ClosedLoop:
             keep = None if reachable is None else reachable[j]
             solve_params, n_others = self._collision_terms(params, keep)
             collision_others[j] = n_others
-            result = self.backend_for(n_others).solve(solve_params, warm, self._solver_rngs[j])
+            job = FleetJob(solve_params, warm, self._solver_rngs[j])
+            groups.setdefault(n_others, []).append((j, job))
+        solved: dict[int, SolveResult] = {}
+        for n_others, members in groups.items():  # one fleet-batched call per problem
+            batch = solve_fleet(self.backend_for(n_others), [job for _, job in members])
+            solved.update((j, result) for (j, _), result in zip(members, batch, strict=True))
+        for j in range(N):
+            result, params = solved[j], every[j]
             plan = result.inputs
             if not (result.status.ok and np.isfinite(plan).all()):
                 plan = _fallback_plan(self.plans[j], params, problem)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import enum
 import types
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -94,3 +94,27 @@ class Solver(Protocol):
             Random generator for stochastic backends (deterministic given its state).
         """
         ...
+
+
+@dataclass(frozen=True)
+class FleetJob:
+    """One vehicle's solve in a fleet-batched step: its problem data, warm start and
+    random generator (the arguments of :meth:`Solver.solve`)."""
+
+    params: ProblemParameters
+    warm_start: FloatArray | None
+    rng: np.random.Generator
+
+
+def solve_fleet(solver: Solver, jobs: Sequence[FleetJob]) -> list[SolveResult]:
+    """Solve every vehicle's problem of one step (Alg. 1: they are independent).
+
+    A backend with a ``solve_fleet(jobs)`` method (the compiled swarms: one C call for
+    the whole fleet) does them at once; any other backend one :meth:`Solver.solve` per
+    job. Either way job ``v``'s result is what ``solver.solve`` gives for it.
+    """
+    batched = getattr(solver, "solve_fleet", None)
+    if callable(batched):
+        results: list[SolveResult] = batched(jobs)
+        return results
+    return [solver.solve(job.params, job.warm_start, job.rng) for job in jobs]

@@ -26,6 +26,7 @@ Component wall times (ms) in the result, for the paper's Fig. 9:
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from rhc_toolbox.options import SMCPSOOptions
 from rhc_toolbox.problem import ProblemParameters, RHCProblem
@@ -80,11 +81,33 @@ class SMCPSOSolver(SwarmBackend):
     ) -> tuple[SwarmOutcome, FloatArray]:
         """Alg. 2 and the generations in one C call, seeded from ``rng``."""
         assert self.compiled_smc is not None
-        outcome, seconds = self.compiled_smc.run(
-            p, warm, self.options, int(rng.integers(2**63)), self.use_repair
-        )
+        _, seed = self.compiled_start(params, p, warm, rng, clock)
+        outcome, seconds = self.compiled_smc.run(p, warm, self.options, seed, self.use_repair)
         clock["initialisation"] = clock.get("initialisation", 0.0) + seconds[2]
         return outcome, seconds
+
+    def compiled_start(
+        self,
+        params: ProblemParameters,
+        p: FloatArray,
+        warm: FloatArray | None,
+        rng: np.random.Generator,
+        clock: Clock,
+    ) -> tuple[FloatArray | None, int]:
+        """Only the driver's seed: Alg. 2 draws its candidates in C."""
+        return None, int(rng.integers(2**63))
+
+    def _fleet_run(
+        self, X: FloatArray, P: FloatArray, seeds: npt.NDArray[np.uint64], warms: FloatArray,
+        has_warm: npt.NDArray[np.int32],
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
+        """The fleet call with Alg. 2 in C (candidates, rounds, jitter of the options)."""
+        assert self.fleet is not None
+        o, problem = self.smc_options, self.problem
+        return self.fleet.run(
+            X, P, seeds, problem.lower, problem.upper, self.options, self.use_repair,
+            (o.candidates, o.smc_iterations, o.jitter), warms, has_warm,
+        )  # fmt: skip
 
     def repair(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Alg. 3 on particles ``X``: (repaired copies, 1 where unrepairable)."""

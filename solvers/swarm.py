@@ -7,7 +7,7 @@ import ctypes
 import enum
 import time
 import types
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from importlib import resources
 
@@ -18,7 +18,7 @@ import numpy.typing as npt
 from rhc_toolbox.codegen import CompiledLibrary, compile_library
 from rhc_toolbox.options import PSOOptions
 from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem, map_particles
-from rhc_toolbox.solvers.base import SolveResult, SolveStatus
+from rhc_toolbox.solvers.base import FleetJob, SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
 Objective = Callable[[FloatArray], FloatArray]
@@ -208,6 +208,56 @@ class CompiledSwarm:
         return J
 
 
+class CompiledFleet:
+    """ctypes front of ``rhc_fleet_run``: the solves of every vehicle of one step in one C
+    call, each exactly as its own ``rhc_swarm_run`` / ``rhc_smc_pso_run``."""
+
+    def __init__(self, library: CompiledLibrary) -> None:
+        run = library.cdll.rhc_fleet_run
+        ptr, c_int, c_double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, *[c_double] * 5, c_int]
+        run.argtypes += [ptr, ptr, ptr, c_int, c_int, c_double, ptr, ptr, ptr, ptr, ptr, ptr]
+        run.restype = c_int
+        self._run = run
+
+    def run(
+        self,
+        X: FloatArray,
+        P: FloatArray,
+        seeds: npt.NDArray[np.uint64],
+        lower: FloatArray,
+        upper: FloatArray,
+        options: PSOOptions,
+        use_repair: bool,
+        smc: tuple[int, int, float] = (0, 0, 0.0),
+        warms: FloatArray | None = None,
+        has_warm: npt.NDArray[np.int32] | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Solve k vehicles: particles ``X`` (k × n × d; with SMC the swarm buffers),
+        parameters ``P`` (k × n_p), one seed each; ``smc`` = (candidates, rounds, jitter)
+        and ``warms`` (k × d) with ``has_warm`` (k,) for smc-pso.
+
+        Returns (best (k × d), best costs (k,), [check, repair, initialisation] seconds
+        (k × 3), wall seconds (k,)).
+        """
+        k, n, d = X.shape
+        best, best_cost = np.zeros((k, d)), np.zeros(k)
+        seconds, wall = np.zeros((k, 3)), np.zeros(k)
+        warms = np.zeros((k, d)) if warms is None else np.ascontiguousarray(warms, dtype=float)
+        has_warm = np.zeros(k, dtype=np.int32) if has_warm is None else has_warm
+        C, R, jitter = smc
+        status = self._run(
+            k, P.shape[1], n, d, options.generations, lower.ctypes.data, upper.ctypes.data,
+            options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
+            int(use_repair), X.ctypes.data, P.ctypes.data, seeds.ctypes.data, C, R, jitter,
+            warms.ctypes.data, has_warm.ctypes.data, best.ctypes.data, best_cost.ctypes.data,
+            seconds.ctypes.data, wall.ctypes.data,
+        )  # fmt: skip
+        if status != 0:
+            raise RuntimeError(f"rhc_fleet_run failed with status {status}")
+        return best, best_cost, seconds, wall
+
+
 def _driver_source(functions: SwarmFunctions) -> str:
     defines = [
         f"#define RHC_MODE {int(functions.mode)}",
@@ -258,6 +308,8 @@ class SwarmBackend:
             else None
         )
         self.driver = CompiledSwarm(self.library, problem.n_z) if self.library else None
+        self.fleet = CompiledFleet(self.library) if self.library else None
+        self._fleet_costs: dict[int, ca.Function] = {}
         self._cost = self.evaluator(functions.cost, n)
         self._repair = self.evaluator(functions.repair, n) if functions.repair else None
 
@@ -295,13 +347,105 @@ class SwarmBackend:
         """
         assert self.driver is not None
         problem = self.problem
+        X, seed = self.compiled_start(params, p, warm, rng, clock)
+        assert X is not None
+        return self.driver.run(
+            X, p, problem.lower, problem.upper, self.options, seed, self.use_repair
+        )
+
+    def compiled_start(
+        self,
+        params: ProblemParameters,
+        p: FloatArray,
+        warm: FloatArray | None,
+        rng: np.random.Generator,
+        clock: Clock,
+    ) -> tuple[FloatArray | None, int]:
+        """What a compiled solve draws from ``rng`` before the C call, in order: the
+        initial particles (``warm``, if given, as particle 0) and the driver's seed."""
         X = self.initial_particles(params, p, rng, clock)
         if warm is not None:
             X[0] = warm
-        return self.driver.run(
-            X, p, problem.lower, problem.upper, self.options,
-            int(rng.integers(2**63)), self.use_repair,
-        )  # fmt: skip
+        return X, int(rng.integers(2**63))
+
+    def _warm(self, warm_start: FloatArray | None) -> FloatArray | None:
+        """The warm start in force: clipped, or None when ``warm_start`` is off."""
+        if warm_start is None or not self.options.warm_start:
+            return None
+        return self.problem.clip(np.asarray(warm_start, dtype=float))
+
+    def _fleet_run(
+        self, X: FloatArray, P: FloatArray, seeds: npt.NDArray[np.uint64], warms: FloatArray,
+        has_warm: npt.NDArray[np.int32],
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
+        """The C fleet call for this backend's driver (smc-pso overrides it)."""
+        assert self.fleet is not None
+        problem = self.problem
+        return self.fleet.run(
+            X, P, seeds, problem.lower, problem.upper, self.options, self.use_repair
+        )
+
+    def _components(self, seconds: FloatArray, wall: float) -> dict[str, float]:
+        """Component times (ms) of one compiled solve from the driver's seconds."""
+        clock = Clock()
+        if self.functions.mode is Mode.REPAIR_COLLIDING:
+            clock["collision_check"] = seconds[0]
+        if self.functions.mode is not Mode.PLAIN and self.use_repair:
+            clock["repair"] = seconds[1]
+        if self.functions.initialise is not None and seconds[2] > 0:
+            clock["initialisation"] = seconds[2]
+        components = {key: 1e3 * value for key, value in clock.items()}
+        if components:
+            components["optimisation"] = 1e3 * wall - sum(components.values())
+        return components
+
+    def solve_fleet(self, jobs: Sequence[FleetJob]) -> list[SolveResult]:
+        """Every vehicle's solve of one step in one compiled call (Alg. 1: the vehicles
+        are independent). Job v's result equals ``solve(*job)``: the same draws from its
+        generator in the same order, the same C, and its cost re-evaluated on its inputs
+        by the shared CasADi cost (one mapped call for the fleet). Each result's
+        ``wall_time_s`` is its own C time plus an equal share of the batch's Python
+        work, so the wall times add up to the whole call.
+        """
+        if self.fleet is None or not jobs:
+            return [self.solve(job.params, job.warm_start, job.rng) for job in jobs]
+        start = time.perf_counter()
+        problem, k, d = self.problem, len(jobs), self.problem.n_z
+        P = np.stack([problem.pack(job.params) for job in jobs])
+        X = np.zeros((k, self.options.particles, d))
+        seeds = np.zeros(k, dtype=np.uint64)
+        warms, has_warm = np.zeros((k, d)), np.zeros(k, dtype=np.int32)
+        for v, job in enumerate(jobs):
+            warm = self._warm(job.warm_start)
+            x, seeds[v] = self.compiled_start(job.params, P[v], warm, job.rng, Clock())
+            if x is not None:
+                X[v] = x
+            if warm is not None:
+                warms[v], has_warm[v] = warm, 1
+        best, _, seconds, wall = self._fleet_run(X, P, seeds, warms, has_warm)
+        if k not in self._fleet_costs:
+            self._fleet_costs[k] = problem.cost.map(k)
+        costs = np.asarray(self._fleet_costs[k](best.T, P.T), dtype=float).ravel()
+        share = (time.perf_counter() - start - wall.sum()) / k
+        L = self.options.generations
+        results = []
+        for v in range(k):
+            cost = float(costs[v])
+            total = float(wall[v]) + share
+            results.append(
+                SolveResult(
+                    inputs=problem.split(best[v]),
+                    cost=cost,
+                    status=SolveStatus.SUCCESS
+                    if np.isfinite(cost)
+                    else SolveStatus.NUMERICAL_ERROR,
+                    iterations=L,
+                    evaluations=(L + 1) * self.options.particles,
+                    wall_time_s=total,
+                    components_ms=types.MappingProxyType(self._components(seconds[v], total)),
+                )
+            )
+        return results
 
     def particle_costs(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """What this backend ranks particles by: (costs, the particles as ranked).

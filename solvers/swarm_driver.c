@@ -405,3 +405,40 @@ CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, cons
   return status;
 }
 #endif
+
+/* Fleet-batched solves (Alg. 1: the vehicles of one step are independent, all solving from
+ * the previous step's broadcasts): k solves in one call, vehicle v exactly as its own
+ * rhc_swarm_run / rhc_smc_pso_run would do it. Vehicle v reads its parameters at
+ * P + v*np, its seed seeds[v] and, without RHC_SMC, its initial particles at X + v*n*d
+ * (with RHC_SMC, X + v*n*d is its swarm buffer and warms + v*d replaces particle 0 when
+ * has_warm[v]); it writes best + v*d, best_cost[v], seconds + 3v ([check, repair,
+ * initialisation], zeroed by the caller) and its own wall time wall[v].
+ * Returns 0, or the first failing vehicle's status (later vehicles are not solved). */
+CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, const double* lower,
+                                       const double* upper, double c1, double c2,
+                                       double w_start, double w_end, double vclamp,
+                                       int use_repair, double* X, const double* P,
+                                       const unsigned long long* seeds, int C, int R,
+                                       double jitter, const double* warms, const int* has_warm,
+                                       double* best, double* best_cost, double* seconds,
+                                       double* wall) {
+  int v, status = 0;
+  (void)C; (void)R; (void)jitter; (void)warms; (void)has_warm;
+  for (v = 0; v < k && !status; ++v) {
+    double t0 = rhc_now();
+    double* Xv = X + (size_t)v * (size_t)n * (size_t)d;
+    const double* p = P + (size_t)v * (size_t)np_;
+#ifdef RHC_SMC
+    status = rhc_smc_pso_run(n, C, d / 2, R, L, lower, upper, jitter, p, c1, c2, w_start, w_end,
+                             vclamp, use_repair, seeds[v],
+                             has_warm[v] ? warms + (size_t)v * (size_t)d : NULL, Xv,
+                             best + (size_t)v * (size_t)d, best_cost + v, seconds + 3 * v);
+#else
+    status = rhc_swarm_run(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair,
+                           Xv, p, seeds[v], NULL, best + (size_t)v * (size_t)d, best_cost + v,
+                           seconds + 3 * v);
+#endif
+    wall[v] = rhc_now() - t0;
+  }
+  return status;
+}
