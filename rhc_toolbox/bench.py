@@ -17,6 +17,11 @@ update, no resampling, no collision repair, no Python. Each row reports ``limit_
 ``vs_limit`` = median solve time / limit (ipopt is set against the pso loop of the
 same M). :func:`limit_loop` measures one loop, right after the row's closed-loop run
 (:func:`with_limit`), so a shared machine's load moves both alike.
+
+**Paired.** Because separate closed-loop runs of a shared machine differ by tens of
+percent, ``paired`` (:func:`bench_paired`) also times pso and smc-pso alternately on the
+same snapshots of the paper run, interleaved with their limit loops: the steadier
+smc-pso/pso and solve/limit ratios.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
 from rhc_toolbox.simulate import initial_snapshot, simulate
+from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
 
 DEFAULT_HORIZONS = (10, 15, 20, 25, 30)
@@ -115,13 +121,88 @@ done:
 """
 
 
-def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dict[str, Any] | None:
-    """Time the plain C loop of one solve's work for swarm backend ``solver``.
+class LimitLoop:
+    """The compiled limit loop of one swarm backend's solve, built once, timed on demand.
 
     The loop calls the backend's own generated swarm cost Function (``cost`` or
     ``cost_and_count``) (L_max + 1)·particles times and, for smc-pso, the Alg. 2
     candidate Function candidates·smc_iterations + particles times, on random particles
-    within the bounds at the scenario's initial snapshot (module docstring).
+    within the bounds at the scenario's initial snapshot (module docstring). Use
+    :meth:`build`, which returns ``None`` for a backend that is not a swarm or when no
+    compiler works.
+    """
+
+    def __init__(
+        self,
+        run: Any,
+        problem: RHCProblem,
+        particles: int,
+        cost_calls: int,
+        init_calls: int,
+        seed: int,
+    ) -> None:
+        self._run = run
+        self.cost_calls = cost_calls
+        self.initialisation_calls = init_calls
+        self._Z = uniform_particles(
+            particles, problem.lower, problem.upper, np.random.default_rng(seed)
+        )
+        self._d = problem.n_z
+        self._p = np.zeros(problem.n_p)
+        self._sink = np.zeros(1)
+
+    @classmethod
+    def build(cls, scenario: Scenario, solver: str, seed: int = 0) -> LimitLoop | None:
+        """The limit loop of backend ``solver`` on ``scenario``'s problem."""
+        problem = RHCProblem.from_scenario(scenario)
+        options = scenario.solver.options_for(solver)
+        backend = solvers.make(solver, problem, options)
+        if not isinstance(backend, SwarmBackend):
+            return None
+        functions = backend.functions
+        n, L = backend.options.particles, backend.options.generations
+        init = functions.initialise
+        init_calls = 0 if init is None else options.candidates * options.smc_iterations + n
+        defines = [
+            f"#define LIMIT_COST {functions.cost.name()}",
+            f"#define LIMIT_COST_WORK {functions.cost.name()}_work",
+        ]
+        if init is not None:
+            defines += [
+                f"#define LIMIT_INIT {init.name()}",
+                f"#define LIMIT_INIT_WORK {init.name()}_work",
+            ]
+        library = compile_library(
+            [functions.cost, *([init] if init is not None else [])],
+            f"rhc_limit_{solver.replace('-', '_')}",
+            "\n".join([*defines, LIMIT_SOURCE]),
+        )
+        if library is None:
+            return None
+        run = library.cdll.rhc_limit_run
+        ptr, c_int = ctypes.c_void_p, ctypes.c_int
+        run.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
+        run.restype = c_int
+        loop = cls(run, problem, n, (L + 1) * n, init_calls, seed)
+        loop._p[:] = problem.pack(initial_snapshot(scenario))
+        return loop
+
+    def time(self, reps: int) -> FloatArray:
+        """Wall time (s) of each of ``reps`` repetitions of the loop."""
+        seconds = np.zeros(reps)
+        status = self._run(
+            self.cost_calls, self.initialisation_calls, len(self._Z), self._d,
+            self._Z.ctypes.data, self._p.ctypes.data, reps, seconds.ctypes.data,
+            self._sink.ctypes.data,
+        )  # fmt: skip
+        if status != 0:
+            raise RuntimeError(f"rhc_limit_run failed with status {status}")
+        return seconds
+
+
+def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dict[str, Any] | None:
+    """Time the plain C loop of one solve's work for swarm backend ``solver``
+    (:class:`LimitLoop`).
 
     Returns
     -------
@@ -130,54 +211,61 @@ def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dic
         ``initialisation_calls`` and ``reps``; ``None`` for a backend that is not a
         swarm or when no compiler works.
     """
-    problem = RHCProblem.from_scenario(scenario)
-    options = scenario.solver.options_for(solver)
-    backend = solvers.make(solver, problem, options)
-    if not isinstance(backend, SwarmBackend):
+    loop = LimitLoop.build(scenario, solver, seed)
+    if loop is None:
         return None
-    functions = backend.functions
-    n, L = backend.options.particles, backend.options.generations
-    cost_calls = (L + 1) * n
-    init = functions.initialise
-    init_calls = 0
-    if init is not None:
-        init_calls = options.candidates * options.smc_iterations + n
-    defines = [
-        f"#define LIMIT_COST {functions.cost.name()}",
-        f"#define LIMIT_COST_WORK {functions.cost.name()}_work",
-    ]
-    if init is not None:
-        defines += [
-            f"#define LIMIT_INIT {init.name()}",
-            f"#define LIMIT_INIT_WORK {init.name()}_work",
-        ]
-    library = compile_library(
-        [functions.cost, *([init] if init is not None else [])],
-        f"rhc_limit_{solver.replace('-', '_')}",
-        "\n".join([*defines, LIMIT_SOURCE]),
-    )
-    if library is None:
-        return None
-    run = library.cdll.rhc_limit_run
-    ptr, c_int = ctypes.c_void_p, ctypes.c_int
-    run.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
-    run.restype = c_int
-    Z = uniform_particles(n, problem.lower, problem.upper, np.random.default_rng(seed))
-    p = problem.pack(initial_snapshot(scenario))
-    seconds = np.zeros(reps)
-    sink = np.zeros(1)
-    status = run(
-        cost_calls, init_calls, n, problem.n_z, Z.ctypes.data, p.ctypes.data, reps,
-        seconds.ctypes.data, sink.ctypes.data,
-    )  # fmt: skip
-    if status != 0:
-        raise RuntimeError(f"rhc_limit_run failed with status {status}")
+    seconds = loop.time(reps)
     return {
         "ms": 1e3 * float(np.median(seconds)),
         "min_ms": 1e3 * float(seconds.min()),
-        "cost_calls": cost_calls,
-        "initialisation_calls": init_calls,
+        "cost_calls": loop.cost_calls,
+        "initialisation_calls": loop.initialisation_calls,
         "reps": reps,
+    }
+
+
+PAIRED = ("pso", "smc-pso")
+
+
+def bench_paired(scenario: Scenario, snapshots: int, rounds: int) -> dict[str, Any] | None:
+    """pso and smc-pso timed alternately on the same snapshots, with their limit loops.
+
+    ``snapshots`` problems are recorded from one closed-loop smc-pso run
+    (:func:`~rhc_toolbox.compare.record_snapshots`); each of ``rounds`` rounds solves
+    all of them with each backend in turn (the order alternating between rounds) and
+    times a few repetitions of each backend's limit loop, so that the load of a shared
+    machine falls on all four alike. Reports the median solve and limit times, each
+    backend's ``vs_limit`` and ``smc_pso_vs_pso``; ``None`` without a compiler.
+    """
+    from rhc_toolbox.compare import record_snapshots
+
+    snaps = record_snapshots(scenario, snapshots, source="smc-pso", seed=scenario.seed)
+    problem = RHCProblem.from_scenario(scenario)
+    backends = {
+        name: solvers.make(name, problem, scenario.solver.options_for(name)) for name in PAIRED
+    }
+    loops = {name: LimitLoop.build(scenario, name) for name in PAIRED}
+    built = {name: loop for name, loop in loops.items() if loop is not None}
+    if len(built) != len(PAIRED):
+        return None
+    solve_s: dict[str, list[float]] = {name: [] for name in PAIRED}
+    limit_s: dict[str, list[float]] = {name: [] for name in PAIRED}
+    rng = np.random.default_rng(0)
+    reps = max(1, len(snaps) // 5)
+    for round_ in range(rounds):
+        for name in PAIRED if round_ % 2 == 0 else PAIRED[::-1]:
+            for snap in snaps:
+                solve_s[name].append(backends[name].solve(snap.params, None, rng).wall_time_s)
+            limit_s[name].extend(built[name].time(reps))
+    median = {name: 1e3 * statistics.median(solve_s[name]) for name in PAIRED}
+    limit = {name: 1e3 * statistics.median(limit_s[name]) for name in PAIRED}
+    return {
+        "snapshots": len(snaps),
+        "rounds": rounds,
+        "median_ms": median,
+        "limit_ms": limit,
+        "vs_limit": {name: median[name] / limit[name] for name in PAIRED},
+        "smc_pso_vs_pso": median["smc-pso"] / median["pso"],
     }
 
 
@@ -353,6 +441,7 @@ def run_bench(
         "run_s": full,
         "memory": bench_memory(scenario, "smc-pso", 100 if quick else 10_000),
         "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
+        "paired": bench_paired(scenario, 10 if quick else 50, 2 if quick else 20),
     }
     for row in results:
         if row["horizon"] == 30:
@@ -390,6 +479,16 @@ def format_table(report: dict[str, Any]) -> str:
     run = report["full_run_s"] if report["full_run_s"] is not None else report["run_s"]
     duration = report["scenario_duration_s"]
     lines.append(f"smc-pso closed-loop run ({duration:.0f} s scenario): {run:.1f} s wall")
+    paired = report.get("paired")
+    if paired:
+        parts = ", ".join(
+            f"{name} {paired['median_ms'][name]:.2f} ms ({paired['vs_limit'][name]:.2f}x its limit)"
+            for name in PAIRED
+        )
+        lines.append(
+            f"paired on {paired['snapshots']} snapshots x {paired['rounds']} rounds: {parts}; "
+            f"smc-pso/pso {paired['smc_pso_vs_pso']:.2f}"
+        )
     mem = report["memory"]
     lines.append(f"memory growth over {mem['solves']} smc-pso solves: {mem['growth_mb']:.1f} MB")
     if report["pyswarms"]:

@@ -35,6 +35,12 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
         "optimisation",
     }
     assert report["memory"]["solves"] == 100
+    paired = report["paired"]
+    assert paired["snapshots"] == 10 and paired["rounds"] == 2
+    for name in ("pso", "smc-pso"):
+        assert paired["median_ms"][name] > 0 and paired["limit_ms"][name] > 0
+        assert paired["vs_limit"][name] > 0
+    assert paired["smc_pso_vs_pso"] > 0
 
 
 def test_bench_without_smc_pso_still_times_the_paper_run(
