@@ -53,7 +53,7 @@ class ExpressionField:
     n_params = 0
 
     def __init__(self) -> None:
-        self._sample: ca.Function | None = None
+        self._samplers: dict[int, ca.Function] = {}
         self._n = 0
 
     def field(self, xy: Expr, t: Expr) -> Expr:
@@ -65,23 +65,27 @@ class ExpressionField:
         return self.field(xy, t)
 
     def reset(self, n_vehicles: int, rng: np.random.Generator) -> None:
-        """Build the sampling Function for ``n_vehicles`` (``rng`` is not used)."""
-        if self._sample is None or self._n != n_vehicles:
-            xy, t = ca.SX.sym("xy", 2), ca.SX.sym("t")
-            self._sample = ca.Function("current_field", [xy, t], [self.field(xy, t)])
-            self._sample = self._sample.map(n_vehicles)
-            self._n = n_vehicles
+        """Start a run for ``n_vehicles`` (``rng`` is not used: no randomness)."""
+        self._n = n_vehicles
 
     def parameters(self) -> FloatArray:
         """No parameters: shape (N, 0)."""
         return np.zeros((self._n, 0))
 
+    def _sampler(self, n: int) -> ca.Function:
+        """The field as a Function mapped over ``n`` points, built once per ``n``."""
+        if n not in self._samplers:
+            xy, t = ca.SX.sym("xy", 2), ca.SX.sym("t")
+            one = ca.Function("current_field", [xy, t], [self.field(xy, t)])
+            self._samplers[n] = one.map(n)
+        return self._samplers[n]
+
     def velocity(self, positions: FloatArray, t: float) -> FloatArray:
-        """V_c at ``positions`` (N, 2) and time ``t``, shape (N, 2)."""
-        if self._sample is None:
-            raise RuntimeError("call reset(n_vehicles, rng) first")
+        """V_c at ``positions`` (any number of points, (K, 2)) and time ``t``, (K, 2)."""
         points = np.asarray(positions, dtype=float).reshape(-1, 2)
-        out = self._sample(points.T, np.full((1, len(points)), float(t)))
+        if len(points) == 0:
+            return np.zeros((0, 2))
+        out = self._sampler(len(points))(points.T, np.full((1, len(points)), float(t)))
         return np.asarray(out, dtype=float).T.reshape(-1, 2)
 
     def advance(self) -> None:

@@ -86,7 +86,6 @@ def gyre_field(**changes: Any) -> DoubleGyreField:
 def sample(field: CurrentField, x: np.ndarray, y: np.ndarray, t: float) -> np.ndarray:
     """V_c at the points (x, y) (any equal shapes) → shape (*x.shape, 2)."""
     points = np.column_stack([np.ravel(x), np.ravel(y)])
-    field.reset(len(points), np.random.default_rng(0))
     return field.velocity(points, t).reshape(*np.shape(x), 2)
 
 
