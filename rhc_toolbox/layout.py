@@ -137,7 +137,7 @@ def _generated_pattern(table: Mapping[str, Any], n: int, path: str) -> list[list
     if not 1 <= columns <= n:
         raise ScenarioError(f"{path}.columns", f"must be in [1, {n}] (got {columns})")
     offsets = pattern_offsets(shape, n, spacing, columns=columns, angle_deg=angle)
-    return offsets.tolist()
+    return [[float(x), float(y)] for x, y in offsets]
 
 
 def graph_edges(
@@ -198,7 +198,7 @@ def _generated_graph(
     offsets = None
     if kind == "k-nearest":
         name = table.get("pattern", first)
-        if name not in patterns:
+        if not isinstance(name, str) or name not in patterns:
             raise ScenarioError(
                 f"{path}.pattern", f"unknown pattern {name!r}; defined: {', '.join(patterns)}"
             )
@@ -224,7 +224,7 @@ def _initial_poses(
 ) -> list[list[float]]:
     _only(table, ("pattern", "behind"), path)
     name = table.get("pattern")
-    if name not in patterns:
+    if not isinstance(name, str) or name not in patterns:
         raise ScenarioError(
             f"{path}.pattern", f"unknown pattern {name!r}; defined: {', '.join(patterns)}"
         )

@@ -78,9 +78,12 @@ def reachable_fleet(
     steps = np.arange(M + 1, dtype=float)[None, :, None]
     centres = eta0[:, None, :2] + steps * settings.dt * current[:, None, :]  # (N, M+1, 2)
     distance = np.linalg.norm(positions[None, :, 1:] - centres[:, None, 1:], axis=3)
-    close = (distance < reach_radii(settings)[None, None, 1:]).any(axis=2)
+    close: BoolArray = np.asarray(
+        (distance < reach_radii(settings)[None, None, 1:]).any(axis=2), dtype=bool
+    )
     close |= ~np.isfinite(distance).all(axis=2)
-    close |= ~np.isfinite(centres).all(axis=(1, 2))[:, None]
+    blind = np.asarray(~np.isfinite(centres).all(axis=(1, 2)), dtype=bool)  # no estimate
+    close |= blind[:, None]
     keep = ~np.eye(n, dtype=bool)
     return np.asarray(close[keep].reshape(n, n - 1), dtype=bool)
 
