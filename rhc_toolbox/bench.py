@@ -3,7 +3,8 @@
 For every backend and horizon M it runs the paper scenario in closed loop and reports
 per-vehicle solve times (median, p95) and, where a backend records them, the median of
 each component (the paper's Fig. 9). It also reports the wall time of the full paper
-run with smc-pso at M = 10, the resident-memory growth over many consecutive solves,
+run with smc-pso at M = 10 and how its control steps compare with the sum of its solve
+times (``run_vs_solves``: the loop's own work), the resident-memory growth over many consecutive solves,
 and — when pyswarms is installed — pyswarms' GlobalBestPSO on the same cost and swarm
 size as a reference ratio.
 
@@ -314,6 +315,8 @@ def bench_closed_loop(scenario: Scenario, solver: str, horizon: int) -> dict[str
         "solves": int(ms.size),
         "components_ms": {k: float(np.median(v)) for k, v in result.components.items()},
         "run_wall_s": result.wall_time_s,
+        "run_loop_s": result.loop_time_s,
+        "solve_sum_s": float(result.solve_times.sum()),
         "steady_error": result.summary()["steady_error"],
     }
 
@@ -426,12 +429,13 @@ def run_bench(
         with_limit(bench_closed_loop(scenario, s, m), scenario, reps)
         for s, m in tqdm(jobs, desc="bench", disable=not progress, unit="run")
     ]
-    full = next(
-        (r["run_wall_s"] for r in results if r["solver"] == "smc-pso" and r["horizon"] == 10),
+    headline = next(
+        (r for r in results if r["solver"] == "smc-pso" and r["horizon"] == 10),
         None,
     )
-    if full is None:  # the headline run is not among the jobs: measure it on its own
-        full = bench_closed_loop(scenario, "smc-pso", 10)["run_wall_s"]
+    if headline is None:  # the headline run is not among the jobs: measure it on its own
+        headline = bench_closed_loop(scenario, "smc-pso", 10)
+    full = headline["run_wall_s"]
     out: dict[str, Any] = {
         "machine": machine_info(),
         "quick": quick,
@@ -439,6 +443,7 @@ def run_bench(
         "results": results,
         "full_run_s": None if quick else full,
         "run_s": full,
+        "run_vs_solves": headline["run_loop_s"] / headline["solve_sum_s"],
         "memory": bench_memory(scenario, "smc-pso", 100 if quick else 10_000),
         "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
         "paired": bench_paired(scenario, 10 if quick else 50, 2 if quick else 20),
@@ -478,7 +483,10 @@ def format_table(report: dict[str, Any]) -> str:
     )
     run = report["full_run_s"] if report["full_run_s"] is not None else report["run_s"]
     duration = report["scenario_duration_s"]
-    lines.append(f"smc-pso closed-loop run ({duration:.0f} s scenario): {run:.1f} s wall")
+    lines.append(
+        f"smc-pso closed-loop run ({duration:.0f} s scenario): {run:.1f} s wall; its control "
+        f"steps take {report['run_vs_solves']:.2f}x the sum of its solve times"
+    )
     paired = report.get("paired")
     if paired:
         parts = ", ".join(

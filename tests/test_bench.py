@@ -16,6 +16,7 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     report = json.loads(capsys.readouterr().out)
     assert set(report) >= {"machine", "results", "full_run_s", "memory", "pyswarms"}
     assert report["quick"] is True and report["full_run_s"] is None and report["run_s"] > 0
+    assert report["run_vs_solves"] >= 1.0  # the steps include their solves
     assert report["machine"]["cores"] >= 1 and report["machine"]["casadi"]
     rows = {(r["solver"], r["horizon"]): r for r in report["results"]}
     assert set(rows) == {("pso", 10), ("smc-pso", 10)}
