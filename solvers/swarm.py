@@ -489,11 +489,7 @@ class SwarmBackend:
         problem = self.problem
         p = problem.pack(params)
         clock = Clock()
-        warm = (
-            problem.clip(np.asarray(warm_start, dtype=float))
-            if warm_start is not None and self.options.warm_start
-            else None
-        )
+        warm = self._warm(warm_start)
         if self.driver is not None:
             outcome, seconds = self.run_compiled(params, p, warm, rng, clock)
             if self.functions.mode is Mode.REPAIR_COLLIDING:
