@@ -4,9 +4,9 @@ For every backend and horizon M it runs the paper scenario in closed loop and re
 per-vehicle solve times (median, p95) and, where a backend records them, the median of
 each component (the paper's Fig. 9). It also reports the wall time of the full paper
 run with smc-pso at M = 10 and how its control steps compare with the sum of its solve
-times (``run_vs_solves``: the loop's own work), the resident-memory growth over many consecutive solves,
-and — when pyswarms is installed — pyswarms' GlobalBestPSO on the same cost and swarm
-size as a reference ratio.
+times (``run_vs_solves``: the loop's own work), the resident-memory growth over many
+consecutive solves, and — when pyswarms is installed — pyswarms' GlobalBestPSO on the
+same cost and swarm size as a reference ratio.
 
 **The limit.** For every row it also times a plain scalar C loop, compiled with the
 backends' compiler and flags (:mod:`rhc_toolbox.codegen`), that does a solve's work and
