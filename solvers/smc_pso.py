@@ -82,9 +82,7 @@ class SMCPSOSolver(SwarmBackend):
         """Alg. 2 and the generations in one C call, seeded from ``rng``."""
         assert self.compiled_smc is not None
         _, seed = self.compiled_start(params, p, warm, rng, clock)
-        outcome, seconds = self.compiled_smc.run(p, warm, self.options, seed, self.use_repair)
-        clock["initialisation"] = clock.get("initialisation", 0.0) + seconds[2]
-        return outcome, seconds
+        return self.compiled_smc.run(p, warm, self.options, seed, self.use_repair)
 
     def compiled_start(
         self,

@@ -385,19 +385,14 @@ class SwarmBackend:
             X, P, seeds, problem.lower, problem.upper, self.options, self.use_repair
         )
 
-    def _components(self, seconds: FloatArray, wall: float) -> dict[str, float]:
-        """Component times (ms) of one compiled solve from the driver's seconds."""
-        clock = Clock()
+    def _add_driver_times(self, clock: Clock, seconds: FloatArray) -> None:
+        """Add the driver's [check, repair(, initialisation)] seconds to ``clock``."""
         if self.functions.mode is Mode.REPAIR_COLLIDING:
-            clock["collision_check"] = seconds[0]
+            clock["collision_check"] = clock.get("collision_check", 0.0) + seconds[0]
         if self.functions.mode is not Mode.PLAIN and self.use_repair:
-            clock["repair"] = seconds[1]
-        if self.functions.initialise is not None and seconds[2] > 0:
-            clock["initialisation"] = seconds[2]
-        components = {key: 1e3 * value for key, value in clock.items()}
-        if components:
-            components["optimisation"] = 1e3 * wall - sum(components.values())
-        return components
+            clock["repair"] = clock.get("repair", 0.0) + seconds[1]
+        if self.functions.initialise is not None and len(seconds) > 2:
+            clock["initialisation"] = clock.get("initialisation", 0.0) + seconds[2]
 
     def solve_fleet(self, jobs: Sequence[FleetJob]) -> list[SolveResult]:
         """Every vehicle's solve of one step in one compiled call (Alg. 1: the vehicles
@@ -427,24 +422,11 @@ class SwarmBackend:
             self._fleet_costs[k] = problem.cost.map(k)
         costs = np.asarray(self._fleet_costs[k](best.T, P.T), dtype=float).ravel()
         share = (time.perf_counter() - start - wall.sum()) / k
-        L = self.options.generations
         results = []
         for v in range(k):
-            cost = float(costs[v])
-            total = float(wall[v]) + share
-            results.append(
-                SolveResult(
-                    inputs=problem.split(best[v]),
-                    cost=cost,
-                    status=SolveStatus.SUCCESS
-                    if np.isfinite(cost)
-                    else SolveStatus.NUMERICAL_ERROR,
-                    iterations=L,
-                    evaluations=(L + 1) * self.options.particles,
-                    wall_time_s=total,
-                    components_ms=types.MappingProxyType(self._components(seconds[v], total)),
-                )
-            )
+            clock = Clock()
+            self._add_driver_times(clock, seconds[v])
+            results.append(self._result(best[v], float(costs[v]), float(wall[v]) + share, clock))
         return results
 
     def particle_costs(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -492,10 +474,7 @@ class SwarmBackend:
         warm = self._warm(warm_start)
         if self.driver is not None:
             outcome, seconds = self.run_compiled(params, p, warm, rng, clock)
-            if self.functions.mode is Mode.REPAIR_COLLIDING:
-                clock["collision_check"] = clock.get("collision_check", 0.0) + seconds[0]
-            if self.functions.mode is not Mode.PLAIN and self.use_repair:
-                clock["repair"] = clock.get("repair", 0.0) + seconds[1]
+            self._add_driver_times(clock, seconds)
         else:
             X = self.initial_particles(params, p, rng, clock)
             if warm is not None:
@@ -505,17 +484,21 @@ class SwarmBackend:
                 self.options, rng,
             )  # fmt: skip
         cost = problem.evaluate_cost(outcome.best, p)
-        status = SolveStatus.SUCCESS if np.isfinite(cost) else SolveStatus.NUMERICAL_ERROR
-        wall = time.perf_counter() - start
+        return self._result(outcome.best, cost, time.perf_counter() - start, clock)
+
+    def _result(self, best: FloatArray, cost: float, wall: float, clock: Clock) -> SolveResult:
+        """The result of one solve: ``best`` with its shared ``cost``, the component times
+        of ``clock`` (ms) and ``optimisation`` as the rest of ``wall``."""
         components = {k: 1e3 * v for k, v in clock.items()}
         if components:
             components["optimisation"] = 1e3 * wall - sum(components.values())
+        L = self.options.generations
         return SolveResult(
-            inputs=problem.split(outcome.best),
+            inputs=self.problem.split(best),
             cost=cost,
-            status=status,
-            iterations=outcome.generations,
-            evaluations=outcome.evaluations,
+            status=SolveStatus.SUCCESS if np.isfinite(cost) else SolveStatus.NUMERICAL_ERROR,
+            iterations=L,
+            evaluations=(L + 1) * self.options.particles,
             wall_time_s=wall,
             components_ms=types.MappingProxyType(components),
         )
