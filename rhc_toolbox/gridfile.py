@@ -16,6 +16,7 @@ Every problem with a file is one :class:`~rhc_toolbox.errors.ScenarioError` line
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -133,6 +134,16 @@ def read_grid(file: str) -> GridData:
     path = Path(file)
     if not path.is_file():
         raise ScenarioError(FIELD, f"no such file: {path}")
+    stat = path.stat()
+    return _read_checked(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_checked(file: str, mtime_ns: int, size: int) -> GridData:
+    """:func:`read_grid` of one version of a file (its modification time and size are
+    part of the key), read once however often a scenario is validated, its stability
+    checked and its field built; the arrays are read-only, as they are shared."""
+    path = Path(file)
     suffix = path.suffix.lower()
     if suffix == ".npz":
         raw = _read_npz(path)
@@ -175,4 +186,6 @@ def read_grid(file: str) -> GridData:
                 FIELD,
                 f"{path}: {name!r} has shape {arrays[name].shape}; must be (t, y, x) = {shape}",
             )
+    for value in arrays.values():
+        value.flags.writeable = False
     return GridData(**arrays)

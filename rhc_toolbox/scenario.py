@@ -679,7 +679,7 @@ def _check_current(s: Scenario) -> None:
     be readable and cover the used region without NaN."""
     c, u_max = s.current, s.vehicles.u_max
     if c.kind == "gauss-markov":
-        top = c.speed * (1 + c.speed_spread)
+        top = current_peak_speed(s)
         check(
             top < u_max,
             "current.speed",
@@ -757,7 +757,7 @@ def _check_grid(s: Scenario, grid: GridConfig) -> None:
                 f"{grid.file}: {name} is not finite (NaN) at x = {data.x[ix][i]:g} m, "
                 f"y = {data.y[iy][j]:g} m, t = {t[k]:g} s, inside {region}",
             )
-    peak = float(np.hypot(data.u[:, iy, ix], data.v[:, iy, ix]).max())
+    peak = current_peak_speed(s)  # every node of the used region is finite here
     check(
         peak < s.vehicles.u_max,
         field,
