@@ -31,7 +31,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import tomllib
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -41,7 +40,7 @@ from typing import Any
 
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.scenario import Scenario
-from rhc_toolbox.scenarios import load_scenario
+from rhc_toolbox.scenarios import load_scenario, read_named_toml
 
 REPORTS = ("table", "timeseries", "timing", "scaling", "paper")
 _KEYS = ("name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers")
@@ -127,20 +126,7 @@ def bundled_studies() -> tuple[str, ...]:
 def read_study(name_or_path: str | Path) -> StudySpec:
     """Read and validate a bundled study by name or a study file by path."""
     text = str(name_or_path)
-    candidate = resources.files("rhc_toolbox.studies") / f"{text}.toml"
-    if not text.endswith(".toml") and candidate.is_file():
-        raw, origin = candidate.read_text(encoding="utf-8"), text
-    elif Path(text).is_file():
-        raw, origin = Path(text).read_text(encoding="utf-8"), text
-    else:
-        raise ScenarioError(
-            "study",
-            f"no bundled study or file named {text!r}; bundled: {', '.join(bundled_studies())}",
-        )
-    try:
-        data = tomllib.loads(raw)
-    except tomllib.TOMLDecodeError as error:
-        raise ScenarioError("study", f"{origin} is not valid TOML: {error}") from None
+    data, _ = read_named_toml(text, "rhc_toolbox.studies", text, "study", bundled_studies())
     return study_from_dict(data)
 
 

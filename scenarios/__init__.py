@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import copy
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -50,27 +50,37 @@ def read_scenario(name_or_path: str | Path) -> dict[str, Any]:
         If the name is neither bundled nor an existing file, or the TOML is malformed.
     """
     text = str(name_or_path)
-    root = resources.files(__name__)
-    candidate = root / f"{text.replace('-', '_')}.toml"
+    data, folder = read_named_toml(text, __name__, text.replace("-", "_"), "scenario", bundled())
+    return resolve_paths(data, folder)
+
+
+def read_named_toml(
+    text: str, package: str, stem: str, kind: str, names: Sequence[str]
+) -> tuple[dict[str, Any], Path]:
+    """The bundled file ``stem``.toml of ``package`` when ``text`` names one (and does not
+    end in ``.toml``), else the file at path ``text``: its plain data and its folder.
+
+    Raises
+    ------
+    ScenarioError
+        Under ``kind``: neither bundled (``names`` listed) nor an existing file, or not
+        valid TOML.
+    """
+    root = resources.files(package)
+    candidate = root / f"{stem}.toml"
     path = Path(text)
     if not text.endswith(".toml") and candidate.is_file():
-        raw = candidate.read_text(encoding="utf-8")
-        origin = text
-        folder = Path(str(root))
+        raw, folder = candidate.read_text(encoding="utf-8"), Path(str(root))
     elif path.is_file():
-        raw = path.read_text(encoding="utf-8")
-        origin = str(path)
-        folder = path.resolve().parent
+        raw, folder = path.read_text(encoding="utf-8"), path.resolve().parent
     else:
         raise ScenarioError(
-            "scenario",
-            f"no bundled scenario or file named {text!r}; bundled: {', '.join(bundled())}",
+            kind, f"no bundled {kind} or file named {text!r}; bundled: {', '.join(names)}"
         )
     try:
-        data = tomllib.loads(raw)
+        return tomllib.loads(raw), folder
     except tomllib.TOMLDecodeError as error:
-        raise ScenarioError("scenario", f"{origin} is not valid TOML: {error}") from None
-    return resolve_paths(data, folder)
+        raise ScenarioError(kind, f"{text} is not valid TOML: {error}") from None
 
 
 def resolve_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
