@@ -46,6 +46,7 @@ from rhc_toolbox.codegen import compile_library, find_compiler
 from rhc_toolbox.problem import RHCProblem
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import load_scenario
+from rhc_toolbox.simd import UnsupportedOperationError, lane_source, lane_width
 from rhc_toolbox.simulate import initial_snapshot, simulate
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
@@ -119,6 +120,53 @@ done:
   free(arg); free(res); free(iw); free(work);
   return status;
 }
+
+#ifdef LIMIT_LANE_COST
+/* The lane limit: LIMIT_LANE_COST (RHC_W particles a call) called n_blocks times and
+ * LIMIT_INIT n_init times per repetition, on blocks of rows cycled from Z. */
+CASADI_SYMBOL_EXPORT int rhc_limit_lane_run(int n_blocks, int n_init, int n_z, int d,
+                                            const double* Z, const double* p, int reps,
+                                            double* seconds, double* sink) {
+  casadi_int a, r, i, w;
+  int k, c, status = 1, blocks = n_z / RHC_W;
+  double acc = 0.0, out[64], outJ[RHC_W], outN[RHC_W];
+  const casadi_real** arg;
+  casadi_real** res;
+  casadi_int* iw;
+  casadi_real* work;
+  rhc_limit_work(&a, &r, &i, &w);
+  arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
+  res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
+  iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
+  work = malloc(sizeof(casadi_real) * (size_t)(w + 1));
+  if (!arg || !res || !iw || !work || blocks < 1) goto done;
+  for (k = 0; k < reps; ++k) {
+    double t0 = rhc_limit_now();
+    for (c = 0; c < n_blocks; ++c) {
+#if LIMIT_LANE_OUTS > 1
+      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ, outN);
+#else
+      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ);
+#endif
+      acc += outJ[0];
+    }
+#ifdef LIMIT_INIT
+    for (c = 0; c < n_init; ++c) {
+      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out;
+      if (LIMIT_INIT(arg, res, iw, work, 0)) goto done;
+      acc += out[0];
+    }
+#endif
+    seconds[k] = rhc_limit_now() - t0;
+  }
+  *sink = acc;
+  status = 0;
+done:
+  (void)outN; (void)out;
+  free(arg); free(res); free(iw); free(work);
+  return status;
+}
+#endif
 """
 
 
@@ -141,10 +189,13 @@ class LimitLoop:
         cost_calls: int,
         init_calls: int,
         seed: int,
+        lane_run: Any = None,
     ) -> None:
         self._run = run
+        self._lane_run = lane_run
         self.cost_calls = cost_calls
         self.initialisation_calls = init_calls
+        self.lane_calls = (cost_calls // particles) * -(-particles // lane_width())
         self._Z = uniform_particles(
             particles, problem.lower, problem.upper, np.random.default_rng(seed)
         )
@@ -173,6 +224,15 @@ class LimitLoop:
                 f"#define LIMIT_INIT {init.name()}",
                 f"#define LIMIT_INIT_WORK {init.name()}_work",
             ]
+        try:  # the lane form the driver ranks particles with (rhc_toolbox.simd)
+            lanes = lane_source(functions.cost, "limit_lane_cost")
+            defines += [
+                lanes,
+                "#define LIMIT_LANE_COST limit_lane_cost",
+                f"#define LIMIT_LANE_OUTS {functions.cost.n_out()}",
+            ]
+        except UnsupportedOperationError:
+            lanes = ""
         library = compile_library(
             [functions.cost, *([init] if init is not None else [])],
             f"rhc_limit_{solver.replace('-', '_')}",
@@ -180,25 +240,39 @@ class LimitLoop:
         )
         if library is None:
             return None
-        run = library.cdll.rhc_limit_run
         ptr, c_int = ctypes.c_void_p, ctypes.c_int
-        run.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
-        run.restype = c_int
-        loop = cls(run, problem, n, (L + 1) * n, init_calls, seed)
+        entries = [library.cdll.rhc_limit_run]
+        if lanes:
+            entries.append(library.cdll.rhc_limit_lane_run)
+        for entry in entries:
+            entry.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
+            entry.restype = c_int
+        lane_run = entries[1] if lanes else None
+        loop = cls(entries[0], problem, n, (L + 1) * n, init_calls, seed, lane_run)
         loop._p[:] = problem.pack(initial_snapshot(scenario))
         return loop
 
-    def time(self, reps: int) -> FloatArray:
-        """Wall time (s) of each of ``reps`` repetitions of the loop."""
+    def time(self, reps: int, lanes: bool = False) -> FloatArray:
+        """Wall time (s) of each of ``reps`` repetitions of the loop: the scalar limit,
+        or with ``lanes`` the lane limit (:attr:`lane_calls` calls of the lane cost
+        instead of :attr:`cost_calls` scalar ones)."""
+        if lanes and self._lane_run is None:
+            raise ValueError("this backend's cost has no lane form")
         seconds = np.zeros(reps)
-        status = self._run(
-            self.cost_calls, self.initialisation_calls, len(self._Z), self._d,
+        run, calls = (self._lane_run, self.lane_calls) if lanes else (self._run, self.cost_calls)
+        status = run(
+            calls, self.initialisation_calls, len(self._Z), self._d,
             self._Z.ctypes.data, self._p.ctypes.data, reps, seconds.ctypes.data,
             self._sink.ctypes.data,
         )  # fmt: skip
         if status != 0:
             raise RuntimeError(f"rhc_limit_run failed with status {status}")
         return seconds
+
+    @property
+    def has_lanes(self) -> bool:
+        """True when the lane limit can be timed."""
+        return self._lane_run is not None
 
 
 def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dict[str, Any] | None:
@@ -216,12 +290,15 @@ def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dic
     if loop is None:
         return None
     seconds = loop.time(reps)
+    lane = loop.time(reps, lanes=True) if loop.has_lanes else None
     return {
         "ms": 1e3 * float(np.median(seconds)),
         "min_ms": 1e3 * float(seconds.min()),
         "cost_calls": loop.cost_calls,
         "initialisation_calls": loop.initialisation_calls,
         "reps": reps,
+        "lane_ms": None if lane is None else 1e3 * float(np.median(lane)),
+        "lane_calls": loop.lane_calls if loop.has_lanes else None,
     }
 
 
@@ -335,6 +412,9 @@ def with_limit(row: dict[str, Any], scenario: Scenario, reps: int) -> dict[str, 
         "limit": None if limit is None else {"of": name, **limit},
         "limit_ms": None if limit is None else limit["ms"],
         "vs_limit": None if limit is None else row["median_ms"] / limit["ms"],
+        "vs_lane_limit": None
+        if limit is None or limit["lane_ms"] is None
+        else row["median_ms"] / limit["lane_ms"],
     }
 
 
@@ -459,8 +539,8 @@ def format_table(report: dict[str, Any]) -> str:
     """A human-readable summary of :func:`run_bench`'s report."""
     lines = [
         "| solver | M | median (ms) | p95 (ms) | C limit (ms) | × limit "
-        "| components, median (ms) |",
-        "|---|---|---|---|---|---|---|",
+        "| lane limit (ms) | × lane limit | components, median (ms) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in report["results"]:
         comps = ", ".join(f"{k} {v:.2f}" for k, v in r["components_ms"].items())
@@ -473,13 +553,17 @@ def format_table(report: dict[str, Any]) -> str:
             "—"
             if r.get("vs_limit") is None
             else f"{r['vs_limit']:.2f}" + ("" if r["limit"]["of"] == r["solver"] else " (pso's)"),
+            "—" if r.get("vs_lane_limit") is None else f"{r['limit']['lane_ms']:.3f}",
+            "—" if r.get("vs_lane_limit") is None else f"{r['vs_lane_limit']:.2f}",
             comps,
         ]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(
         "C limit: the backend's generated cost (and, for smc-pso, Alg. 2 candidate) "
-        "function called in a plain C loop as often as in one solve"
+        "function called in a plain scalar C loop as often as in one solve; lane limit: "
+        f"the same with the cost's lane form ({lane_width()} particles a call), which the "
+        "compiled swarms rank particles with"
     )
     run = report["full_run_s"] if report["full_run_s"] is not None else report["run_s"]
     duration = report["scenario_duration_s"]

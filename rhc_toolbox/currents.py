@@ -27,6 +27,7 @@ V̄·(1 ± spread), and that band is the clip range.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Protocol, runtime_checkable
 
 import casadi as ca
@@ -158,27 +159,32 @@ class GaussMarkovCurrent:
         self.speed = self.speed_mean.copy()
         self.direction = self.direction_mean.copy()
 
+    @functools.cached_property
+    def _noise_scales(self) -> tuple[float, float]:
+        """√(1 − λ²)σ of speed and direction (Eq. 31), as the step multiplies them."""
+        c = self.config
+        return (
+            float(np.sqrt(1 - c.lambda_speed**2) * c.sigma_speed),
+            float(np.sqrt(1 - c.lambda_direction**2) * np.deg2rad(c.sigma_direction_deg)),
+        )
+
     def velocity(self) -> FloatArray:
         """Current velocities V_c = [V cos ψ_c, V sin ψ_c] per vehicle, shape (N, 2)."""
-        return np.column_stack(
-            [self.speed * np.cos(self.direction), self.speed * np.sin(self.direction)]
-        )
+        out = np.empty((self.speed.size, 2))
+        np.multiply(self.speed, np.cos(self.direction), out=out[:, 0])
+        np.multiply(self.speed, np.sin(self.direction), out=out[:, 1])
+        return out
 
     def step(self) -> None:
         """Advance one step of Eq. 31 (DESIGN.md form) and clip to the bands."""
         c = self.config
-        n = self.speed.size
-        w = self._rng.standard_normal((2, n))
+        w = self._rng.standard_normal((2, self.speed.size))
         lam_v, lam_a = c.lambda_speed, c.lambda_direction
-        self.speed = np.clip(
-            lam_v * self.speed
-            + (1 - lam_v) * self.speed_mean
-            + np.sqrt(1 - lam_v**2) * c.sigma_speed * w[0],
-            *self.speed_band,
-        )
-        self.direction = np.clip(
-            lam_a * self.direction
-            + (1 - lam_a) * self.direction_mean
-            + np.sqrt(1 - lam_a**2) * np.deg2rad(c.sigma_direction_deg) * w[1],
-            *self.direction_band,
+        scale_v, scale_a = self._noise_scales
+        speed = lam_v * self.speed + (1 - lam_v) * self.speed_mean + scale_v * w[0]
+        direction = lam_a * self.direction + (1 - lam_a) * self.direction_mean + scale_a * w[1]
+        # clipped to the bands (np.minimum/np.maximum: np.clip's wrapper costs 3 µs a call)
+        self.speed = np.minimum(np.maximum(speed, self.speed_band[0]), self.speed_band[1])
+        self.direction = np.minimum(
+            np.maximum(direction, self.direction_band[0]), self.direction_band[1]
         )

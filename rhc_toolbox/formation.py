@@ -43,11 +43,16 @@ def _rotate(vectors: FloatArray, psi: FloatArray) -> FloatArray:
 
 def _rotate_many(vectors: FloatArray, psi: FloatArray) -> FloatArray:
     """Rotate 2-D vectors (N × K × 2) by angles ψ (K,), as :func:`_rotate` per vehicle."""
-    c, s = np.cos(psi), np.sin(psi)
-    return np.stack(
-        [c * vectors[..., 0] - s * vectors[..., 1], s * vectors[..., 0] + c * vectors[..., 1]],
-        axis=-1,
-    )
+    return _rotate_cs(vectors, np.cos(psi), np.sin(psi))
+
+
+def _rotate_cs(vectors: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
+    """:func:`_rotate_many` with cos ψ and sin ψ given."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    out = np.empty(vectors.shape)
+    np.subtract(c * x, s * y, out=out[..., 0])
+    np.add(s * x, c * y, out=out[..., 1])
+    return out
 
 
 @dataclass(frozen=True)
@@ -182,7 +187,8 @@ class Formation:
     def entry_at(self, times: npt.ArrayLike) -> npt.NDArray[np.intp]:
         """Index of the active schedule entry at ``times``."""
         t = np.atleast_1d(np.asarray(times, dtype=float))
-        return np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.starts) - 1)
+        entry = np.searchsorted(self.starts, t, side="right") - 1
+        return np.minimum(np.maximum(entry, 0), len(self.starts) - 1)
 
     def pattern_at(self, time: float) -> str:
         """Name of the pattern active at ``time``."""
@@ -229,19 +235,38 @@ class Formation:
             Believed positions of every vehicle at ``times``, shape (N, K, 2).
         """
         t = np.atleast_1d(np.asarray(times, dtype=float))
-        p_r, psi_r = self.reference.pose(t)
+        return self._positions_all(t, self.reference.pose(t), positions)
+
+    def _positions_all(
+        self, t: FloatArray, pose: tuple[FloatArray, FloatArray], positions: FloatArray
+    ) -> FloatArray:
+        """:meth:`desired_positions_all` with the reference ``pose`` at ``t`` given."""
+        p_r, psi_r = pose
+        c, s = np.cos(psi_r), np.sin(psi_r)
         own = self.offsets_at(t).transpose(1, 0, 2)  # (N, K, 2)
-        mu = np.asarray(self.mu, dtype=float)[:, None, None]
-        total = mu * (p_r[None] + _rotate_many(own, psi_r))
-        slots = self._neighbor_slots
-        for r in range(slots.shape[1]):
-            present = (slots[:, r] >= 0)[:, None, None]
-            i = np.maximum(slots[:, r], 0)
+        mu, count = self._weights
+        total = mu * (p_r[None] + _rotate_cs(own, c, s))
+        for present, i in self._slot_masks:
             added = total + positions[i]
-            added = added + _rotate_many(own - own[i], psi_r)
+            added = added + _rotate_cs(own - own[i], c, s)
             total = np.where(present, added, total)
+        return np.asarray(total / count, dtype=float)
+
+    @functools.cached_property
+    def _weights(self) -> tuple[FloatArray, FloatArray]:
+        """μ_j and |N_j| + μ_j, shaped (N, 1, 1) for :meth:`_positions_all`."""
+        mu = np.asarray(self.mu, dtype=float)[:, None, None]
         count = np.array([len(n) for n in self.neighbors], dtype=float) + mu[:, 0, 0]
-        return np.asarray(total / count[:, None, None], dtype=float)
+        return mu, count[:, None, None]
+
+    @functools.cached_property
+    def _slot_masks(self) -> tuple[tuple[npt.NDArray[np.bool_], npt.NDArray[np.intp]], ...]:
+        """Per neighbour slot r: which vehicles have an r-th neighbour, and its index."""
+        slots = self._neighbor_slots
+        return tuple(
+            ((slots[:, r] >= 0)[:, None, None], np.maximum(slots[:, r], 0))
+            for r in range(slots.shape[1])
+        )
 
     def desired_positions(self, j: int, times: npt.ArrayLike, positions: FloatArray) -> FloatArray:
         """Desired positions of vehicle ``j`` (Eq. 2, positions only).
@@ -287,18 +312,23 @@ class Formation:
             Believed positions of every vehicle at t_k + mδt for m = 0..M+1,
             shape (N, M+2, 2) (neighbors' shifted broadcasts, Alg. 1 line 1).
         """
+        # Written with few numpy calls (this runs every control step): np.diff as
+        # a[1:] − a[:-1], linalg.norm as √(x·x + y·y), the same operations either way.
         times = t + dt * np.arange(horizon + 2)
-        p_d = self.desired_positions_all(times, positions)  # (N, M+2, 2)
-        velocity = np.diff(p_d, axis=1) / dt  # steps 0..M
-        speed = np.linalg.norm(velocity, axis=2)
-        _, psi_r = self.reference.pose(times[:-1])
-        psi = np.where(speed > _STILL, np.arctan2(velocity[..., 1], velocity[..., 0]), psi_r[None])
-        psi = np.unwrap(psi, axis=1)
-        rate = np.diff(psi, axis=1) / dt
+        pose = self.reference.pose(times)
+        p_d = self._positions_all(times, pose, positions)  # (N, M+2, 2)
+        velocity = (p_d[:, 1:] - p_d[:, :-1]) / dt  # steps 0..M
+        vx, vy = velocity[..., 0], velocity[..., 1]
+        speed = np.sqrt(vx * vx + vy * vy)
+        psi = unwrap_rows(np.where(speed > _STILL, np.arctan2(vy, vx), pose[1][:-1]))
+        rate = (psi[:, 1:] - psi[:, :-1]) / dt
+        eta_d = np.empty((len(p_d), horizon + 1, 3))
+        eta_d[..., :2] = p_d[:, :-1]
+        eta_d[..., 2] = psi
         return DesiredHorizons(
-            eta_d=np.concatenate([p_d[:, :-1], psi[..., None]], axis=2),
+            eta_d=eta_d,
             u_d=np.minimum(speed, self.u_max),
-            omega_d=np.clip(rate, -self.omega_max, self.omega_max),
+            omega_d=np.minimum(np.maximum(rate, -self.omega_max), self.omega_max),
             u_d_peak=speed.max(axis=1),
             omega_d_peak=np.abs(rate).max(axis=1) if horizon else np.zeros(len(p_d)),
         )
@@ -317,6 +347,18 @@ class Formation:
         return self.desired_positions_all([t], positions[:, None, :])[:, 0]
 
 
+def unwrap_rows(angles: FloatArray) -> FloatArray:
+    """``numpy.unwrap(angles, axis=1)`` (period 2π) with numpy's operations, without
+    its generic set-up: the rows of a small array unwrap several times faster."""
+    dd = angles[:, 1:] - angles[:, :-1]
+    ddmod = np.mod(dd - -np.pi, 2 * np.pi) + -np.pi
+    ddmod[(ddmod == -np.pi) & (dd > 0)] = np.pi
+    correct = np.where(np.abs(dd) < np.pi, 0.0, ddmod - dd)
+    out = np.array(angles, dtype=float)
+    out[:, 1:] = angles[:, 1:] + correct.cumsum(axis=1)
+    return out
+
+
 def shift_trajectory(trajectory: FloatArray, n_points: int) -> FloatArray:
     """Shift a broadcast trajectory one step and extend it at constant velocity.
 
@@ -333,11 +375,19 @@ def shift_trajectory(trajectory: FloatArray, n_points: int) -> FloatArray:
         (n_points, d): rows 1.. of ``trajectory``, extrapolated linearly with the last
         step's increment when more points are asked for (Alg. 1 lines 1, 17).
     """
-    shifted = trajectory[1:]
-    step = (
-        trajectory[-1] - trajectory[-2] if len(trajectory) >= 2 else np.zeros_like(trajectory[-1])
-    )
-    if len(shifted) >= n_points:
-        return np.array(shifted[:n_points], dtype=float)
-    extra = shifted[-1] + step * np.arange(1, n_points - len(shifted) + 1)[:, None]
-    return np.vstack([shifted, extra])
+    return shift_trajectories(trajectory[None], n_points)[0]
+
+
+def shift_trajectories(trajectories: FloatArray, n_points: int) -> FloatArray:
+    """:func:`shift_trajectory` of every vehicle's broadcast at once: (N, M+1, d) →
+    (N, n_points, d), with the same operations per element."""
+    shifted = trajectories[:, 1:]
+    if trajectories.shape[1] >= 2:
+        step = trajectories[:, -1] - trajectories[:, -2]
+    else:
+        step = np.zeros_like(trajectories[:, -1])
+    if shifted.shape[1] >= n_points:
+        return np.array(shifted[:, :n_points], dtype=float)
+    ahead = np.arange(1, n_points - shifted.shape[1] + 1)[None, :, None]
+    extra = shifted[:, -1][:, None] + step[:, None] * ahead
+    return np.concatenate([shifted, extra], axis=1)

@@ -61,7 +61,9 @@ def tracking_errors(
         Diagonal of W.
     """
     K, N, _ = states.shape
-    desired = np.stack([formation.desired_now(t, states[k, :, :2]) for k, t in enumerate(time)])
+    # every time at once: desired_now(t, ·) of each step, element for element
+    desired = formation.desired_positions_all(time, states[:, :, :2].transpose(1, 0, 2))
+    desired = desired.transpose(1, 0, 2)
     eta_d = np.concatenate([desired, states[:, :, 2:3]], axis=2).reshape(K * N, 3)
     eta_e = np.asarray(model.error_function(K * N)(states.reshape(K * N, 3).T, eta_d.T)).T
     weighted = (eta_e**2 @ np.asarray(weights, dtype=float)).reshape(K, N)

@@ -25,6 +25,7 @@ solver.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -192,6 +193,69 @@ class RHCProblem:
                 )
         return np.concatenate([np.asarray(a, dtype=float).ravel() for a, _, _ in parts])
 
+    def pack_fleet(
+        self,
+        eta0: FloatArray,
+        eta_d: FloatArray,
+        u_d: FloatArray,
+        omega_d: FloatArray,
+        current: FloatArray,
+        others: FloatArray,
+    ) -> tuple[FloatArray, list[ProblemParameters]]:
+        """:meth:`pack` for K vehicles at once: the fields of :class:`ProblemParameters`
+        stacked on a first axis of length K (``others`` (K, n_others, M+1, 2)).
+
+        Returns the parameter vectors (K × n_p), row v equal to ``pack`` of vehicle v's
+        parameters, and each vehicle's :class:`ProblemParameters` as read-only views of
+        its row (so the two cannot disagree).
+        """
+        K, M, n_o = len(eta0), self.horizon, self.settings.n_others
+        parts = (
+            (eta0, (3,), "eta0"),
+            (eta_d, (M + 1, 3), "eta_d"),
+            (u_d, (M + 1,), "u_d"),
+            (omega_d, (M,), "omega_d"),
+            (current, (2,), "current"),
+            (others, (n_o, M + 1, 2), "others"),
+        )
+        for array, shape, name in parts:
+            if np.shape(array) != (K, *shape):
+                raise ValueError(
+                    f"pack_fleet: {name}: expected shape {(K, *shape)}, got {np.shape(array)}"
+                )
+        P = np.concatenate([np.reshape(a, (K, -1)) for a, _, _ in parts], axis=1)
+        P.flags.writeable = False
+        views = [np.split(row, self._offsets[1:-1]) for row in P]
+        params = [
+            ProblemParameters(
+                eta0=v[0],
+                eta_d=v[1].reshape(M + 1, 3),
+                u_d=v[2],
+                omega_d=v[3],
+                current=v[4],
+                others=v[5].reshape(n_o, M + 1, 2),
+            )
+            for v in views
+        ]
+        return P, params
+
+    @functools.cached_property
+    def _offsets(self) -> npt.NDArray[np.int_]:
+        """Start of every :class:`ProblemParameters` field in ``p``, and n_p last."""
+        M, n_o = self.horizon, self.settings.n_others
+        sizes = [3, 3 * (M + 1), M + 1, M, 2, 2 * n_o * (M + 1)]
+        return np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+
+    def rollout_parameters(self, eta0: FloatArray, current: FloatArray) -> FloatArray:
+        """Parameter vectors (K × n_p) for :attr:`rollout` of K vehicles: the rollout
+        reads only η⁰ and V̂_c from ``p`` (Eq. 1 from the measured pose), so the other
+        entries are left zero. ``eta0`` is (K, 3), ``current`` (K, 2)."""
+        at = int(self._offsets[4])  # where the current starts in p (see pack)
+        P = np.zeros((len(eta0), self.n_p))
+        P[:, :3] = eta0
+        P[:, at : at + 2] = current
+        return P
+
     def split(self, z: npt.ArrayLike) -> FloatArray:
         """Decision vector (2M,) → inputs (M × 2) with columns [u, ω]."""
         z = np.asarray(z, dtype=float)
@@ -337,32 +401,67 @@ def map_particles(function: ca.Function, n: int) -> ca.Function:
     return function.map(f"{function.name()}_x{n}", "serial", n, [1], [])
 
 
+class BufferedFunction:
+    """Call a dense :class:`casadi.Function` on preallocated float64 buffers.
+
+    Bound once through :meth:`casadi.Function.buffer`, so a call copies its arguments
+    into the buffers and runs the Function with no conversion to ``DM`` (DESIGN.md §5
+    performance facts); the result is the same evaluation as ``function(*args)``. Each
+    argument and result is a numpy array of the Function's shape (rows × columns).
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        for i in range(function.n_in()):
+            if not function.sparsity_in(i).is_dense():
+                raise ValueError(f"{function.name()}: input {i} is not dense")
+        for i in range(function.n_out()):
+            if not function.sparsity_out(i).is_dense():
+                raise ValueError(f"{function.name()}: output {i} is not dense")
+        self.function = function
+        self.inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._in_shapes = [function.size_in(i)[::-1] for i in range(function.n_in())]
+        self._out_shapes = [function.size_out(i)[::-1] for i in range(function.n_out())]
+        # casadi's stub declares set_arg(i, buffer, size); the SWIG binding takes
+        # (i, memoryview) and derives the size itself, so bind through ``Any``.
+        buffer: Any
+        buffer, self._trigger = function.buffer()
+        for i, arg in enumerate(self.inputs):
+            buffer.set_arg(i, arg.data)
+        for i, res in enumerate(self.outputs):
+            buffer.set_res(i, res.data)
+        self._buffer = buffer
+
+    def run(self) -> None:
+        """Evaluate on what :attr:`inputs` hold now, into :attr:`outputs` (flat,
+        column-major as CasADi stores them)."""
+        self._trigger()
+
+    def __call__(self, *args: npt.ArrayLike) -> list[FloatArray]:
+        """``function(*args)`` as numpy arrays of the Function's output shapes."""
+        for buf, shape, arg in zip(self.inputs, self._in_shapes, args, strict=True):
+            np.copyto(buf.reshape(shape), np.asarray(arg, dtype=float).T)
+        self._trigger()
+        return [
+            out.reshape(shape).T.copy()
+            for out, shape in zip(self.outputs, self._out_shapes, strict=True)
+        ]
+
+
 class BatchEvaluator:
     """Evaluate a ``(z, p)`` Function over many particles with bound buffers.
 
     ``mapped`` is the Function mapped over ``n`` particles with ``p`` shared (see
     :func:`map_particles`; it may be a compiled :func:`casadi.external`), evaluated
-    through :meth:`casadi.Function.buffer` on preallocated float64 arrays, so
-    no per-element conversion happens on a call (DESIGN.md §5 performance facts).
+    through a :class:`BufferedFunction`, so no per-element conversion happens on a call.
     Output ``i`` of size s_i per particle comes back as an array (n × s_i); scalar
     outputs as (n,).
     """
 
     def __init__(self, mapped: ca.Function, n: int) -> None:
         self.n = n
-        self._mapped = mapped
-        self._z = np.zeros(mapped.nnz_in(0))
-        self._p = np.zeros(mapped.nnz_in(1))
-        self._out = [np.zeros(mapped.nnz_out(i)) for i in range(mapped.n_out())]
-        # casadi's stub declares set_arg(i, buffer, size); the SWIG binding takes
-        # (i, memoryview) and derives the size itself, so bind through ``Any``.
-        buffer: Any
-        buffer, self._trigger = self._mapped.buffer()
-        buffer.set_arg(0, self._z.data)
-        buffer.set_arg(1, self._p.data)
-        for i, out in enumerate(self._out):
-            buffer.set_res(i, out.data)
-        self._buffer = buffer
+        self._call = BufferedFunction(mapped)
+        self._z, self._p = self._call.inputs
         self._shapes = [
             (n,) if mapped.nnz_out(i) == n else (n, mapped.nnz_out(i) // n)
             for i in range(mapped.n_out())
@@ -373,10 +472,11 @@ class BatchEvaluator:
         """All outputs for particles ``Z`` (n × n_z) at ``p``, as fresh arrays."""
         np.copyto(self._z.reshape(Z.shape), Z)
         np.copyto(self._p, p)
-        self._trigger()
+        self._call.run()
         self.calls += 1
         return [
-            out.reshape(shape).copy() for out, shape in zip(self._out, self._shapes, strict=True)
+            out.reshape(shape).copy()
+            for out, shape in zip(self._call.outputs, self._shapes, strict=True)
         ]
 
     def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:

@@ -48,10 +48,18 @@ class PolylineReference:
         """Build from the ``[reference]`` table."""
         return cls(np.asarray(config.waypoints, dtype=float), config.speed, config.corner_radius)
 
-    @property
+    @functools.cached_property
     def _cumulative(self) -> FloatArray:
         lengths = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         return np.concatenate([[0.0], np.cumsum(lengths)])
+
+    @functools.cached_property
+    def _segments(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Per segment of the polyline: its vector, its length along ``_cumulative``
+        (cum[k+1] − cum[k]) and its heading."""
+        deltas = self.waypoints[1:] - self.waypoints[:-1]
+        cum = self._cumulative
+        return deltas, cum[1:] - cum[:-1], np.arctan2(deltas[:, 1], deltas[:, 0])
 
     @property
     def corner_times(self) -> FloatArray:
@@ -71,13 +79,12 @@ class PolylineReference:
         if self.corner_radius > 0:
             return self._rounded_pose(t)
         cum = self._cumulative
-        s = np.clip(self.speed * t, 0.0, cum[-1])
-        seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(cum) - 2)
-        start = self.waypoints[seg]
-        delta = self.waypoints[seg + 1] - start
-        frac = (s - cum[seg]) / (cum[seg + 1] - cum[seg])
-        positions = start + frac[:, None] * delta
-        headings = np.arctan2(delta[:, 1], delta[:, 0])
+        deltas, lengths, segment_headings = self._segments
+        s = np.minimum(np.maximum(self.speed * t, 0.0), cum[-1])
+        seg = np.minimum(np.maximum(np.searchsorted(cum, s, side="right") - 1, 0), len(cum) - 2)
+        frac = (s - cum[seg]) / lengths[seg]
+        positions = self.waypoints[seg] + frac[:, None] * deltas[seg]
+        headings = segment_headings[seg]
         return positions, headings
 
     @functools.cached_property

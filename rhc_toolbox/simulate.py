@@ -45,12 +45,11 @@ from rhc_toolbox.estimators import (
     EstimatorSetup,
     StepInput,
     TruthEstimator,
-    is_missing,
     make_estimator,
 )
 from rhc_toolbox.fields import make_field
-from rhc_toolbox.formation import DesiredHorizon, Formation, shift_trajectory
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.formation import DesiredHorizon, Formation, shift_trajectories
+from rhc_toolbox.problem import BufferedFunction, ProblemParameters, RHCProblem
 from rhc_toolbox.result import SimulationResult, Snapshot
 from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.solvers import Solver, SolveResult, SolveStatus
@@ -66,7 +65,7 @@ def believed_positions(broadcasts: FloatArray, horizon: int) -> FloatArray:
     ``broadcasts`` are the last broadcast predictions (N, M+1, 3), made one step ago;
     each is shifted one step and extended at constant velocity. Shape (N, M+2, 2).
     """
-    return np.stack([shift_trajectory(b, horizon + 2)[:, :2] for b in broadcasts])
+    return shift_trajectories(broadcasts[..., :2], horizon + 2)
 
 
 def vehicle_problem(
@@ -113,7 +112,7 @@ def problem_parameters(
         u_d=desired.u_d,
         omega_d=desired.omega_d,
         current=np.asarray(current, dtype=float),
-        others=np.delete(believed, j, axis=0)[:, : horizon + 1],
+        others=believed[np.arange(len(believed)) != j, : horizon + 1],
     )
 
 
@@ -292,7 +291,7 @@ class ClosedLoop:
         self._backends: dict[int, Solver] = {}
         slots = scenario.controller.collision_slots
         self.collision_slots = slots if 0 < slots < self.n_vehicles - 1 else 0
-        self._fleet_rollout = self.problem.rollout.map(self.n_vehicles)
+        self._fleet_rollout = BufferedFunction(self.problem.rollout.map(self.n_vehicles))
         self.backend_for(self.problem.settings.n_others)  # built here, not inside a step
         if self.collision_slots:
             self.backend_for(self.collision_slots)
@@ -305,7 +304,7 @@ class ClosedLoop:
         )
         self.formation = Formation.from_scenario(scenario)
         self.currents = make_field(scenario.current)
-        self.plant_step = plant_step(self.currents, self.dt, self.n_vehicles)
+        self.plant_step = BufferedFunction(plant_step(self.currents, self.dt, self.n_vehicles))
         meas = scenario.measurement
         self._noise_scale = np.array([meas.position_std, meas.position_std, meas.heading_std])
         self.seed: int | None = None
@@ -405,6 +404,11 @@ class ClosedLoop:
         self.current_true = self.currents.velocity(self.eta[:, :2], 0.0)
         self.broadcasts = np.repeat(self.eta[:, None, :], M + 1, axis=1)  # still before t = 0
         self.plans: list[FloatArray | None] = [None] * N
+        # row j: the other vehicles' indices, in order (as problem_parameters takes them)
+        self._others_index = np.array(
+            [[i for i in range(N) if i != j] for j in range(N)], dtype=np.intp
+        ).reshape(N, N - 1)
+        self._plan_z = np.zeros((N, self.problem.n_z))  # the plans as decision vectors
         self.measured = self.measure(self.eta)
         self.pose = self._control_pose(self.measured, None, None, None)
         for j, est in enumerate(self.estimators):
@@ -423,9 +427,9 @@ class ClosedLoop:
         """The pose each controller uses: its measurement, or, where that is missing,
         the previous pose dead-reckoned over δt with the applied inputs and V̂_c."""
         pose = np.array(measured, dtype=float)
-        for j in range(len(pose)):
-            if not is_missing(pose[j]) and np.isfinite(pose[j, 2]):
-                continue
+        if np.isfinite(pose).all():
+            return pose
+        for j in np.flatnonzero(~np.isfinite(pose).all(axis=1)):  # missing (is_missing) or ψ
             if previous is None or inputs is None or estimate is None:
                 raise ValueError(f"vehicle {j + 1}: the first measurement is missing")
             step = StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], self.dt)
@@ -455,14 +459,12 @@ class ClosedLoop:
         problem = self.problem
         t = k * dt
         believed = believed_positions(self.broadcasts, M)
-        new_broadcasts = np.empty_like(self.broadcasts)
         estimate = self._estimates()
         traces = np.array([covariance_trace(est) for est in self.estimators])
         inputs = np.zeros((N, 2))
         fallbacks = np.zeros(N, dtype=bool)
         collision_others = np.zeros(N, dtype=int)
         plans = np.empty((N, problem.n_z))
-        packed = np.empty((N, problem.n_p))
         results: list[SolveResult] = []
         snapshots: list[Snapshot] = []
         horizons = self.formation.desired_horizons(t, dt, M, believed)  # fleet-batched
@@ -472,19 +474,21 @@ class ClosedLoop:
             else None
         )
         peaks = np.column_stack([horizons.u_d_peak, horizons.omega_d_peak])
-        every: list[ProblemParameters] = []
+        others = believed[self._others_index][:, :, : M + 1]  # (N, N−1, M+1, 2)
+        P, every = problem.pack_fleet(
+            self.pose, horizons.eta_d, horizons.u_d, horizons.omega_d, estimate, others
+        )
         groups: dict[int, list[tuple[int, FleetJob]]] = {}
-        for j in range(N):
-            params = problem_parameters(horizons.vehicle(j), j, self.pose[j], believed, estimate[j])
-            every.append(params)
-            previous_plan = self.plans[j]
-            warm = None if previous_plan is None else problem.shift(problem.join(previous_plan))
+        for j, params in enumerate(every):
+            # the previous plan shifted (its decision vector was kept at the last step)
+            warm = None if self.plans[j] is None else problem.shift(self._plan_z[j])
             if k in self.snapshot_steps:
                 snapshots.append(Snapshot(k, j, params, warm))
             keep = None if reachable is None else reachable[j]
             solve_params, n_others = self._collision_terms(params, keep)
             collision_others[j] = n_others
-            job = FleetJob(solve_params, warm, self._solver_rngs[j])
+            packed = P[j] if solve_params is params else None
+            job = FleetJob(solve_params, warm, self._solver_rngs[j], packed)
             groups.setdefault(n_others, []).append((j, job))
         solved: dict[int, SolveResult] = {}
         for n_others, members in groups.items():  # one fleet-batched call per problem
@@ -500,20 +504,22 @@ class ClosedLoop:
             inputs[j] = plan[0]
             results.append(result)
             plans[j] = problem.join(plan)
-            packed[j] = problem.pack(params)
         # every vehicle's broadcast prediction from one mapped rollout (fleet-batched)
-        predicted = np.asarray(self._fleet_rollout(plans.T, packed.T)).T.reshape(N, M + 1, 3)
-        for j in range(N):
-            finite = np.isfinite(predicted[j]).all()
-            new_broadcasts[j] = predicted[j] if finite else np.repeat(self.pose[j][None], M + 1, 0)
-        self.broadcasts = new_broadcasts
+        packed = problem.rollout_parameters(self.pose, estimate)
+        predicted = self._fleet_rollout(plans.T, packed.T)[0].T.reshape(N, M + 1, 3)
+        self._plan_z = plans
+        # a vehicle whose prediction is not finite broadcasts its pose held over the horizon
+        finite = np.isfinite(predicted).all(axis=(1, 2))
+        if not finite.all():
+            predicted[~finite] = self.pose[~finite][:, None, :]
+        self.broadcasts = predicted
         theta, start = self.currents.parameters(), np.full((1, N), t)
-        self.eta = np.asarray(self.plant_step(self.eta.T, inputs.T, theta.T, start)).T
+        self.eta = self.plant_step(self.eta.T, inputs.T, theta.T, start)[0].T
         self.currents.advance()
         self.current_true = self.currents.velocity(self.eta[:, :2], (k + 1) * dt)
         previous, self.measured = self.pose, self.measure(self.eta)
         self.pose = self._control_pose(self.measured, previous, inputs, estimate)
-        missing = np.array([is_missing(z) for z in self.measured], dtype=bool)
+        missing = ~np.isfinite(self.measured[:, :2]).all(axis=1)  # is_missing per vehicle
         for j, est in enumerate(self.estimators):
             est.predict(StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], dt))
             est.update(self.measured[j])
@@ -577,7 +583,9 @@ class Recorder:
             self.costs[k, j] = result.cost
             self.statuses[k, j] = result.status.value
             for name, ms in result.components_ms.items():
-                self.components.setdefault(name, np.zeros((K, N)))[k, j] = ms
+                if name not in self.components:
+                    self.components[name] = np.zeros((K, N))
+                self.components[name][k, j] = ms
         self.snapshots.extend(step.snapshots)
         self.states[k + 1] = step.state
         self.current_true[k + 1] = step.current_true

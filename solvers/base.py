@@ -104,6 +104,8 @@ class FleetJob:
     params: ProblemParameters
     warm_start: FloatArray | None
     rng: np.random.Generator
+    p: FloatArray | None = None
+    """``params`` packed (:meth:`RHCProblem.pack`), when the caller has it already."""
 
 
 def solve_fleet(solver: Solver, jobs: Sequence[FleetJob]) -> list[SolveResult]:

@@ -17,7 +17,14 @@ import numpy.typing as npt
 
 from rhc_toolbox.codegen import CompiledLibrary, compile_library
 from rhc_toolbox.options import PSOOptions
-from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem, map_particles
+from rhc_toolbox.problem import (
+    BatchEvaluator,
+    BufferedFunction,
+    ProblemParameters,
+    RHCProblem,
+    map_particles,
+)
+from rhc_toolbox.simd import UnsupportedOperationError, lane_source
 from rhc_toolbox.solvers.base import FleetJob, SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
@@ -258,10 +265,23 @@ class CompiledFleet:
         return best, best_cost, seconds, wall
 
 
+def _lane_cost(functions: SwarmFunctions) -> str:
+    """The lane form of the swarm cost (:mod:`rhc_toolbox.simd`) with the driver's
+    defines, or "" when the cost has an operation with no lane form."""
+    name = f"{functions.cost.name()}_lanes"
+    try:
+        source = lane_source(functions.cost, name)
+    except UnsupportedOperationError:
+        return ""
+    defines = [f"#define RHC_LANE_COST {name}", f"#define RHC_COST_D {functions.cost.nnz_in(0)}"]
+    return "\n".join([source, *defines])
+
+
 def _driver_source(functions: SwarmFunctions) -> str:
     defines = [
         f"#define RHC_MODE {int(functions.mode)}",
         f"#define RHC_COST {functions.cost.name()}",
+        _lane_cost(functions),
     ]
     if functions.repair is not None:
         defines.append(f"#define RHC_REPAIR {functions.repair.name()}")
@@ -309,7 +329,7 @@ class SwarmBackend:
         )
         self.driver = CompiledSwarm(self.library, problem.n_z) if self.library else None
         self.fleet = CompiledFleet(self.library) if self.library else None
-        self._fleet_costs: dict[int, ca.Function] = {}
+        self._fleet_costs: dict[int, BufferedFunction] = {}
         self._cost = self.evaluator(functions.cost, n)
         self._repair = self.evaluator(functions.repair, n) if functions.repair else None
 
@@ -406,7 +426,7 @@ class SwarmBackend:
             return [self.solve(job.params, job.warm_start, job.rng) for job in jobs]
         start = time.perf_counter()
         problem, k, d = self.problem, len(jobs), self.problem.n_z
-        P = np.stack([problem.pack(job.params) for job in jobs])
+        P = np.stack([problem.pack(job.params) if job.p is None else job.p for job in jobs])
         X = np.zeros((k, self.options.particles, d))
         seeds = np.zeros(k, dtype=np.uint64)
         warms, has_warm = np.zeros((k, d)), np.zeros(k, dtype=np.int32)
@@ -419,15 +439,17 @@ class SwarmBackend:
                 warms[v], has_warm[v] = warm, 1
         best, _, seconds, wall = self._fleet_run(X, P, seeds, warms, has_warm)
         if k not in self._fleet_costs:
-            self._fleet_costs[k] = problem.cost.map(k)
-        costs = np.asarray(self._fleet_costs[k](best.T, P.T), dtype=float).ravel()
+            self._fleet_costs[k] = BufferedFunction(problem.cost.map(k))
+        costs = self._fleet_costs[k](best.T, P.T)[0].ravel()
+        inputs = np.ascontiguousarray(best.reshape(k, 2, -1).transpose(0, 2, 1))  # split
+        clocks = [Clock() for _ in range(k)]
+        for clock, driver_seconds in zip(clocks, seconds, strict=True):
+            self._add_driver_times(clock, driver_seconds)
         share = (time.perf_counter() - start - wall.sum()) / k
-        results = []
-        for v in range(k):
-            clock = Clock()
-            self._add_driver_times(clock, seconds[v])
-            results.append(self._result(best[v], float(costs[v]), float(wall[v]) + share, clock))
-        return results
+        return [
+            self._result(inputs[v], float(costs[v]), float(wall[v]) + share, clocks[v])
+            for v in range(k)
+        ]
 
     def particle_costs(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """What this backend ranks particles by: (costs, the particles as ranked).
@@ -484,17 +506,18 @@ class SwarmBackend:
                 self.options, rng,
             )  # fmt: skip
         cost = problem.evaluate_cost(outcome.best, p)
-        return self._result(outcome.best, cost, time.perf_counter() - start, clock)
+        inputs = problem.split(outcome.best)
+        return self._result(inputs, cost, time.perf_counter() - start, clock)
 
-    def _result(self, best: FloatArray, cost: float, wall: float, clock: Clock) -> SolveResult:
-        """The result of one solve: ``best`` with its shared ``cost``, the component times
-        of ``clock`` (ms) and ``optimisation`` as the rest of ``wall``."""
+    def _result(self, inputs: FloatArray, cost: float, wall: float, clock: Clock) -> SolveResult:
+        """The result of one solve: ``inputs`` (M × 2) with their shared ``cost``, the
+        component times of ``clock`` (ms) and ``optimisation`` as the rest of ``wall``."""
         components = {k: 1e3 * v for k, v in clock.items()}
         if components:
             components["optimisation"] = 1e3 * wall - sum(components.values())
         L = self.options.generations
         return SolveResult(
-            inputs=self.problem.split(best),
+            inputs=inputs,
             cost=cost,
             status=SolveStatus.SUCCESS if np.isfinite(cost) else SolveStatus.NUMERICAL_ERROR,
             iterations=L,

@@ -6,6 +6,9 @@
  *              2: (J, n) = COST(z); if n > 0: z = REPAIR(z), J = COST(z)  (smc-pso)
  *   RHC_COST, RHC_REPAIR  names of generated functions of (z, p); in modes 1 and 2
  *   COST has a second output, the number of colliding steps (the collision check).
+ *   RHC_LANE_COST (optional) name of the lane form of COST (rhc_toolbox.simd.lane_source):
+ *              the objective then evaluates RHC_W particles per call with it, and COST
+ *              alone is never called for the ranking (one implementation ranks them all).
  *   RHC_SMC    (optional) name of smc.penultimate_function: enables the SMC
  *              initialisation of Alg. 2 (rhc_smc_initialise, rhc_smc_pso_run);
  *              RHC_SMC_OUT is the length of its output (the weight last).
@@ -80,6 +83,8 @@ typedef struct {
   casadi_real** res;
   casadi_int* iw;
   casadi_real* w;
+  double* lane; /* RHC_LANE_COST: RHC_W rows of the widest d, then 2 RHC_W outputs */
+  int* rows;    /* RHC_LANE_COST: indices of the rows gathered into `lane` */
 } rhc_work;
 
 static int rhc_work_alloc(rhc_work* wk) {
@@ -98,12 +103,74 @@ static int rhc_work_alloc(rhc_work* wk) {
   wk->res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
   wk->iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
   wk->w = malloc(sizeof(casadi_real) * (size_t)(w + 1));
-  return wk->arg && wk->res && wk->iw && wk->w ? 0 : 1;
+#ifdef RHC_LANE_COST
+  wk->lane = malloc(sizeof(double) * (size_t)RHC_W * (size_t)(RHC_COST_D + 2));
+  wk->rows = malloc(sizeof(int) * (size_t)RHC_W);
+#else
+  wk->lane = NULL;
+  wk->rows = NULL;
+#endif
+  return wk->arg && wk->res && wk->iw && wk->w
+#ifdef RHC_LANE_COST
+         && wk->lane && wk->rows
+#endif
+         ? 0 : 1;
 }
 
 static void rhc_work_free(rhc_work* wk) {
-  free(wk->arg); free(wk->res); free(wk->iw); free(wk->w);
+  free(wk->arg); free(wk->res); free(wk->iw); free(wk->w); free(wk->lane); free(wk->rows);
 }
+
+#ifdef RHC_LANE_COST
+/* COST of the `m` (1..RHC_W) rows of X listed in wk->rows, through the lane code: the
+ * rows are gathered into wk->lane (unused lanes repeat the first row) and the outputs
+ * scattered back to J and count. */
+static void rhc_lane_gather(rhc_work* wk, int m, int d, const double* X, const double* p,
+                            double* J, double* count) {
+  double *Z = wk->lane, *outJ = Z + (size_t)RHC_W * RHC_COST_D, *outN = outJ + RHC_W;
+  int l;
+  for (l = 0; l < RHC_W; ++l)
+    memcpy(Z + (size_t)l * d, X + (size_t)wk->rows[l < m ? l : 0] * d, sizeof(double) * (size_t)d);
+#if RHC_MODE > 0
+  RHC_LANE_COST(Z, d, p, outJ, outN);
+#else
+  RHC_LANE_COST(Z, d, p, outJ);
+  (void)outN;
+#endif
+  for (l = 0; l < m; ++l) {
+    J[wk->rows[l]] = outJ[l];
+#if RHC_MODE > 0
+    count[wk->rows[l]] = outN[l];
+#endif
+  }
+  (void)count;
+}
+
+/* COST of particles `first`..n-1 whose count is positive (all of them when `only_colliding`
+ * is 0), RHC_W at a time: full blocks straight from X, the rest gathered. */
+static void rhc_lane_eval(rhc_work* wk, int first, int n, int d, const double* X,
+                          const double* p, double* J, double* count, int only_colliding) {
+  int i = first, m = 0;
+  if (!only_colliding) {
+    for (; i + RHC_W <= n; i += RHC_W) {
+#if RHC_MODE > 0
+      RHC_LANE_COST(X + (size_t)i * d, d, p, J + i, count + i);
+#else
+      RHC_LANE_COST(X + (size_t)i * d, d, p, J + i);
+#endif
+    }
+  }
+  for (; i < n; ++i) {
+    if (only_colliding && !(count[i] > 0)) continue;
+    wk->rows[m++] = i;
+    if (m == RHC_W) {
+      rhc_lane_gather(wk, m, d, X, p, J, count);
+      m = 0;
+    }
+  }
+  if (m > 0) rhc_lane_gather(wk, m, d, X, p, J, count);
+}
+#endif
 
 /* Objective of all n particles; z rows may be repaired in place.
  * seconds[0]: evaluation with the fused collision check (mode 2), seconds[1]: repair. */
@@ -123,6 +190,9 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
     seconds[1] += t1 - t0;
   }
 #endif
+#ifdef RHC_LANE_COST
+  rhc_lane_eval(wk, 0, n, d, X, p, J, count, 0);
+#else
   for (i = 0; i < n; ++i) {
     wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = J + i;
 #if RHC_MODE > 0
@@ -130,6 +200,7 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
 #endif
     if (RHC_COST(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
   }
+#endif
 #if RHC_MODE == 2
   t1 = rhc_now();
   seconds[0] += t1 - t0;
@@ -139,10 +210,15 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
         wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = tmp; wk->res[1] = &flag;
         if (RHC_REPAIR(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
         memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
+#ifndef RHC_LANE_COST
         wk->arg[0] = X + (size_t)i * d; wk->res[0] = J + i; wk->res[1] = count + i;
         if (RHC_COST(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+#endif
       }
     }
+#ifdef RHC_LANE_COST
+    rhc_lane_eval(wk, 0, n, d, X, p, J, count, 1); /* the repaired particles */
+#endif
     seconds[1] += rhc_now() - t1;
   }
 #endif
@@ -186,20 +262,22 @@ static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double
     r1 = r0 + nd;
     yg = Y + (size_t)g * d;
     for (i = 0; i < n; ++i) {
+      /* branch-free (selects), so the compiler vectorises it; same operations as before */
+      double* restrict Xi = X + (size_t)i * d;
+      double* restrict Vi = V + (size_t)i * d;
+      const double* restrict Yi = Y + (size_t)i * d;
+      const double* restrict q0 = r0 + (size_t)i * d;
+      const double* restrict q1 = r1 + (size_t)i * d;
       for (j = 0; j < d; ++j) {
-        k = (size_t)i * d + j;
-        double v = V[k] * w;
-        v = v + (c1 * r0[k]) * (Y[k] - X[k]);
-        v = v + (c2 * r1[k]) * (yg[j] - X[k]);
-        if (v < -vmax[j]) v = -vmax[j];
-        if (v > vmax[j]) v = vmax[j];
-        double x = X[k] + v;
-        if (x < lower[j] || x > upper[j]) {
-          x = x < lower[j] ? lower[j] : upper[j];
-          v *= -0.5;
-        }
-        X[k] = x;
-        V[k] = v;
+        double v = Vi[j] * w;
+        v = v + (c1 * q0[j]) * (Yi[j] - Xi[j]);
+        v = v + (c2 * q1[j]) * (yg[j] - Xi[j]);
+        v = v < -vmax[j] ? -vmax[j] : v;
+        v = v > vmax[j] ? vmax[j] : v;
+        double x = Xi[j] + v;
+        int below = x < lower[j], above = x > upper[j];
+        Vi[j] = (below | above) ? v * -0.5 : v;
+        Xi[j] = below ? lower[j] : (above ? upper[j] : x);
       }
     }
     if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds))) goto done;

@@ -9,6 +9,7 @@ import pytest
 from rhc_toolbox.bench import limit_loop, load_scenario_like
 from rhc_toolbox.cli import main
 from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.simd import lane_width
 
 
 def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
@@ -26,6 +27,9 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
         assert row["limit"]["of"] == row["solver"] and row["limit"]["reps"] == 20
         assert 0 < row["limit"]["min_ms"] <= row["limit_ms"] == row["limit"]["ms"]
         assert row["vs_limit"] == pytest.approx(row["median_ms"] / row["limit_ms"])
+        # the lane limit: the lane cost, ceil(50 / W) calls per generation
+        assert row["limit"]["lane_calls"] == 51 * -(-50 // lane_width())
+        assert row["vs_lane_limit"] == pytest.approx(row["median_ms"] / row["limit"]["lane_ms"])
     assert rows["pso", 10]["limit"]["cost_calls"] == 51 * 50
     assert rows["pso", 10]["limit"]["initialisation_calls"] == 0
     assert rows["smc-pso", 10]["limit"]["cost_calls"] == 51 * 50

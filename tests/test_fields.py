@@ -46,7 +46,7 @@ GOLDEN_RUNS = [
 def test_gauss_markov_is_bit_for_bit_the_recorded_runs(
     solver: str, estimator: str, duration: float
 ) -> None:
-    # Recorded at d315119 (before current fields) by tests/data/make_golden.py.
+    # Recorded by tests/data/make_golden.py (its docstring says when each entry was).
     scenario = load_scenario("paper-square", duration=duration)
     result = simulate(scenario, solver=solver, estimator=estimator, seed=3)
     key = f"{solver}_{estimator}"

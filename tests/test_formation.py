@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rhc_toolbox import layout
-from rhc_toolbox.formation import Formation, shift_trajectory
+from rhc_toolbox.formation import Formation, shift_trajectories, shift_trajectory, unwrap_rows
 from rhc_toolbox.reference import PolylineReference
 from rhc_toolbox.scenario import (
     FormationConfig,
@@ -120,3 +122,27 @@ def test_fleet_batched_desired_motion_equals_the_per_vehicle_form_bit_for_bit() 
             assert np.array_equal(batch.eta_d[j, :, :2], single[:-1])
         assert batch.eta_d.shape == (n, M + 1, 3) and batch.omega_d.shape == (n, M)
         assert (batch.u_d <= 2.0).all() and (np.abs(batch.omega_d) <= 1.5).all()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    scale=st.sampled_from([0.3, 3.0, 10.0]),
+    jumps=st.booleans(),
+)
+def test_unwrap_rows_is_numpy_unwrap(seed: int, scale: float, jumps: bool) -> None:
+    """Bit for bit, jumps of exactly ±π (numpy's ambiguous boundary) included."""
+    rng = np.random.default_rng(seed)
+    angles = np.cumsum(rng.normal(scale=scale, size=(4, 12)), axis=1)
+    if jumps:
+        angles[:, 1::3] = angles[:, 0::3][:, : angles[:, 1::3].shape[1]] + np.pi
+    np.testing.assert_array_equal(unwrap_rows(angles), np.unwrap(angles, axis=1))
+
+
+def test_shift_trajectories_is_shift_trajectory_per_vehicle() -> None:
+    rng = np.random.default_rng(6)
+    for points in (3, 5, 8):  # shorter, equal and longer than the broadcasts
+        broadcasts = rng.normal(size=(3, 5, 3))
+        fleet = shift_trajectories(broadcasts, points)
+        for j in range(3):
+            np.testing.assert_array_equal(fleet[j], shift_trajectory(broadcasts[j], points))

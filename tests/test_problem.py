@@ -151,3 +151,59 @@ def test_terminal_plan_holds_eq19_and_stays_finite(problem: RHCProblem) -> None:
     broken = ProblemParameters(**{**params.__dict__, "current": np.array([np.nan, 0.0])})
     z = problem.terminal_plan(broken)
     assert np.isfinite(z).all() and np.all(z >= problem.lower) and np.all(z <= problem.upper)
+
+
+def random_params(problem: RHCProblem, rng: np.random.Generator) -> ProblemParameters:
+    M, n_o = problem.horizon, problem.settings.n_others
+    return ProblemParameters(
+        eta0=rng.normal(size=3),
+        eta_d=rng.normal(size=(M + 1, 3)),
+        u_d=rng.normal(size=M + 1),
+        omega_d=rng.normal(size=M),
+        current=rng.normal(size=2),
+        others=rng.normal(size=(n_o, M + 1, 2)),
+    )
+
+
+def test_pack_fleet_rows_are_pack_and_views_read_back(problem: RHCProblem) -> None:
+    rng = np.random.default_rng(3)
+    fleet = [random_params(problem, rng) for _ in range(5)]
+    fields = ("eta0", "eta_d", "u_d", "omega_d", "current", "others")
+    stacked = [np.stack([getattr(q, f) for q in fleet]) for f in fields]
+    P, views = problem.pack_fleet(*stacked)
+    for row, view, params in zip(P, views, fleet, strict=True):
+        np.testing.assert_array_equal(row, problem.pack(params))
+        np.testing.assert_array_equal(problem.pack(view), row)
+        for f in fields:
+            np.testing.assert_array_equal(getattr(view, f), getattr(params, f))
+    assert not P.flags.writeable and not views[0].others.flags.writeable
+    with pytest.raises(ValueError, match="pack_fleet: u_d"):
+        problem.pack_fleet(*stacked[:2], stacked[2][:, :-1], *stacked[3:])
+
+
+def test_rollout_reads_only_the_pose_and_current(problem: RHCProblem) -> None:
+    rng = np.random.default_rng(4)
+    params = random_params(problem, rng)
+    z = problem.clip(rng.normal(size=problem.n_z))
+    (p,) = problem.rollout_parameters(params.eta0[None], params.current[None])
+    np.testing.assert_array_equal(
+        problem.trajectory(z, p), problem.trajectory(z, problem.pack(params))
+    )
+
+
+def test_buffered_function_is_the_function_call() -> None:
+    import casadi as ca
+
+    from rhc_toolbox.problem import BufferedFunction
+
+    x, y = ca.SX.sym("x", 3, 4), ca.SX.sym("y", 2, 4)
+    f = ca.Function("f", [x, y], [ca.vertcat(ca.sin(x) * 2, y), ca.sum1(x)])
+    call = BufferedFunction(f)
+    rng = np.random.default_rng(5)
+    for _ in range(3):  # the buffers are reused between calls
+        X, Y = rng.normal(size=(3, 4)), rng.normal(size=(2, 4))
+        for got, want in zip(call(X, Y), f(X, Y), strict=True):
+            np.testing.assert_array_equal(got, np.asarray(want))
+    sparse = ca.Function("s", [x], [ca.SX(ca.Sparsity.diag(3))])
+    with pytest.raises(ValueError, match="not dense"):
+        BufferedFunction(sparse)

@@ -1,8 +1,11 @@
 """Record short paper-scenario runs (seed 3) as reference for bit-for-bit checks.
 
-pso, rhpso and ipopt entries are as they were at d315119; the smc-pso entries were
+pso and ipopt entries are as they were at d315119; the smc-pso entries were
 re-recorded when the SMC initialisation moved into the compiled driver (issue 14: new
-random streams). These are the reference for the bit-for-bit checks of the
+random streams), and the rhpso entries when the compiled swarms began to rank
+particles with the lane code of rhc_toolbox.simd (its sin/cos differ from the C
+library's in the last bit now and then; pso and smc-pso stayed bit for bit). These are
+the reference for the bit-for-bit checks of the
 current-field seam. Run from the project root: ``python tests/data/make_golden.py
 [SOLVER ...]``; with solver names, only their entries are re-recorded and the others are
 kept from the existing file. Re-record only when a change is meant to move results, and
