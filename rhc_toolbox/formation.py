@@ -314,7 +314,7 @@ class Formation:
         """
         # Written with few numpy calls (this runs every control step): np.diff as
         # a[1:] − a[:-1], linalg.norm as √(x·x + y·y), the same operations either way.
-        times = t + dt * np.arange(horizon + 2)
+        times: FloatArray = t + dt * np.arange(horizon + 2, dtype=np.float64)
         pose = self.reference.pose(times)
         p_d = self._positions_all(times, pose, positions)  # (N, M+2, 2)
         velocity = (p_d[:, 1:] - p_d[:, :-1]) / dt  # steps 0..M
@@ -375,7 +375,8 @@ def shift_trajectory(trajectory: FloatArray, n_points: int) -> FloatArray:
         (n_points, d): rows 1.. of ``trajectory``, extrapolated linearly with the last
         step's increment when more points are asked for (Alg. 1 lines 1, 17).
     """
-    return shift_trajectories(trajectory[None], n_points)[0]
+    shifted: FloatArray = shift_trajectories(trajectory[None], n_points)[0]
+    return shifted
 
 
 def shift_trajectories(trajectories: FloatArray, n_points: int) -> FloatArray:
@@ -390,4 +391,5 @@ def shift_trajectories(trajectories: FloatArray, n_points: int) -> FloatArray:
         return np.array(shifted[:, :n_points], dtype=float)
     ahead = np.arange(1, n_points - shifted.shape[1] + 1)[None, :, None]
     extra = shifted[:, -1][:, None] + step[:, None] * ahead
-    return np.concatenate([shifted, extra], axis=1)
+    out: FloatArray = np.concatenate([shifted, extra], axis=1)
+    return out

@@ -165,9 +165,9 @@ class _Emitter:
         ins = f.instruction_input(k)
         out = f.instruction_output(k)
         if op not in LANE_OPS:
-            names = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+            op_names = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
             raise UnsupportedOperationError(
-                f"{f.name()}: operation {names.get(op, op)} has no lane form"
+                f"{f.name()}: operation {op_names.get(op, op)} has no lane form"
             )
         if op == ca.OP_CONST:
             self.define(out[0], repr(float(f.instruction_constant(k))), False)

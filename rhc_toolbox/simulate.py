@@ -519,7 +519,7 @@ class ClosedLoop:
         self.current_true = self.currents.velocity(self.eta[:, :2], (k + 1) * dt)
         previous, self.measured = self.pose, self.measure(self.eta)
         self.pose = self._control_pose(self.measured, previous, inputs, estimate)
-        missing = ~np.isfinite(self.measured[:, :2]).all(axis=1)  # is_missing per vehicle
+        missing = np.asarray(~np.isfinite(self.measured[:, :2]).all(axis=1), dtype=bool)
         for j, est in enumerate(self.estimators):
             est.predict(StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], dt))
             est.update(self.measured[j])
