@@ -158,6 +158,7 @@ class GaussMarkovCurrent:
         self.direction_mean = rng.uniform(*self.direction_band, size=n_vehicles)
         self.speed = self.speed_mean.copy()
         self.direction = self.direction_mean.copy()
+        self._velocity: tuple[FloatArray, FloatArray, FloatArray] | None = None
 
     @functools.cached_property
     def _noise_scales(self) -> tuple[float, float]:
@@ -169,11 +170,18 @@ class GaussMarkovCurrent:
         )
 
     def velocity(self) -> FloatArray:
-        """Current velocities V_c = [V cos ψ_c, V sin ψ_c] per vehicle, shape (N, 2)."""
-        out = np.empty((self.speed.size, 2))
-        np.multiply(self.speed, np.cos(self.direction), out=out[:, 0])
-        np.multiply(self.speed, np.sin(self.direction), out=out[:, 1])
-        return out
+        """Current velocities V_c = [V cos ψ_c, V sin ψ_c] per vehicle, shape (N, 2).
+
+        Computed once per state — per pair of ``speed`` and ``direction`` arrays, which
+        :meth:`step` replaces (the loop asks twice per step) — and returned as a copy.
+        """
+        cached = self._velocity
+        if cached is None or cached[0] is not self.speed or cached[1] is not self.direction:
+            out = np.empty((self.speed.size, 2))
+            np.multiply(self.speed, np.cos(self.direction), out=out[:, 0])
+            np.multiply(self.speed, np.sin(self.direction), out=out[:, 1])
+            cached = self._velocity = (self.speed, self.direction, out)
+        return cached[2].copy()
 
     def step(self) -> None:
         """Advance one step of Eq. 31 (DESIGN.md form) and clip to the bands."""

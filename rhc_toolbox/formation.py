@@ -112,6 +112,33 @@ class DesiredHorizons:
 
 
 @dataclass(frozen=True)
+class ReferenceFrames:
+    """The position-independent part of Eq. 2 over the times of S horizons
+    (:meth:`Formation.reference_frames`); :meth:`at` gives one horizon's.
+
+    Attributes
+    ----------
+    times
+        Times t_k + mδt, m = 0..M+1, shape (S, K) (or (K,) for one horizon).
+    psi_r
+        Reference headings ψ_r at ``times``, (S, K).
+    base
+        μ_j(p_r + R(ψ_r)p_j) per vehicle, (S, N, K, 2).
+    relative
+        R(ψ_r)(p_j − p_i) for the i in neighbour slot r of vehicle j, (S, R, N, K, 2).
+    """
+
+    times: FloatArray
+    psi_r: FloatArray
+    base: FloatArray
+    relative: FloatArray
+
+    def at(self, s: int) -> ReferenceFrames:
+        """Horizon ``s``'s frames (views)."""
+        return ReferenceFrames(self.times[s], self.psi_r[s], self.base[s], self.relative[s])
+
+
+@dataclass(frozen=True)
 class Formation:
     """Patterns with a time schedule, the neighbor graph and the reference path.
 
@@ -235,26 +262,43 @@ class Formation:
             Believed positions of every vehicle at ``times``, shape (N, K, 2).
         """
         t = np.atleast_1d(np.asarray(times, dtype=float))
-        return self._positions_all(t, self.reference.pose(t), positions)
+        return self._positions_from(self.reference_frames(t[None]).at(0), positions)
 
-    def _positions_all(
-        self, t: FloatArray, pose: tuple[FloatArray, FloatArray], positions: FloatArray
-    ) -> FloatArray:
-        """:meth:`desired_positions_all` with the reference ``pose`` at ``t`` given."""
-        p_r, psi_r = pose
+    def reference_frames(self, times: FloatArray) -> ReferenceFrames:
+        """The part of Eq. 2 that does not depend on the vehicles' positions, at the times
+        (S × K) of S horizons at once (a loop computes many steps ahead; each row gives
+        the same numbers as computing it alone)."""
+        S, K = times.shape
+        p_r, psi_r = self.reference.pose(times.ravel())
         c, s = np.cos(psi_r), np.sin(psi_r)
-        own = self.offsets_at(t).transpose(1, 0, 2)  # (N, K, 2)
-        mu, count = self._weights
-        total = mu * (p_r[None] + _rotate_cs(own, c, s))
-        for present, i in self._slot_masks:
+        own = self.offsets_at(times.ravel()).transpose(1, 0, 2)  # (N, S·K, 2)
+        mu, _ = self._weights
+        base = mu * (p_r[None] + _rotate_cs(own, c, s))
+        relative = [_rotate_cs(own - own[i], c, s) for _, i in self._slot_masks]
+        N = self.n_vehicles
+        return ReferenceFrames(
+            times=times,
+            psi_r=psi_r.reshape(S, K),
+            base=base.reshape(N, S, K, 2).transpose(1, 0, 2, 3),
+            relative=np.stack(relative).reshape(len(relative), N, S, K, 2).transpose(2, 0, 1, 3, 4)
+            if relative
+            else np.zeros((S, 0, N, K, 2)),
+        )
+
+    def _positions_from(self, frames: ReferenceFrames, positions: FloatArray) -> FloatArray:
+        """:meth:`desired_positions_all` from one horizon's frames (``frames.at(s)``):
+        (Σ_{i∈N_j}(p_i + R(ψ_r)(p_j − p_i)) + μ_j(p_r + R(ψ_r)p_j)) / (|N_j| + μ_j)."""
+        _, count = self._weights
+        total = frames.base
+        for (present, i), relative in zip(self._slot_masks, frames.relative, strict=True):
             added = total + positions[i]
-            added = added + _rotate_cs(own - own[i], c, s)
+            added = added + relative
             total = np.where(present, added, total)
         return np.asarray(total / count, dtype=float)
 
     @functools.cached_property
     def _weights(self) -> tuple[FloatArray, FloatArray]:
-        """μ_j and |N_j| + μ_j, shaped (N, 1, 1) for :meth:`_positions_all`."""
+        """μ_j and |N_j| + μ_j, shaped (N, 1, 1) for :meth:`_positions_from`."""
         mu = np.asarray(self.mu, dtype=float)[:, None, None]
         count = np.array([len(n) for n in self.neighbors], dtype=float) + mu[:, 0, 0]
         return mu, count[:, None, None]
@@ -312,15 +356,22 @@ class Formation:
             Believed positions of every vehicle at t_k + mδt for m = 0..M+1,
             shape (N, M+2, 2) (neighbors' shifted broadcasts, Alg. 1 line 1).
         """
+        times: FloatArray = t + dt * np.arange(horizon + 2, dtype=np.float64)
+        return self.desired_horizons_at(self.reference_frames(times[None]).at(0), dt, positions)
+
+    def desired_horizons_at(
+        self, frames: ReferenceFrames, dt: float, positions: FloatArray
+    ) -> DesiredHorizons:
+        """:meth:`desired_horizons` from the horizon's :meth:`reference_frames` (one row,
+        ``.at(s)``), computed ahead for many steps: the same numbers."""
         # Written with few numpy calls (this runs every control step): np.diff as
         # a[1:] − a[:-1], linalg.norm as √(x·x + y·y), the same operations either way.
-        times: FloatArray = t + dt * np.arange(horizon + 2, dtype=np.float64)
-        pose = self.reference.pose(times)
-        p_d = self._positions_all(times, pose, positions)  # (N, M+2, 2)
+        horizon = len(frames.times) - 2
+        p_d = self._positions_from(frames, positions)  # (N, M+2, 2)
         velocity = (p_d[:, 1:] - p_d[:, :-1]) / dt  # steps 0..M
         vx, vy = velocity[..., 0], velocity[..., 1]
         speed = np.sqrt(vx * vx + vy * vy)
-        psi = unwrap_rows(np.where(speed > _STILL, np.arctan2(vy, vx), pose[1][:-1]))
+        psi = unwrap_rows(np.where(speed > _STILL, np.arctan2(vy, vx), frames.psi_r[:-1]))
         rate = (psi[:, 1:] - psi[:, :-1]) / dt
         eta_d = np.empty((len(p_d), horizon + 1, 3))
         eta_d[..., :2] = p_d[:, :-1]

@@ -225,32 +225,32 @@ class RHCProblem:
                 )
         P = np.concatenate([np.reshape(a, (K, -1)) for a, _, _ in parts], axis=1)
         P.flags.writeable = False
-        views = [np.split(row, self._offsets[1:-1]) for row in P]
+        o = self._offsets
         params = [
             ProblemParameters(
-                eta0=v[0],
-                eta_d=v[1].reshape(M + 1, 3),
-                u_d=v[2],
-                omega_d=v[3],
-                current=v[4],
-                others=v[5].reshape(n_o, M + 1, 2),
+                eta0=row[o[0] : o[1]],
+                eta_d=row[o[1] : o[2]].reshape(M + 1, 3),
+                u_d=row[o[2] : o[3]],
+                omega_d=row[o[3] : o[4]],
+                current=row[o[4] : o[5]],
+                others=row[o[5] : o[6]].reshape(n_o, M + 1, 2),
             )
-            for v in views
+            for row in P
         ]
         return P, params
 
     @functools.cached_property
-    def _offsets(self) -> npt.NDArray[np.int_]:
+    def _offsets(self) -> tuple[int, ...]:
         """Start of every :class:`ProblemParameters` field in ``p``, and n_p last."""
         M, n_o = self.horizon, self.settings.n_others
         sizes = [3, 3 * (M + 1), M + 1, M, 2, 2 * n_o * (M + 1)]
-        return np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        return tuple(int(x) for x in np.concatenate([[0], np.cumsum(sizes)]))
 
     def rollout_parameters(self, eta0: FloatArray, current: FloatArray) -> FloatArray:
         """Parameter vectors (K × n_p) for :attr:`rollout` of K vehicles: the rollout
         reads only η⁰ and V̂_c from ``p`` (Eq. 1 from the measured pose), so the other
         entries are left zero. ``eta0`` is (K, 3), ``current`` (K, 2)."""
-        at = int(self._offsets[4])  # where the current starts in p (see pack)
+        at = self._offsets[4]  # where the current starts in p (see pack)
         P = np.zeros((len(eta0), self.n_p))
         P[:, :3] = eta0
         P[:, at : at + 2] = current

@@ -48,7 +48,7 @@ from rhc_toolbox.estimators import (
     make_estimator,
 )
 from rhc_toolbox.fields import make_field
-from rhc_toolbox.formation import DesiredHorizon, Formation, shift_trajectories
+from rhc_toolbox.formation import DesiredHorizon, Formation, ReferenceFrames, shift_trajectories
 from rhc_toolbox.problem import BufferedFunction, ProblemParameters, RHCProblem
 from rhc_toolbox.result import SimulationResult, Snapshot
 from rhc_toolbox.scenario import Scenario
@@ -57,6 +57,8 @@ from rhc_toolbox.solvers.base import FleetJob, solve_fleet
 from rhc_toolbox.stability import warn_if_violated
 
 FloatArray = npt.NDArray[np.float64]
+FRAME_CHUNK = 64
+"""Control steps whose reference frames the loop computes at once."""
 
 
 def believed_positions(broadcasts: FloatArray, horizon: int) -> FloatArray:
@@ -409,6 +411,7 @@ class ClosedLoop:
             [[i for i in range(N) if i != j] for j in range(N)], dtype=np.intp
         ).reshape(N, N - 1)
         self._plan_z = np.zeros((N, self.problem.n_z))  # the plans as decision vectors
+        self._frame_chunk: tuple[int, ReferenceFrames | None] = (0, None)
         self.measured = self.measure(self.eta)
         self.pose = self._control_pose(self.measured, None, None, None)
         for j, est in enumerate(self.estimators):
@@ -437,6 +440,18 @@ class ClosedLoop:
             pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * inputs[j, 1]]
         return pose
 
+    def _frames(self, k: int) -> ReferenceFrames:
+        """Step ``k``'s reference frames (Eq. 2's position-independent part), computed
+        for ``FRAME_CHUNK`` steps at a time: the times t_k + mδt as the step forms them."""
+        first, frames = self._frame_chunk
+        if frames is None or not first <= k < first + len(frames.times):
+            steps = np.arange(k, min(k + FRAME_CHUNK, self.steps))
+            ahead = self.dt * np.arange(self.horizon + 2, dtype=np.float64)
+            times = (steps * self.dt)[:, None] + ahead[None, :]  # as t = k·δt; t + mδt
+            first, frames = k, self.formation.reference_frames(times)
+            self._frame_chunk = (first, frames)
+        return frames.at(k - first)
+
     def _collision_terms(
         self, params: ProblemParameters, keep: npt.NDArray[np.bool_] | None
     ) -> tuple[ProblemParameters, int]:
@@ -461,13 +476,10 @@ class ClosedLoop:
         believed = believed_positions(self.broadcasts, M)
         estimate = self._estimates()
         traces = np.array([covariance_trace(est) for est in self.estimators])
-        inputs = np.zeros((N, 2))
         fallbacks = np.zeros(N, dtype=bool)
         collision_others = np.zeros(N, dtype=int)
-        plans = np.empty((N, problem.n_z))
-        results: list[SolveResult] = []
         snapshots: list[Snapshot] = []
-        horizons = self.formation.desired_horizons(t, dt, M, believed)  # fleet-batched
+        horizons = self.formation.desired_horizons_at(self._frames(k), dt, believed)
         reachable = (
             reach.reachable_fleet(self.pose, estimate, believed[:, : M + 1], problem.settings)
             if self.collision_slots
@@ -494,16 +506,16 @@ class ClosedLoop:
         for n_others, members in groups.items():  # one fleet-batched call per problem
             batch = solve_fleet(self.backend_for(n_others), [job for _, job in members])
             solved.update((j, result) for (j, _), result in zip(members, batch, strict=True))
-        for j in range(N):
-            result, params = solved[j], every[j]
-            plan = result.inputs
-            if not (result.status.ok and np.isfinite(plan).all()):
-                plan = _fallback_plan(self.plans[j], params, problem)
-                fallbacks[j] = True
-            self.plans[j] = plan
-            inputs[j] = plan[0]
-            results.append(result)
-            plans[j] = problem.join(plan)
+        results = [solved[j] for j in range(N)]
+        all_plans = np.stack([result.inputs for result in results])  # (N, M, 2)
+        usable = np.isfinite(all_plans).all(axis=(1, 2))
+        usable &= np.array([result.status.ok for result in results])
+        for failed in np.flatnonzero(~usable).tolist():  # fall back to a safe plan
+            all_plans[failed] = _fallback_plan(self.plans[failed], every[failed], problem)
+            fallbacks[failed] = True
+        self.plans = list(all_plans)
+        inputs = all_plans[:, 0].copy()
+        plans = all_plans.transpose(0, 2, 1).reshape(N, -1)  # problem.join of each plan
         # every vehicle's broadcast prediction from one mapped rollout (fleet-batched)
         packed = problem.rollout_parameters(self.pose, estimate)
         predicted = self._fleet_rollout(plans.T, packed.T)[0].T.reshape(N, M + 1, 3)
