@@ -447,7 +447,8 @@ def bench_memory(scenario: Scenario, solver: str, solves: int) -> dict[str, Any]
 
 
 def bench_pyswarms(scenario: Scenario, repeats: int) -> dict[str, Any] | None:
-    """pyswarms' GlobalBestPSO on the same shared cost and swarm size as ``pso``.
+    """pyswarms' GlobalBestPSO on the same shared cost and swarm size as ``pso``, timed
+    alternately with ``pso`` (one solve of each per repeat).
 
     Two ways of giving pyswarms the cost: ``casadi`` — the problem's CasADi Function
     mapped over the swarm and called with numpy arrays, the ordinary way to use it;
@@ -471,11 +472,11 @@ def bench_pyswarms(scenario: Scenario, repeats: int) -> dict[str, Any] | None:
         "compiled": lambda X: compiled(np.ascontiguousarray(X), p),
     }
     rng = np.random.default_rng(0)
-    ours = [pso.solve(params, None, rng).wall_time_s for _ in range(repeats)]
-    report: dict[str, Any] = {"pso_median_ms": 1e3 * statistics.median(ours)}
-    for label, objective in objectives.items():
-        theirs = []
-        for _ in range(repeats):
+    ours: list[float] = []
+    theirs: dict[str, list[float]] = {label: [] for label in objectives}
+    for _ in range(repeats):  # interleaved, so a shared machine's load falls on all alike
+        ours.append(pso.solve(params, None, rng).wall_time_s)
+        for label, objective in objectives.items():
             swarm = GlobalBestPSO(
                 n_particles=options.particles,
                 dimensions=problem.n_z,
@@ -484,9 +485,11 @@ def bench_pyswarms(scenario: Scenario, repeats: int) -> dict[str, Any] | None:
             )
             start = time.perf_counter()
             swarm.optimize(objective, iters=options.generations, verbose=False)
-            theirs.append(time.perf_counter() - start)
-        report[f"pyswarms_{label}_median_ms"] = 1e3 * statistics.median(theirs)
-        report[f"speedup_vs_{label}"] = statistics.median(theirs) / statistics.median(ours)
+            theirs[label].append(time.perf_counter() - start)
+    report: dict[str, Any] = {"pso_median_ms": 1e3 * statistics.median(ours)}
+    for label, times in theirs.items():
+        report[f"pyswarms_{label}_median_ms"] = 1e3 * statistics.median(times)
+        report[f"speedup_vs_{label}"] = statistics.median(times) / statistics.median(ours)
     return report
 
 

@@ -356,7 +356,12 @@ class RHCProblem:
     # -- numerical helpers ----------------------------------------------------------
     def evaluate_cost(self, z: npt.ArrayLike, p: FloatArray) -> float:
         """The shared cost J(z, p) of Eq. 10 (collision penalty included)."""
-        return float(self.cost(np.asarray(z, dtype=float), p))
+        return float(self._cost_call(z, p)[0][0, 0])
+
+    @functools.cached_property
+    def _cost_call(self) -> BufferedFunction:
+        """:attr:`cost` on bound buffers (the same evaluation, no DM conversion)."""
+        return BufferedFunction(self.cost)
 
     def trajectory(self, z: npt.ArrayLike, p: FloatArray) -> FloatArray:
         """Predicted poses η^0..η^M for decision vector ``z``, shape (M+1, 3)."""

@@ -509,10 +509,11 @@ class ClosedLoop:
         results = [solved[j] for j in range(N)]
         all_plans = np.stack([result.inputs for result in results])  # (N, M, 2)
         usable = np.isfinite(all_plans).all(axis=(1, 2))
-        usable &= np.array([result.status.ok for result in results])
-        for failed in np.flatnonzero(~usable).tolist():  # fall back to a safe plan
-            all_plans[failed] = _fallback_plan(self.plans[failed], every[failed], problem)
-            fallbacks[failed] = True
+        if not (usable.all() and all(result.status.ok for result in results)):
+            usable &= np.array([result.status.ok for result in results])
+            for failed in np.flatnonzero(~usable).tolist():  # fall back to a safe plan
+                all_plans[failed] = _fallback_plan(self.plans[failed], every[failed], problem)
+                fallbacks[failed] = True
         self.plans = list(all_plans)
         inputs = all_plans[:, 0].copy()
         plans = all_plans.transpose(0, 2, 1).reshape(N, -1)  # problem.join of each plan
@@ -590,14 +591,15 @@ class Recorder:
         self.desired_peaks[k] = step.desired_peaks
         self.covariance_trace[k] = step.covariance_trace
         self.measurement_missing[k] = step.measurement_missing
-        for j, result in enumerate(step.results):
-            self.solve_times[k, j] = result.wall_time_s
-            self.costs[k, j] = result.cost
-            self.statuses[k, j] = result.status.value
-            for name, ms in result.components_ms.items():
-                if name not in self.components:
-                    self.components[name] = np.zeros((K, N))
-                self.components[name][k, j] = ms
+        results = step.results
+        self.solve_times[k] = [result.wall_time_s for result in results]
+        self.costs[k] = [result.cost for result in results]
+        self.statuses[k] = [result.status.value for result in results]
+        names = dict.fromkeys(name for result in results for name in result.components_ms)
+        for name in names:  # a vehicle without the component keeps 0 there
+            if name not in self.components:
+                self.components[name] = np.zeros((K, N))
+            self.components[name][k] = [r.components_ms.get(name, 0.0) for r in results]
         self.snapshots.extend(step.snapshots)
         self.states[k + 1] = step.state
         self.current_true[k + 1] = step.current_true
