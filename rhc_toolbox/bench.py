@@ -123,13 +123,14 @@ done:
 
 #ifdef LIMIT_LANE_COST
 /* The lane limit: LIMIT_LANE_COST (RHC_W particles a call) called n_blocks times and
- * LIMIT_INIT n_init times per repetition, on blocks of rows cycled from Z. */
+ * the initialisation n_init times per repetition (LIMIT_LANE_INIT, RHC_W candidates a
+ * call, when defined; else LIMIT_INIT), on blocks of rows cycled from Z. */
 CASADI_SYMBOL_EXPORT int rhc_limit_lane_run(int n_blocks, int n_init, int n_z, int d,
                                             const double* Z, const double* p, int reps,
                                             double* seconds, double* sink) {
   casadi_int a, r, i, w;
   int k, c, status = 1, blocks = n_z / RHC_W;
-  double acc = 0.0, out[64], outJ[RHC_W], outN[RHC_W];
+  double acc = 0.0, out[64], outJ[RHC_W], outN[RHC_W], init_out[64 * RHC_W];
   const casadi_real** arg;
   casadi_real** res;
   casadi_int* iw;
@@ -150,7 +151,12 @@ CASADI_SYMBOL_EXPORT int rhc_limit_lane_run(int n_blocks, int n_init, int n_z, i
 #endif
       acc += outJ[0];
     }
-#ifdef LIMIT_INIT
+#if defined(LIMIT_LANE_INIT)
+    for (c = 0; c < n_init; ++c) { /* n_init counts lane calls here */
+      LIMIT_LANE_INIT(Z + (size_t)(c % blocks) * RHC_W * d, d, p, init_out);
+      acc += init_out[0];
+    }
+#elif defined(LIMIT_INIT)
     for (c = 0; c < n_init; ++c) {
       arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out;
       if (LIMIT_INIT(arg, res, iw, work, 0)) goto done;
@@ -162,7 +168,7 @@ CASADI_SYMBOL_EXPORT int rhc_limit_lane_run(int n_blocks, int n_init, int n_z, i
   *sink = acc;
   status = 0;
 done:
-  (void)outN; (void)out;
+  (void)outN; (void)out; (void)init_out;
   free(arg); free(res); free(iw); free(work);
   return status;
 }
@@ -190,12 +196,14 @@ class LimitLoop:
         init_calls: int,
         seed: int,
         lane_run: Any = None,
+        lane_init_calls: int = 0,
     ) -> None:
         self._run = run
         self._lane_run = lane_run
         self.cost_calls = cost_calls
         self.initialisation_calls = init_calls
         self.lane_calls = (cost_calls // particles) * -(-particles // lane_width())
+        self.lane_initialisation_calls = lane_init_calls
         self._Z = uniform_particles(
             particles, problem.lower, problem.upper, np.random.default_rng(seed)
         )
@@ -224,7 +232,8 @@ class LimitLoop:
                 f"#define LIMIT_INIT {init.name()}",
                 f"#define LIMIT_INIT_WORK {init.name()}_work",
             ]
-        try:  # the lane form the driver ranks particles with (rhc_toolbox.simd)
+        lane_init_calls = 0
+        try:  # the lane forms the driver uses (rhc_toolbox.simd)
             lanes = lane_source(functions.cost, "limit_lane_cost")
             defines += [
                 lanes,
@@ -233,6 +242,17 @@ class LimitLoop:
             ]
         except UnsupportedOperationError:
             lanes = ""
+        if lanes and init is not None:
+            try:
+                defines += [
+                    lane_source(init, "limit_lane_init", header=False),
+                    "#define LIMIT_LANE_INIT limit_lane_init",
+                ]
+                W = lane_width()
+                lane_init_calls = options.smc_iterations * -(-options.candidates // W)
+                lane_init_calls += -(-n // W)
+            except UnsupportedOperationError:
+                lane_init_calls = init_calls  # the scalar function, in the lane loop too
         library = compile_library(
             [functions.cost, *([init] if init is not None else [])],
             f"rhc_limit_{solver.replace('-', '_')}",
@@ -248,7 +268,7 @@ class LimitLoop:
             entry.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
             entry.restype = c_int
         lane_run = entries[1] if lanes else None
-        loop = cls(entries[0], problem, n, (L + 1) * n, init_calls, seed, lane_run)
+        loop = cls(entries[0], problem, n, (L + 1) * n, init_calls, seed, lane_run, lane_init_calls)
         loop._p[:] = problem.pack(initial_snapshot(scenario))
         return loop
 
@@ -259,9 +279,12 @@ class LimitLoop:
         if lanes and self._lane_run is None:
             raise ValueError("this backend's cost has no lane form")
         seconds = np.zeros(reps)
-        run, calls = (self._lane_run, self.lane_calls) if lanes else (self._run, self.cost_calls)
+        if lanes:
+            run, calls, init = self._lane_run, self.lane_calls, self.lane_initialisation_calls
+        else:
+            run, calls, init = self._run, self.cost_calls, self.initialisation_calls
         status = run(
-            calls, self.initialisation_calls, len(self._Z), self._d,
+            calls, init, len(self._Z), self._d,
             self._Z.ctypes.data, self._p.ctypes.data, reps, seconds.ctypes.data,
             self._sink.ctypes.data,
         )  # fmt: skip
@@ -299,6 +322,7 @@ def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dic
         "reps": reps,
         "lane_ms": None if lane is None else 1e3 * float(np.median(lane)),
         "lane_calls": loop.lane_calls if loop.has_lanes else None,
+        "lane_initialisation_calls": loop.lane_initialisation_calls if loop.has_lanes else None,
     }
 
 

@@ -17,8 +17,9 @@ decision vector ``z`` in the lanes and the shared parameters ``p`` broadcast:
   C library (tested against numpy, also next to the zeros);
   lanes with |x| ≥ 1e5 are recomputed with the C library's functions.
 
-Only the instructions the problem's costs use are supported (:data:`LANE_OPS`); any
-other raises :class:`UnsupportedOperationError`, and callers keep the scalar code.
+Other math functions (``exp``, ``atan2``, …) run lane by lane through the C library,
+bit for bit as in the scalar code. An operation outside :data:`LANE_OPS` raises
+:class:`UnsupportedOperationError`, and callers keep the scalar code.
 """
 
 from __future__ import annotations
@@ -45,6 +46,18 @@ _UNARY_LANE = {
     ca.OP_FABS: "__builtin_fabs",
     ca.OP_SQRT: "__builtin_sqrt",
 }
+_LIBM_UNARY = {
+    ca.OP_EXP: "exp",
+    ca.OP_LOG: "log",
+    ca.OP_TAN: "tan",
+    ca.OP_ASIN: "asin",
+    ca.OP_ACOS: "acos",
+    ca.OP_ATAN: "atan",
+    ca.OP_SINH: "sinh",
+    ca.OP_COSH: "cosh",
+    ca.OP_TANH: "tanh",
+}
+_LIBM_BINARY = {ca.OP_ATAN2: "atan2", ca.OP_POW: "pow", ca.OP_FMOD: "fmod"}
 _UNARY_SCALAR = {
     ca.OP_CEIL: "ceil",
     ca.OP_FLOOR: "floor",
@@ -58,6 +71,8 @@ LANE_OPS = frozenset(
     | {ca.OP_COS, ca.OP_FMIN, ca.OP_FMAX, ca.OP_IF_ELSE_ZERO, ca.OP_ASSIGN, ca.OP_NOT}
     | set(_BINARY)
     | set(_LOGIC)
+    | set(_LIBM_UNARY)
+    | set(_LIBM_BINARY)
     | set(_COMPARE)
     | set(_UNARY_LANE)
 )
@@ -209,6 +224,10 @@ class _Emitter:
             self.slot[out[0]] = (self.trig[x][op == ca.OP_COS], True)
         elif op in _UNARY_LANE:
             self.lane_map(out[0], names, lambda e: f"{_UNARY_LANE[op]}({e[0]})")
+        elif op in _LIBM_UNARY:  # the C library's function, lane by lane
+            self.lane_map(out[0], names, lambda e: f"{_LIBM_UNARY[op]}({e[0]})")
+        elif op in _LIBM_BINARY:
+            self.lane_map(out[0], names, lambda e: f"{_LIBM_BINARY[op]}({e[0]}, {e[1]})")
         elif op in _COMPARE:
             self.lane_map(out[0], names, lambda e: f"({e[0]} {_COMPARE[op]} {e[1]}) ? 1.0 : 0.0")
         elif op == ca.OP_NOT:
@@ -231,6 +250,10 @@ class _Emitter:
         x = names[0]
         if op in _UNARY_SCALAR:
             self.define(out, f"{_UNARY_SCALAR[op]}({x})", False)
+        elif op in _LIBM_UNARY:
+            self.define(out, f"{_LIBM_UNARY[op]}({x})", False)
+        elif op in _LIBM_BINARY:
+            self.define(out, f"{_LIBM_BINARY[op]}({x}, {names[1]})", False)
         elif op in _COMPARE:
             self.define(out, f"({x} {_COMPARE[op]} {names[1]}) ? 1.0 : 0.0", False)
         elif op == ca.OP_NOT:
@@ -243,26 +266,31 @@ class _Emitter:
             self.define(out, f"{'fmin' if op == ca.OP_FMIN else 'fmax'}({x}, {names[1]})", False)
 
 
-def lane_source(function: ca.Function, name: str, width: int | None = None) -> str:
+def lane_source(
+    function: ca.Function, name: str, width: int | None = None, header: bool = True
+) -> str:
     """C source of ``name``: ``function`` of (z, p, …) for ``width`` particles per call.
 
     The emitted ``int name(const double* Z, int stride, const double* arg1, …,
     double* res0, …)`` reads particle ``l``'s ``z`` at ``Z + l·stride``, the shared
     inputs ``arg1…`` as CasADi's code does (NULL reads as zeros), and writes output
-    ``i`` of particle ``l`` (each output one scalar) to ``res_i[l]``. It returns 0.
+    ``i`` of particle ``l`` (its nonzeros, dense) to ``res_i + l·nnz_i``. It returns 0.
+
+    With ``header=False`` the shared declarations (vector types, the lanes' sincos) are
+    left out, for a second lane function in the same file.
 
     Raises
     ------
     UnsupportedOperationError
         For an operation outside :data:`LANE_OPS`.
     ValueError
-        If ``function`` is not an SX Function or an output is not one scalar.
+        If ``function`` is not an SX Function or an output is not dense.
     """
     if not function.is_a("SXFunction"):
         raise ValueError(f"{function.name()}: lane code needs an SX Function")
     for i in range(function.n_out()):
-        if function.nnz_out(i) != 1:
-            raise ValueError(f"{function.name()}: output {i} is not one scalar")
+        if not function.sparsity_out(i).is_dense():
+            raise ValueError(f"{function.name()}: output {i} is not dense")
     width = lane_width() if width is None else width
     emitter = _Emitter(function)
     for k in range(function.n_instructions()):
@@ -276,12 +304,18 @@ def lane_source(function: ca.Function, name: str, width: int | None = None) -> s
     body.append("  for (l = 0; l < RHC_W; ++l) {")
     body += [f"    z{j}[l] = Z[(long)l * stride + {j}];" for j in range(d)]
     body.append("  }")
-    body += [f"  rhc_vd out{i}_0 = rhc_splat(0.0);" for i in range(n_out)]
+    sizes = [function.nnz_out(i) for i in range(n_out)]
+    body += [
+        f"  rhc_vd out{i}_{k} = rhc_splat(0.0);" for i in range(n_out) for k in range(sizes[i])
+    ]
     body += emitter.lines
-    for i in range(n_out):
-        body.append(f"  for (l = 0; l < RHC_W; ++l) res{i}[l] = out{i}_0[l];")
+    for i in range(n_out):  # particle l's output i at res_i + l·nnz_i (row-major)
+        for k in range(sizes[i]):
+            body.append(
+                f"  for (l = 0; l < RHC_W; ++l) res{i}[l * {sizes[i]} + {k}] = out{i}_{k}[l];"
+            )
     body += ["  (void)l;", "  return 0;", "}"]
-    return "\n".join([_header(width), *body, ""])
+    return "\n".join([_header(width) if header else "", *body, ""])
 
 
 class LaneFunction:
@@ -308,7 +342,8 @@ class LaneFunction:
         return None if library is None else cls(function, library.cdll, name)
 
     def __call__(self, Z: npt.ArrayLike, *shared: npt.ArrayLike) -> list[FloatArray]:
-        """Outputs (each of shape (n,)) for particles ``Z`` (n × nnz of input 0)."""
+        """Outputs for particles ``Z`` (n × nnz of input 0): (n,) for a scalar output,
+        (n, nnz) otherwise."""
         Z = np.ascontiguousarray(Z, dtype=float)
         n, d = Z.shape
         if d != self.function.nnz_in(0) or len(shared) != self._n_shared:
@@ -323,10 +358,11 @@ class LaneFunction:
         padded[:n] = Z
         for b in range(blocks):  # a short last block repeats its first particle
             padded[max(n, b * W) : (b + 1) * W] = Z[b * W] if b * W < n else 0.0
-        outs = [np.zeros(blocks * W) for _ in range(self.function.n_out())]
+        sizes = [self.function.nnz_out(i) for i in range(self.function.n_out())]
+        outs = [np.zeros((blocks * W, size)) for size in sizes]
         for b in range(blocks):
             pointers = [padded[b * W :].ctypes.data, ctypes.c_int(d)]
             pointers += [a.ctypes.data for a in args]
             pointers += [o[b * W :].ctypes.data for o in outs]
             self._call(*[ctypes.c_void_p(p) if isinstance(p, int) else p for p in pointers])
-        return [o[:n].copy() for o in outs]
+        return [o[:n, 0].copy() if o.shape[1] == 1 else o[:n].copy() for o in outs]

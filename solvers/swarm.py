@@ -265,23 +265,31 @@ class CompiledFleet:
         return best, best_cost, seconds, wall
 
 
-def _lane_cost(functions: SwarmFunctions) -> str:
-    """The lane form of the swarm cost (:mod:`rhc_toolbox.simd`) with the driver's
-    defines, or "" when the cost has an operation with no lane form."""
-    name = f"{functions.cost.name()}_lanes"
-    try:
-        source = lane_source(functions.cost, name)
-    except UnsupportedOperationError:
-        return ""
-    defines = [f"#define RHC_LANE_COST {name}", f"#define RHC_COST_D {functions.cost.nnz_in(0)}"]
-    return "\n".join([source, *defines])
+def _lane_code(functions: SwarmFunctions) -> str:
+    """The lane forms (:mod:`rhc_toolbox.simd`) of the swarm cost and, for smc-pso, of
+    the Alg. 2 candidate function, with the driver's defines; "" for a function with an
+    operation that has no lane form (the driver then calls the scalar one)."""
+    parts: list[str] = []
+    wanted = [(functions.cost, "RHC_LANE_COST")]
+    if functions.initialise is not None:
+        wanted.append((functions.initialise, "RHC_SMC_LANES"))
+    for function, macro in wanted:
+        name = f"{function.name()}_lanes"
+        try:
+            parts.append(lane_source(function, name, header=not parts))
+        except UnsupportedOperationError:
+            continue
+        parts.append(f"#define {macro} {name}")
+    if parts:
+        parts.append(f"#define RHC_COST_D {functions.cost.nnz_in(0)}")
+    return "\n".join(parts)
 
 
 def _driver_source(functions: SwarmFunctions) -> str:
     defines = [
         f"#define RHC_MODE {int(functions.mode)}",
         f"#define RHC_COST {functions.cost.name()}",
-        _lane_cost(functions),
+        _lane_code(functions),
     ]
     if functions.repair is not None:
         defines.append(f"#define RHC_REPAIR {functions.repair.name()}")

@@ -9,6 +9,7 @@
  *   RHC_LANE_COST (optional) name of the lane form of COST (rhc_toolbox.simd.lane_source):
  *              the objective then evaluates RHC_W particles per call with it, and COST
  *              alone is never called for the ranking (one implementation ranks them all).
+ *   RHC_SMC_LANES (optional) the lane form of RHC_SMC, used for Alg. 2's candidates.
  *   RHC_SMC    (optional) name of smc.penultimate_function: enables the SMC
  *              initialisation of Alg. 2 (rhc_smc_initialise, rhc_smc_pso_run);
  *              RHC_SMC_OUT is the length of its output (the weight last).
@@ -22,6 +23,11 @@
 #include <string.h>
 #include <time.h>
 
+#ifdef RHC_W
+#define RHC_W_OR_1 RHC_W
+#else
+#define RHC_W_OR_1 1
+#endif
 #define RHC_CAT2(a, b) a##b
 #define RHC_CAT(a, b) RHC_CAT2(a, b)
 
@@ -352,6 +358,25 @@ CASADI_SYMBOL_EXPORT void rhc_systematic_resample(int n, const double* weights, 
   rhc_resample(n, weights, u0, out_indices);
 }
 
+#if defined(RHC_SMC) && defined(RHC_SMC_LANES)
+/* RHC_SMC of `count` rows (stride d) into out (count x RHC_SMC_OUT) through its lane form,
+ * RHC_W rows a call; a short last block is padded with copies of its first row. */
+static void rhc_smc_lanes(int count, int d, const double* rows, const double* p, double* out,
+                          double* pad, double* lane_out) {
+  int i = 0, l, m;
+  for (; i + RHC_W <= count; i += RHC_W)
+    RHC_SMC_LANES(rows + (size_t)i * d, d, p, out + (size_t)i * RHC_SMC_OUT);
+  if (i < count) {
+    m = count - i;
+    for (l = 0; l < RHC_W; ++l)
+      memcpy(pad + (size_t)l * d, rows + (size_t)(i + (l < m ? l : 0)) * d,
+             sizeof(double) * (size_t)d);
+    RHC_SMC_LANES(pad, d, p, lane_out);
+    memcpy(out + (size_t)i * RHC_SMC_OUT, lane_out, sizeof(double) * (size_t)m * RHC_SMC_OUT);
+  }
+}
+#endif
+
 #ifdef RHC_SMC
 /* Alg. 2 (smc.SMCInitialiser, operation for operation) into X (n x 2M).
  * C candidates, R rounds. Random numbers: pre-drawn arrays as smc.SMCRandoms lays them
@@ -364,14 +389,25 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
   int d = 2 * M, nf = 2 * (M - 1), i, j, f, q, rows = C, round, status = 1;
   size_t k;
   double out[RHC_SMC_OUT];
-  /* one block: A, B (C x d), w (C), scale (d); then index, chosen (C), column (nf) */
+  /* one block: A, B (C x d), w (C), scale (d); with the lane form also its outputs
+   * (max(C, n) x RHC_SMC_OUT), a pad (RHC_W x d) and one call's outputs; then index,
+   * chosen (C), column (nf) */
   size_t doubles = (size_t)C * d * 2 + (size_t)C + (size_t)d;
-  double *block = malloc(doubles * sizeof(double) + (size_t)(2 * C + nf + 1) * sizeof(int));
-  double *A, *B, *w, *scale;
+#ifdef RHC_SMC_LANES
+  size_t lanes = (size_t)(C > n ? C : n) * RHC_SMC_OUT + (size_t)RHC_W * (d + RHC_SMC_OUT);
+#else
+  size_t lanes = 0;
+#endif
+  double *block = malloc((doubles + lanes) * sizeof(double) + (size_t)(2 * C + nf + 1) * sizeof(int));
+  double *A, *B, *w, *scale, *outs, *pad, *lane_out;
   int *index, *chosen, *column;
   if (!block) return 1;
   A = block; B = A + (size_t)C * d; w = B + (size_t)C * d; scale = w + C;
-  index = (int*)(block + doubles); chosen = index + C; column = chosen + C;
+  outs = scale + d;
+  pad = outs + (size_t)(C > n ? C : n) * RHC_SMC_OUT;
+  lane_out = pad + (size_t)RHC_W_OR_1 * d;
+  index = (int*)(block + doubles + lanes); chosen = index + C; column = chosen + C;
+  (void)outs; (void)pad; (void)lane_out;
   for (f = 0, j = 0; j < d; ++j) {
     if (j != M - 1 && j != d - 1) column[f++] = j;
     scale[j] = jitter * (upper[j] - lower[j]);
@@ -383,11 +419,16 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
   for (round = 0; round < R; ++round) {
     double total = 0.0, u0;
     int last = round == R - 1, needed = n;
+#ifdef RHC_SMC_LANES
+    rhc_smc_lanes(C, d, A, p, outs, pad, lane_out); /* Eq. 26 weights, Eq. 27 factor */
+    for (i = 0; i < C; ++i) w[i] = outs[(size_t)i * RHC_SMC_OUT + RHC_SMC_OUT - 1];
+#else
     for (i = 0; i < C; ++i) { /* Eq. 26 kernel weights with the Eq. 27 factor */
       wk->arg[0] = A + (size_t)i * d; wk->arg[1] = p; wk->res[0] = out;
       if (RHC_SMC(wk->arg, wk->res, wk->iw, wk->w, 0)) { status = 2; goto done; }
       w[i] = out[RHC_SMC_OUT - 1]; /* the last output: the weight */
     }
+#endif
     for (i = 0; i < C; ++i) total = total + w[i];
     if (!isfinite(total) || total <= 0) {
       for (i = 0; i < C; ++i) w[i] = 1.0 / (double)C;
@@ -424,6 +465,15 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
     }
     { double* t = A; A = B; B = t; }
   }
+#ifdef RHC_SMC_LANES
+  memcpy(X, A, (size_t)n * d * sizeof(double)); /* the last input from Eq. 19 */
+  rhc_smc_lanes(n, d, X, p, outs, pad, lane_out);
+  for (i = 0; i < n; ++i) {
+    X[(size_t)i * d + M - 1] = outs[(size_t)i * RHC_SMC_OUT + 3];
+    X[(size_t)i * d + d - 1] = outs[(size_t)i * RHC_SMC_OUT + 4];
+  }
+  (void)out;
+#else
   for (i = 0; i < n; ++i) { /* the last input from Eq. 19 */
     double* row = X + (size_t)i * d;
     memcpy(row, A + (size_t)i * d, (size_t)d * sizeof(double));
@@ -432,6 +482,7 @@ static int rhc_smc_init(rhc_work* wk, int n, int C, int M, int R, const double* 
     row[M - 1] = out[3];
     row[d - 1] = out[4];
   }
+#endif
   status = 0;
 done:
   free(block);

@@ -34,6 +34,11 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert rows["pso", 10]["limit"]["initialisation_calls"] == 0
     assert rows["smc-pso", 10]["limit"]["cost_calls"] == 51 * 50
     assert rows["smc-pso", 10]["limit"]["initialisation_calls"] == 100 * 3 + 50
+    W = lane_width()  # Alg. 2's candidates through their lane form too
+    assert rows["smc-pso", 10]["limit"]["lane_initialisation_calls"] == 3 * -(-100 // W) + -(
+        -50 // W
+    )
+    assert rows["pso", 10]["limit"]["lane_initialisation_calls"] == 0
     assert set(rows["smc-pso", 10]["components_ms"]) >= {
         "initialisation",
         "collision_check",

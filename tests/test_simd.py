@@ -100,6 +100,7 @@ def test_shared_only_instructions_run_as_scalars_and_agree() -> None:
         ca.ceil(z[0] / 2) - ca.floor(z[1]) + ca.fabs(z[0]) + ca.sqrt(ca.fabs(z[1])),
         -z[0] / (p[1] + 3) - (z[0] == p[0]) + (z[1] != p[2]),
         ca.logic_and(z[0] > 0, z[1] > 0) + ca.logic_or(z[0] > 1, p[0] > 1) + ca.logic_not(z[1] > 0),
+        ca.exp(z[0] / 4) + ca.atan2(z[1], z[0]) + ca.exp(p[1]) + ca.tanh(z[1]),
     ]
     f = ca.Function("mixed", [z, p], outs)
     lanes = LaneFunction.build(f)
@@ -117,13 +118,25 @@ def test_shared_only_instructions_run_as_scalars_and_agree() -> None:
 
 def test_unsupported_operations_and_shapes_are_refused() -> None:
     z, p = ca.SX.sym("z", 2), ca.SX.sym("p", 1)
-    with pytest.raises(UnsupportedOperationError, match="OP_ATAN2"):
-        lane_source(ca.Function("bearing", [z, p], [ca.atan2(z[1], z[0])]), "f")
-    with pytest.raises(ValueError, match="not one scalar"):
-        lane_source(ca.Function("two", [z, p], [z]), "f")
+    with pytest.raises(UnsupportedOperationError, match="OP_ERFINV"):
+        lane_source(ca.Function("inverse", [z, p], [ca.erfinv(z[0])]), "f")
+    with pytest.raises(ValueError, match="not dense"):
+        lane_source(ca.Function("sparse", [z, p], [ca.SX(ca.Sparsity.diag(2))]), "f")
     zm, pm = ca.MX.sym("z", 2), ca.MX.sym("p", 1)
     with pytest.raises(ValueError, match="SX Function"):
         lane_source(ca.Function("mx", [zm, pm], [ca.sumsqr(zm)]), "f")
+
+
+def test_vector_outputs_are_row_major_per_particle() -> None:
+    z, p = ca.SX.sym("z", 3), ca.SX.sym("p", 2)
+    f = ca.Function("vec", [z, p], [ca.vertcat(z[0] * p[0], ca.cos(z[1]), z[2] - p[1]), z[0]])
+    lanes = LaneFunction.build(f)
+    assert lanes is not None
+    Z = np.random.default_rng(2).normal(size=(11, 3))
+    vec, first = lanes(Z, [2.0, 0.5])
+    assert vec.shape == (11, 3) and first.shape == (11,)
+    np.testing.assert_allclose(vec, np.asarray(f.map(11)(Z.T, [2.0, 0.5])[0]).T, rtol=1e-15)
+    np.testing.assert_array_equal(first, Z[:, 0])
 
 
 def test_lane_width_is_a_power_of_two() -> None:

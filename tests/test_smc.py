@@ -189,7 +189,10 @@ def test_compiled_initialisation_is_the_reference(
         solver = compiled_smc
     assert solver.library is not None
     compiled = CompiledSMC(solver.library, problem, options)
-    # the reference on the same compiled per-candidate function: bit for bit
+    # the reference on the same compiled per-candidate function; the driver evaluates
+    # the candidates through their lane form (rhc_toolbox.simd), whose sin/cos may differ
+    # from the C library's in the last bit: the same particles to rounding, and the same
+    # resampled candidates (a different choice would differ by far more than 1e-12)
     function = solver.library.function("smc_penultimate")
     same = SMCInitialiser(
         problem,
@@ -204,7 +207,7 @@ def test_compiled_initialisation_is_the_reference(
         rng = np.random.default_rng(seed)
         randoms = same.draw(rng)
         X_c = compiled.initialise(p, seed, randoms)
-        np.testing.assert_array_equal(X_c, same(params, p, rng, randoms))
+        np.testing.assert_allclose(X_c, same(params, p, rng, randoms), rtol=0, atol=1e-12)
         # the VM rollout agrees with the compiled one to rounding (test_codegen)
         np.testing.assert_allclose(X_c, virtual(params, p, rng, randoms), rtol=0, atol=1e-12)
 
