@@ -161,7 +161,7 @@ class RHCProblem:
         self.n_p = 3 + 3 * (M + 1) + (M + 1) + M + 2 + 2 * settings.n_others * (M + 1)
         self.lower = np.concatenate([np.full(M, settings.u_min), np.full(M, -settings.omega_max)])
         self.upper = np.concatenate([np.full(M, settings.u_max), np.full(M, settings.omega_max)])
-        self._batches: dict[tuple[str, int, int], BatchEvaluator] = {}
+        self._batches: dict[tuple[str, int, int], tuple[ca.Function, BatchEvaluator]] = {}
         self._build()
 
     @classmethod
@@ -396,9 +396,12 @@ class RHCProblem:
         """
         fun = getattr(self, function) if isinstance(function, str) else function
         key = (fun.name(), id(fun), n)
-        if key not in self._batches:
-            self._batches[key] = BatchEvaluator(map_particles(fun, n), n)
-        return self._batches[key]
+        entry = self._batches.get(key)
+        # the entry holds the Function, so its id cannot be reused by another one while
+        # cached (a collected Function's id could otherwise return a stale evaluator)
+        if entry is None or entry[0] is not fun:
+            entry = self._batches[key] = (fun, BatchEvaluator(map_particles(fun, n), n))
+        return entry[1]
 
 
 def map_particles(function: ca.Function, n: int) -> ca.Function:

@@ -207,3 +207,17 @@ def test_buffered_function_is_the_function_call() -> None:
     sparse = ca.Function("s", [x], [ca.SX(ca.Sparsity.diag(3))])
     with pytest.raises(ValueError, match="not dense"):
         BufferedFunction(sparse)
+
+
+def test_batch_cache_never_serves_another_function(problem: RHCProblem) -> None:
+    """Functions of the same name built one after another (each dropped before the next,
+    as the SMC tests build the candidate function per option set) are each evaluated as
+    themselves: a collected Function's id must not hit the cache."""
+    import casadi as ca
+
+    z, p = problem.symbols.z, problem.symbols.p
+    Z, P = np.ones((3, problem.n_z)), np.zeros(problem.n_p)
+    for scale in range(1, 30):
+        f = ca.Function("same_name", [z, p], [scale * ca.sum1(z)])
+        np.testing.assert_allclose(problem.batch(f, 3)(Z, P), scale * problem.n_z)
+        del f
