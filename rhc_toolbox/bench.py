@@ -80,18 +80,75 @@ static void rhc_limit_work(casadi_int* a, casadi_int* r, casadi_int* i, casadi_i
   (void)a1; (void)r1; (void)i1; (void)w1;
 }
 
-/* seconds[k]: wall time of repetition k; *sink: sum of the first outputs (kept so the
- * calls cannot be dropped). Returns 0 on success. */
-CASADI_SYMBOL_EXPORT int rhc_limit_run(int n_cost, int n_init, int n_z, int d, const double* Z,
-                                       const double* p, int reps, double* seconds,
-                                       double* sink) {
+/* One repetition's evaluations: the scalar cost n_cost times or, with `lanes`, the lane
+ * cost n_cost times (RHC_W particles a call); then the initialisation n_init times
+ * (through its lane form with `lanes` when there is one). Returns 0 on success. */
+static int rhc_limit_once(int lanes, int n_cost, int n_init, int n_z, int d, const double* Z,
+                          const double* p, const casadi_real** arg, casadi_real** res,
+                          casadi_int* iw, casadi_real* work, double* acc) {
+  int c, blocks = 1;
+  double out[64];
+#ifdef LIMIT_LANE_COST
+  double outJ[RHC_W], outN[RHC_W];
+  blocks = n_z / RHC_W;
+  if (lanes) {
+    for (c = 0; c < n_cost; ++c) {
+#if LIMIT_LANE_OUTS > 1
+      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ, outN);
+#else
+      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ);
+#endif
+      *acc += outJ[0];
+    }
+  }
+  (void)outN;
+#endif
+  if (!lanes) {
+    for (c = 0; c < n_cost; ++c) {
+      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out; res[1] = out + 1;
+      if (LIMIT_COST(arg, res, iw, work, 0)) return 2;
+      *acc += out[0];
+    }
+  }
+#ifdef LIMIT_LANE_INIT
+  if (lanes) { /* n_init counts lane calls here */
+    double init_out[64 * RHC_W];
+    for (c = 0; c < n_init; ++c) {
+      LIMIT_LANE_INIT(Z + (size_t)(c % blocks) * RHC_W * d, d, p, init_out);
+      *acc += init_out[0];
+    }
+    return 0;
+  }
+#endif
+#ifdef LIMIT_INIT
+  for (c = 0; c < n_init; ++c) {
+    arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out;
+    if (LIMIT_INIT(arg, res, iw, work, 0)) return 2;
+    *acc += out[0];
+  }
+#endif
+  (void)blocks; (void)n_init;
+  return 0;
+}
+
+/* `reps` repetitions of rhc_limit_once; seconds[k]: wall time of repetition k; *sink: sum
+ * of the first outputs (kept so the calls cannot be dropped). `lanes` needs the lane
+ * cost and at least RHC_W rows in Z. Returns 0 on success. */
+CASADI_SYMBOL_EXPORT int rhc_limit_run(int lanes, int n_cost, int n_init, int n_z, int d,
+                                       const double* Z, const double* p, int reps,
+                                       double* seconds, double* sink) {
   casadi_int a, r, i, w;
-  int k, c, status = 1;
-  double acc = 0.0, out[64];
+  int k, status = 1;
+  double acc = 0.0;
   const casadi_real** arg;
   casadi_real** res;
   casadi_int* iw;
   casadi_real* work;
+#ifdef LIMIT_LANE_COST
+  if (lanes && n_z < RHC_W) return 1;
+#else
+  if (lanes) return 1;
+#endif
   rhc_limit_work(&a, &r, &i, &w);
   arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
   res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
@@ -100,18 +157,9 @@ CASADI_SYMBOL_EXPORT int rhc_limit_run(int n_cost, int n_init, int n_z, int d, c
   if (!arg || !res || !iw || !work) goto done;
   for (k = 0; k < reps; ++k) {
     double t0 = rhc_limit_now();
-    for (c = 0; c < n_cost; ++c) {
-      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out; res[1] = out + 1;
-      if (LIMIT_COST(arg, res, iw, work, 0)) goto done;
-      acc += out[0];
-    }
-#ifdef LIMIT_INIT
-    for (c = 0; c < n_init; ++c) {
-      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out;
-      if (LIMIT_INIT(arg, res, iw, work, 0)) goto done;
-      acc += out[0];
-    }
-#endif
+    if ((status = rhc_limit_once(lanes, n_cost, n_init, n_z, d, Z, p, arg, res, iw, work,
+                                 &acc)))
+      goto done;
     seconds[k] = rhc_limit_now() - t0;
   }
   *sink = acc;
@@ -120,59 +168,6 @@ done:
   free(arg); free(res); free(iw); free(work);
   return status;
 }
-
-#ifdef LIMIT_LANE_COST
-/* The lane limit: LIMIT_LANE_COST (RHC_W particles a call) called n_blocks times and
- * the initialisation n_init times per repetition (LIMIT_LANE_INIT, RHC_W candidates a
- * call, when defined; else LIMIT_INIT), on blocks of rows cycled from Z. */
-CASADI_SYMBOL_EXPORT int rhc_limit_lane_run(int n_blocks, int n_init, int n_z, int d,
-                                            const double* Z, const double* p, int reps,
-                                            double* seconds, double* sink) {
-  casadi_int a, r, i, w;
-  int k, c, status = 1, blocks = n_z / RHC_W;
-  double acc = 0.0, out[64], outJ[RHC_W], outN[RHC_W], init_out[64 * RHC_W];
-  const casadi_real** arg;
-  casadi_real** res;
-  casadi_int* iw;
-  casadi_real* work;
-  rhc_limit_work(&a, &r, &i, &w);
-  arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
-  res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
-  iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
-  work = malloc(sizeof(casadi_real) * (size_t)(w + 1));
-  if (!arg || !res || !iw || !work || blocks < 1) goto done;
-  for (k = 0; k < reps; ++k) {
-    double t0 = rhc_limit_now();
-    for (c = 0; c < n_blocks; ++c) {
-#if LIMIT_LANE_OUTS > 1
-      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ, outN);
-#else
-      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ);
-#endif
-      acc += outJ[0];
-    }
-#if defined(LIMIT_LANE_INIT)
-    for (c = 0; c < n_init; ++c) { /* n_init counts lane calls here */
-      LIMIT_LANE_INIT(Z + (size_t)(c % blocks) * RHC_W * d, d, p, init_out);
-      acc += init_out[0];
-    }
-#elif defined(LIMIT_INIT)
-    for (c = 0; c < n_init; ++c) {
-      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out;
-      if (LIMIT_INIT(arg, res, iw, work, 0)) goto done;
-      acc += out[0];
-    }
-#endif
-    seconds[k] = rhc_limit_now() - t0;
-  }
-  *sink = acc;
-  status = 0;
-done:
-  (void)outN; (void)out; (void)init_out;
-  free(arg); free(res); free(iw); free(work);
-  return status;
-}
-#endif
 """
 
 
@@ -195,11 +190,11 @@ class LimitLoop:
         cost_calls: int,
         init_calls: int,
         seed: int,
-        lane_run: Any = None,
+        has_lanes: bool = False,
         lane_init_calls: int = 0,
     ) -> None:
         self._run = run
-        self._lane_run = lane_run
+        self.has_lanes = has_lanes
         self.cost_calls = cost_calls
         self.initialisation_calls = init_calls
         self.lane_calls = (cost_calls // particles) * -(-particles // lane_width())
@@ -261,14 +256,10 @@ class LimitLoop:
         if library is None:
             return None
         ptr, c_int = ctypes.c_void_p, ctypes.c_int
-        entries = [library.cdll.rhc_limit_run]
-        if lanes:
-            entries.append(library.cdll.rhc_limit_lane_run)
-        for entry in entries:
-            entry.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
-            entry.restype = c_int
-        lane_run = entries[1] if lanes else None
-        loop = cls(entries[0], problem, n, (L + 1) * n, init_calls, seed, lane_run, lane_init_calls)
+        run = library.cdll.rhc_limit_run
+        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
+        run.restype = c_int
+        loop = cls(run, problem, n, (L + 1) * n, init_calls, seed, bool(lanes), lane_init_calls)
         loop._p[:] = problem.pack(initial_snapshot(scenario))
         return loop
 
@@ -276,26 +267,21 @@ class LimitLoop:
         """Wall time (s) of each of ``reps`` repetitions of the loop: the scalar limit,
         or with ``lanes`` the lane limit (:attr:`lane_calls` calls of the lane cost
         instead of :attr:`cost_calls` scalar ones)."""
-        if lanes and self._lane_run is None:
+        if lanes and not self.has_lanes:
             raise ValueError("this backend's cost has no lane form")
         seconds = np.zeros(reps)
         if lanes:
-            run, calls, init = self._lane_run, self.lane_calls, self.lane_initialisation_calls
+            calls, init = self.lane_calls, self.lane_initialisation_calls
         else:
-            run, calls, init = self._run, self.cost_calls, self.initialisation_calls
-        status = run(
-            calls, init, len(self._Z), self._d,
+            calls, init = self.cost_calls, self.initialisation_calls
+        status = self._run(
+            int(lanes), calls, init, len(self._Z), self._d,
             self._Z.ctypes.data, self._p.ctypes.data, reps, seconds.ctypes.data,
             self._sink.ctypes.data,
         )  # fmt: skip
         if status != 0:
             raise RuntimeError(f"rhc_limit_run failed with status {status}")
         return seconds
-
-    @property
-    def has_lanes(self) -> bool:
-        """True when the lane limit can be timed."""
-        return self._lane_run is not None
 
 
 def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dict[str, Any] | None:
