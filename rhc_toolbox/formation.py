@@ -41,13 +41,9 @@ def _rotate(vectors: FloatArray, psi: FloatArray) -> FloatArray:
     )
 
 
-def _rotate_many(vectors: FloatArray, psi: FloatArray) -> FloatArray:
-    """Rotate 2-D vectors (N × K × 2) by angles ψ (K,), as :func:`_rotate` per vehicle."""
-    return _rotate_cs(vectors, np.cos(psi), np.sin(psi))
-
-
 def _rotate_cs(vectors: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
-    """:func:`_rotate_many` with cos ψ and sin ψ given."""
+    """Rotate 2-D vectors (N × K × 2) by angles ψ (K,) given as c = cos ψ, s = sin ψ, as
+    :func:`_rotate` per vehicle."""
     x, y = vectors[..., 0], vectors[..., 1]
     out = np.empty(vectors.shape)
     np.subtract(c * x, s * y, out=out[..., 0])

@@ -158,7 +158,7 @@ class RHCProblem:
         self.settings = settings
         M = settings.horizon
         self.n_z = 2 * M
-        self.n_p = 3 + 3 * (M + 1) + (M + 1) + M + 2 + 2 * settings.n_others * (M + 1)
+        self.n_p = self._offsets[-1]
         self.lower = np.concatenate([np.full(M, settings.u_min), np.full(M, -settings.omega_max)])
         self.upper = np.concatenate([np.full(M, settings.u_max), np.full(M, settings.omega_max)])
         self._batches: dict[tuple[str, int, int], tuple[ca.Function, BatchEvaluator]] = {}
@@ -175,23 +175,34 @@ class RHCProblem:
         return self.settings.horizon
 
     # -- parameters ---------------------------------------------------------------
+    @functools.cached_property
+    def _fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """The :class:`ProblemParameters` fields in the order of ``p``, with their shapes."""
+        M, n_o = self.horizon, self.settings.n_others
+        return (
+            ("eta0", (3,)),
+            ("eta_d", (M + 1, 3)),
+            ("u_d", (M + 1,)),
+            ("omega_d", (M,)),
+            ("current", (2,)),
+            ("others", (n_o, M + 1, 2)),
+        )
+
+    @functools.cached_property
+    def _offsets(self) -> tuple[int, ...]:
+        """Start of every :class:`ProblemParameters` field in ``p``, and n_p last."""
+        sizes = [int(np.prod(shape)) for _, shape in self._fields]
+        return tuple(int(x) for x in np.concatenate([[0], np.cumsum(sizes)]))
+
     def pack(self, params: ProblemParameters) -> FloatArray:
         """Flatten :class:`ProblemParameters` into the parameter vector ``p``."""
-        M, n_o = self.horizon, self.settings.n_others
-        parts = (
-            (params.eta0, (3,), "eta0"),
-            (params.eta_d, (M + 1, 3), "eta_d"),
-            (params.u_d, (M + 1,), "u_d"),
-            (params.omega_d, (M,), "omega_d"),
-            (params.current, (2,), "current"),
-            (params.others, (n_o, M + 1, 2), "others"),
-        )
-        for array, shape, name in parts:
+        parts = [getattr(params, name) for name, _ in self._fields]
+        for array, (name, shape) in zip(parts, self._fields, strict=True):
             if np.shape(array) != shape:
                 raise ValueError(
                     f"ProblemParameters.{name}: expected shape {shape}, got {np.shape(array)}"
                 )
-        return np.concatenate([np.asarray(a, dtype=float).ravel() for a, _, _ in parts])
+        return np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
 
     def pack_fleet(
         self,
@@ -210,20 +221,13 @@ class RHCProblem:
         its row (so the two cannot disagree).
         """
         K, M, n_o = len(eta0), self.horizon, self.settings.n_others
-        parts = (
-            (eta0, (3,), "eta0"),
-            (eta_d, (M + 1, 3), "eta_d"),
-            (u_d, (M + 1,), "u_d"),
-            (omega_d, (M,), "omega_d"),
-            (current, (2,), "current"),
-            (others, (n_o, M + 1, 2), "others"),
-        )
-        for array, shape, name in parts:
+        parts = (eta0, eta_d, u_d, omega_d, current, others)
+        for array, (name, shape) in zip(parts, self._fields, strict=True):
             if np.shape(array) != (K, *shape):
                 raise ValueError(
                     f"pack_fleet: {name}: expected shape {(K, *shape)}, got {np.shape(array)}"
                 )
-        P = np.concatenate([np.reshape(a, (K, -1)) for a, _, _ in parts], axis=1)
+        P = np.concatenate([np.reshape(a, (K, -1)) for a in parts], axis=1)
         P.flags.writeable = False
         o = self._offsets
         params = [
@@ -238,13 +242,6 @@ class RHCProblem:
             for row in P
         ]
         return P, params
-
-    @functools.cached_property
-    def _offsets(self) -> tuple[int, ...]:
-        """Start of every :class:`ProblemParameters` field in ``p``, and n_p last."""
-        M, n_o = self.horizon, self.settings.n_others
-        sizes = [3, 3 * (M + 1), M + 1, M, 2, 2 * n_o * (M + 1)]
-        return tuple(int(x) for x in np.concatenate([[0], np.cumsum(sizes)]))
 
     def rollout_parameters(self, eta0: FloatArray, current: FloatArray) -> FloatArray:
         """Parameter vectors (K × n_p) for :attr:`rollout` of K vehicles: the rollout
@@ -280,11 +277,8 @@ class RHCProblem:
     # -- symbolic construction ------------------------------------------------------
     def _unpack(self, p: ca.SX) -> tuple[ca.SX, ...]:
         M, n_o = self.horizon, self.settings.n_others
-        sizes = [3, 3 * (M + 1), M + 1, M, 2, 2 * n_o * (M + 1)]
-        offsets = np.concatenate([[0], np.cumsum(sizes)])
-        eta0, eta_d, u_d, omega_d, current, others = (
-            p[int(offsets[i]) : int(offsets[i + 1])] for i in range(len(sizes))
-        )
+        o = self._offsets
+        eta0, eta_d, u_d, omega_d, current, others = (p[o[i] : o[i + 1]] for i in range(len(o) - 1))
         # row-major (M+1, 3) and (n_o, M+1, 2) blocks, read as CasADi column-major
         eta_d = ca.reshape(eta_d, 3, M + 1)
         others = ca.reshape(others, 2, n_o * (M + 1))

@@ -65,6 +65,7 @@ _UNARY_SCALAR = {
     ca.OP_SQRT: "sqrt",
     ca.OP_SIN: "sin",
     ca.OP_COS: "cos",
+    **_LIBM_UNARY,
 }
 LANE_OPS = frozenset(
     {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_NEG, ca.OP_SQ, ca.OP_TWICE, ca.OP_SIN}
@@ -250,8 +251,6 @@ class _Emitter:
         x = names[0]
         if op in _UNARY_SCALAR:
             self.define(out, f"{_UNARY_SCALAR[op]}({x})", False)
-        elif op in _LIBM_UNARY:
-            self.define(out, f"{_LIBM_UNARY[op]}({x})", False)
         elif op in _LIBM_BINARY:
             self.define(out, f"{_LIBM_BINARY[op]}({x}, {names[1]})", False)
         elif op in _COMPARE:
