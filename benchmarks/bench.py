@@ -1,6 +1,6 @@
 """Benchmark harness entry point: ``python benchmarks/bench.py [--quick] [--json] ...``.
 
-The same as ``rhc-toolbox bench``; the measurements live in :mod:`rhc_toolbox.bench`.
+The same as ``rhc-toolbox bench``; the measurements live in :mod:`rhc_toolbox.experiments.bench`.
 """
 
 from __future__ import annotations

@@ -9,14 +9,14 @@ One symbolic RHC problem (CasADi), interchangeable backends, the paper scenario.
 
 from __future__ import annotations
 
-from rhc_toolbox.compare import Comparison, compare_solvers
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
-from rhc_toolbox.estimators import Estimator, EstimatorSetup, StepInput
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.estimation.estimators import Estimator, EstimatorSetup, StepInput
+from rhc_toolbox.experiments.compare import Comparison, compare_solvers
 from rhc_toolbox.scenarios import load_scenario
-from rhc_toolbox.simulate import SimulationResult, simulate
-from rhc_toolbox.stability import GainReport, check_gains
+from rhc_toolbox.sim.loop import SimulationResult, simulate
+from rhc_toolbox.stability.gains import GainReport, check_gains
 
 __version__ = "0.1.0"
 

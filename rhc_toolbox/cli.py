@@ -19,11 +19,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
-from rhc_toolbox import registry, solvers
+from rhc_toolbox import solvers
+from rhc_toolbox.config import registry
+from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
-from rhc_toolbox.estimators import available_estimators
+from rhc_toolbox.estimation.estimators import available_estimators
 from rhc_toolbox.files import staged_directory
-from rhc_toolbox.scenario import Scenario
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
 
 EXIT_BAD_INPUT = 2
@@ -42,8 +43,8 @@ def _scenario(args: argparse.Namespace) -> Scenario:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from rhc_toolbox.plotting import animate, save_figures
-    from rhc_toolbox.simulate import simulate
+    from rhc_toolbox.plots.runs import animate, save_figures
+    from rhc_toolbox.sim.loop import simulate
 
     scenario = _scenario(args)
     out = (
@@ -85,7 +86,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_summarize(args: argparse.Namespace) -> int:
-    from rhc_toolbox.report import aggregate, load_summaries, markdown_table
+    from rhc_toolbox.experiments.report import aggregate, load_summaries, markdown_table
 
     summaries = load_summaries(args.paths)
     if not summaries:
@@ -109,7 +110,7 @@ def _solver_list(text: str, flag: str) -> tuple[str, ...]:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from rhc_toolbox.compare import compare_solvers, snapshot_steps
+    from rhc_toolbox.experiments.compare import compare_solvers, snapshot_steps
 
     names = _solver_list(args.solvers, "--solvers")
     source = _solver_list(args.source, "--source")[0]
@@ -132,7 +133,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from rhc_toolbox.bench import format_table, run_bench
+    from rhc_toolbox.experiments.bench import format_table, run_bench
 
     try:
         horizons = tuple(int(h) for h in args.horizons.split(","))
@@ -149,7 +150,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_check_gains(args: argparse.Namespace) -> int:
-    from rhc_toolbox.stability import check_gains
+    from rhc_toolbox.stability.gains import check_gains
 
     if args.samples < 0:
         raise ScenarioError("--samples", f"must be an integer ≥ 0 (got {args.samples})")
@@ -164,7 +165,7 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from rhc_toolbox.study import run_study
+    from rhc_toolbox.experiments.study import run_study
 
     result = run_study(
         args.study,
@@ -190,7 +191,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from rhc_toolbox.studyfile import bundled_studies
+    from rhc_toolbox.experiments.studyfile import bundled_studies
 
     print("scenarios:  " + ", ".join(bundled()))
     print("studies:    " + ", ".join(bundled_studies()))

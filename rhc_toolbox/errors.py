@@ -36,6 +36,6 @@ class FieldExtentError(ScenarioError):
 class StabilityWarning(UserWarning):
     """The gains, weights or bounds of a scenario break a stability condition of Section 3.1.
 
-    Issued by :func:`rhc_toolbox.stability.warn_if_violated`; the message names the
+    Issued by :func:`rhc_toolbox.stability.gains.warn_if_violated`; the message names the
     failing conditions and their equations (Eq. 21, 24, 25).
     """

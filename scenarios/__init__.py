@@ -19,8 +19,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from rhc_toolbox.config.parse import parse_scenario
+from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.scenario import Scenario, scenario_from_dict
+from rhc_toolbox.world.checks import check_world
 
 __all__ = [
     "apply_overrides",
@@ -29,7 +31,21 @@ __all__ = [
     "parse_assignment",
     "read_scenario",
     "resolve_paths",
+    "scenario_from_dict",
 ]
+
+
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
+    """Validate plain nested data (parsed TOML) into a :class:`Scenario`: the structure
+    and the checks across tables (:func:`rhc_toolbox.config.parse.parse_scenario`), then
+    the world's checks (:func:`rhc_toolbox.world.checks.check_world`).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first offending field and what is allowed.
+    """
+    return check_world(parse_scenario(data))
 
 
 def bundled() -> tuple[str, ...]:

@@ -1,10 +1,10 @@
 """RHC backends behind one protocol (``rhc_toolbox.solvers``).
 
-The backends are registered once, as specs, in :data:`rhc_toolbox.registry.BACKENDS`;
+The backends are registered once, as specs, in :data:`rhc_toolbox.config.registry.BACKENDS`;
 :func:`make` and :func:`available` read that registry.
 
 >>> from rhc_toolbox import load_scenario
->>> from rhc_toolbox.problem import RHCProblem
+>>> from rhc_toolbox.control.problem import RHCProblem
 >>> from rhc_toolbox import solvers
 >>> problem = RHCProblem.from_scenario(load_scenario("paper-square"))
 >>> solver = solvers.make("pso", problem, generations=100)
@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from rhc_toolbox import registry
-from rhc_toolbox.config import from_mapping, to_plain
-from rhc_toolbox.problem import RHCProblem
+from rhc_toolbox.config import registry
+from rhc_toolbox.config.convert import from_mapping, to_plain
+from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.solvers.base import Solver, SolveResult, SolveStatus
 
 __all__ = ["SolveResult", "SolveStatus", "Solver", "available", "make", "spec"]
@@ -40,7 +40,7 @@ def make(name: str, problem: RHCProblem, options: Any = None, **overrides: Any) 
     name
         A registered backend (see :func:`available`).
     problem
-        The shared :class:`~rhc_toolbox.problem.RHCProblem`.
+        The shared :class:`~rhc_toolbox.control.problem.RHCProblem`.
     options
         An instance of the backend's options dataclass (defaults if omitted).
     **overrides

@@ -11,7 +11,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 
 FloatArray = npt.NDArray[np.float64]
 

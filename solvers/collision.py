@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from rhc_toolbox import model
-from rhc_toolbox.problem import RHCProblem
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.world import model
 
 
 def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function:

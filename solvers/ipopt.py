@@ -32,8 +32,8 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from rhc_toolbox.options import IpoptOptions
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.config.options import IpoptOptions
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray, SolveResult, SolveStatus
 
 STATUS: Mapping[str, SolveStatus] = {

@@ -9,8 +9,8 @@ ranks particles by the one shared cost of Eq. 10 (``problem.cost``, collision pe
 
 from __future__ import annotations
 
-from rhc_toolbox.options import PSOOptions
-from rhc_toolbox.problem import RHCProblem
+from rhc_toolbox.config.options import PSOOptions
+from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
 
 

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import casadi as ca
 
-from rhc_toolbox import model
-from rhc_toolbox.options import RHPSOOptions
-from rhc_toolbox.problem import RHCProblem
+from rhc_toolbox.config.options import RHPSOOptions
+from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
+from rhc_toolbox.world import model
 
 
 def heading_repair_function(problem: RHCProblem) -> ca.Function:

@@ -46,12 +46,12 @@ import numpy as np
 import numpy.typing as npt
 from filterpy.monte_carlo import systematic_resample
 
-from rhc_toolbox import model
-from rhc_toolbox.codegen import CompiledLibrary
-from rhc_toolbox.options import PSOOptions, SMCPSOOptions
-from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem
+from rhc_toolbox.config.options import PSOOptions, SMCPSOOptions
+from rhc_toolbox.control.codegen import CompiledLibrary
+from rhc_toolbox.control.problem import BatchEvaluator, ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.swarm import SwarmOutcome
+from rhc_toolbox.world import model
 
 IntArray = npt.NDArray[np.int64]
 

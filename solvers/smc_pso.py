@@ -28,8 +28,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from rhc_toolbox.options import SMCPSOOptions
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.config.options import SMCPSOOptions
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.smc import CompiledSMC, SMCInitialiser, penultimate_function

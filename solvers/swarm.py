@@ -15,16 +15,16 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from rhc_toolbox.codegen import CompiledLibrary, compile_library
-from rhc_toolbox.options import PSOOptions
-from rhc_toolbox.problem import (
+from rhc_toolbox.config.options import PSOOptions
+from rhc_toolbox.control.codegen import CompiledLibrary, compile_library
+from rhc_toolbox.control.problem import (
     BatchEvaluator,
     BufferedFunction,
     ProblemParameters,
     RHCProblem,
     map_particles,
 )
-from rhc_toolbox.simd import UnsupportedOperationError, lane_source
+from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source
 from rhc_toolbox.solvers.base import FleetJob, SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
@@ -83,7 +83,7 @@ def run_swarm(
     lower, upper
         Box bounds (d,).
     options
-        :class:`~rhc_toolbox.options.PSOOptions`.
+        :class:`~rhc_toolbox.config.options.PSOOptions`.
     rng
         Source of R1, R2 (``rng.random((2, n, d))`` once per generation).
     randoms
@@ -266,7 +266,7 @@ class CompiledFleet:
 
 
 def _lane_code(functions: SwarmFunctions) -> str:
-    """The lane forms (:mod:`rhc_toolbox.simd`) of the swarm cost and, for smc-pso, of
+    """The lane forms (:mod:`rhc_toolbox.control.simd`) of the swarm cost and, for smc-pso, of
     the Alg. 2 candidate function, with the driver's defines; "" for a function with an
     operation that has no lane form (the driver then calls the scalar one)."""
     parts: list[str] = []

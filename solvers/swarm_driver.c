@@ -6,7 +6,7 @@
  *              2: (J, n) = COST(z); if n > 0: z = REPAIR(z), J = COST(z)  (smc-pso)
  *   RHC_COST, RHC_REPAIR  names of generated functions of (z, p); in modes 1 and 2
  *   COST has a second output, the number of colliding steps (the collision check).
- *   RHC_LANE_COST (optional) name of the lane form of COST (rhc_toolbox.simd.lane_source):
+ *   RHC_LANE_COST (optional) name of the lane form of COST (rhc_toolbox.control.simd.lane_source):
  *              the objective then evaluates RHC_W particles per call with it, and COST
  *              alone is never called for the ranking (one implementation ranks them all).
  *   RHC_SMC_LANES (optional) the lane form of RHC_SMC, used for Alg. 2's candidates.

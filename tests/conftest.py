@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from rhc_toolbox import load_scenario
-from rhc_toolbox.problem import RHCProblem
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.problem import RHCProblem
 
 
 @pytest.fixture(scope="session")

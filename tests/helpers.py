@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 
 
 def straight_params(problem: RHCProblem, others_far: bool = True) -> ProblemParameters:

@@ -6,10 +6,10 @@ import json
 
 import pytest
 
-from rhc_toolbox.bench import limit_loop, load_scenario_like
 from rhc_toolbox.cli import main
-from rhc_toolbox.scenario import Scenario
-from rhc_toolbox.simd import lane_width
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.simd import lane_width
+from rhc_toolbox.experiments.bench import limit_loop, load_scenario_like
 
 
 def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:

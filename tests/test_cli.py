@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from rhc_toolbox import registry
 from rhc_toolbox.cli import main
+from rhc_toolbox.config import registry
 from tests.helpers import assert_one_line_error, run_cli
 
 
@@ -193,7 +193,7 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path: Path) -> No
 def test_ctrl_c_while_writing_figures_leaves_nothing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import rhc_toolbox.plotting as plotting
+    import rhc_toolbox.plots.runs as plotting
 
     def interrupted(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt

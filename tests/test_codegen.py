@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from rhc_toolbox import solvers
-from rhc_toolbox.codegen import CompilerMissingWarning, compile_library
-from rhc_toolbox.options import PSOOptions, RHPSOOptions, SMCPSOOptions
-from rhc_toolbox.problem import BatchEvaluator, RHCProblem, map_particles
+from rhc_toolbox.config.options import PSOOptions, RHPSOOptions, SMCPSOOptions
+from rhc_toolbox.control.codegen import CompilerMissingWarning, compile_library
+from rhc_toolbox.control.problem import BatchEvaluator, RHCProblem, map_particles
 from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.rhpso import heading_repair_function
 from rhc_toolbox.solvers.smc import penultimate_function

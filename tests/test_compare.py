@@ -10,10 +10,10 @@ import pytest
 
 from rhc_toolbox import Comparison, ScenarioError, compare_solvers, simulate, solvers
 from rhc_toolbox.cli import main
-from rhc_toolbox.compare import ComparisonRow, record_snapshots, snapshot_steps
-from rhc_toolbox.options import IpoptOptions
-from rhc_toolbox.problem import RHCProblem
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.config.options import IpoptOptions
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.experiments.compare import ComparisonRow, record_snapshots, snapshot_steps
 from rhc_toolbox.solvers.ipopt import IpoptSolver
 
 QUICK = ["--set", "duration=2", "--set", "solver.particles=12", "--set", "solver.generations=8"]

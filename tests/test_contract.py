@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rhc_toolbox import registry, solvers
-from rhc_toolbox.problem import RHCProblem
+from rhc_toolbox import solvers
+from rhc_toolbox.config import registry
+from rhc_toolbox.control.problem import RHCProblem
 from tests.helpers import straight_params
 
 SMALL = {"particles": 16, "generations": 12}

@@ -6,8 +6,8 @@ import dataclasses
 
 import numpy as np
 
-from rhc_toolbox.currents import GaussMarkovCurrent
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.world.currents import GaussMarkovCurrent
 
 
 def test_current_stays_in_band_and_is_seeded(paper: Scenario) -> None:

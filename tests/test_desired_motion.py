@@ -8,11 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from rhc_toolbox import geometry, load_scenario, registry, simulate
+from rhc_toolbox import load_scenario, simulate
+from rhc_toolbox.config import registry
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.formation import Formation
-from rhc_toolbox.reference import PolylineReference
-from rhc_toolbox.result import SimulationResult
+from rhc_toolbox.sim.result import SimulationResult
+from rhc_toolbox.world import geometry
+from rhc_toolbox.world.formation import Formation
+from rhc_toolbox.world.reference import PolylineReference
 
 CORNERS_AND_SWITCHES = (200, 400, 600)  # steps of t = 40, 80 (corner + P1→P2), 120 s
 WINDOW = 8  # steps before (horizons that reach the event) and after

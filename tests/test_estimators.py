@@ -11,8 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rhc_toolbox import SimulationResult, registry, simulate
-from rhc_toolbox.estimators import (
+from rhc_toolbox import SimulationResult, simulate
+from rhc_toolbox.config import registry
+from rhc_toolbox.config.options import KalmanOptions, ObserverOptions, observer_bias
+from rhc_toolbox.config.scenario import MeasurementConfig, Scenario
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.estimation.estimators import (
     Estimator,
     EstimatorSetup,
     NoCurrentEstimator,
@@ -20,12 +24,9 @@ from rhc_toolbox.estimators import (
     TruthEstimator,
     make_estimator,
 )
-from rhc_toolbox.kalman import KalmanCurrentEstimator
-from rhc_toolbox.observer import PaperObserver
-from rhc_toolbox.options import KalmanOptions, ObserverOptions, observer_bias
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.scenario import MeasurementConfig, Scenario
-from rhc_toolbox.simulate import ClosedLoop, run_loop
+from rhc_toolbox.estimation.kalman import KalmanCurrentEstimator
+from rhc_toolbox.estimation.observer import PaperObserver
+from rhc_toolbox.sim.loop import ClosedLoop, run_loop
 from rhc_toolbox.solvers import SolveResult, SolveStatus
 
 ESTIMATORS = registry.names(registry.ESTIMATORS)
@@ -337,7 +338,7 @@ def test_truth_rmse_is_zero_and_none_rmse_is_the_current_speed(short: Scenario) 
 
 
 def test_current_rmse_is_the_root_mean_squared_vector_error() -> None:
-    from rhc_toolbox.metrics import current_rmse
+    from rhc_toolbox.sim.metrics import current_rmse
 
     true = np.zeros((4, 2, 2))
     estimate = true.copy()

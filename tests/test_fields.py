@@ -11,25 +11,26 @@ import pytest
 import scipy.io
 from scipy.integrate import solve_ivp
 
-from rhc_toolbox import ScenarioError, cli, load_scenario, model
-from rhc_toolbox.currents import CurrentField, GaussMarkovCurrent, GaussMarkovField
-from rhc_toolbox.desired_motion import motion_bounds
-from rhc_toolbox.errors import FieldExtentError
-from rhc_toolbox.estimators import EstimatorSetup
-from rhc_toolbox.fields import DoubleGyreField, GridField, VortexField, make_field
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.scenario import (
+from rhc_toolbox import ScenarioError, cli, load_scenario
+from rhc_toolbox.config.scenario import (
     CurrentBand,
     DoubleGyreConfig,
     GridConfig,
     Scenario,
     VortexConfig,
-    current_peak_speed,
-    scenario_from_dict,
 )
-from rhc_toolbox.simulate import simulate
+from rhc_toolbox.control.desired_motion import motion_bounds
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.errors import FieldExtentError
+from rhc_toolbox.estimation.estimators import EstimatorSetup
+from rhc_toolbox.scenarios import scenario_from_dict
+from rhc_toolbox.sim.loop import simulate
 from rhc_toolbox.solvers import SolveResult, SolveStatus
-from rhc_toolbox.stability import sampling_bands
+from rhc_toolbox.stability.gains import sampling_bands
+from rhc_toolbox.world import model
+from rhc_toolbox.world.checks import current_peak_speed
+from rhc_toolbox.world.currents import CurrentField, GaussMarkovCurrent, GaussMarkovField
+from rhc_toolbox.world.fields import DoubleGyreField, GridField, VortexField, make_field
 from tests.helpers import assert_one_line_error, run_cli
 
 GOLDEN = Path(__file__).parent / "data" / "golden_paper_runs.npz"

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rhc_toolbox import load_scenario, registry, solvers
-from rhc_toolbox.problem import RHCProblem
-from rhc_toolbox.simulate import simulate
+from rhc_toolbox import load_scenario, solvers
+from rhc_toolbox.config import registry
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.sim.loop import simulate
 from rhc_toolbox.solvers.base import FleetJob, solve_fleet
 from tests.helpers import straight_params
 

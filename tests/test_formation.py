@@ -7,16 +7,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rhc_toolbox import layout
-from rhc_toolbox.formation import Formation, shift_trajectories, shift_trajectory, unwrap_rows
-from rhc_toolbox.reference import PolylineReference
-from rhc_toolbox.scenario import (
+from rhc_toolbox.config import layout
+from rhc_toolbox.config.scenario import (
     FormationConfig,
     GraphConfig,
     ReferenceConfig,
     Scenario,
     ScheduleEntry,
 )
+from rhc_toolbox.world.formation import Formation, shift_trajectories, shift_trajectory, unwrap_rows
+from rhc_toolbox.world.reference import PolylineReference
 
 
 @pytest.fixture()

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from rhc_toolbox import ScenarioError, simulate, solvers
-from rhc_toolbox.options import IpoptOptions
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.config.options import IpoptOptions
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers import SolveResult, SolveStatus
 from rhc_toolbox.solvers.ipopt import IpoptSolver
 from tests.helpers import straight_params

@@ -1,4 +1,4 @@
-"""Generated formations, neighbour graphs and initial poses (rhc_toolbox.layout)."""
+"""Generated formations, neighbour graphs and initial poses (rhc_toolbox.config.layout)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rhc_toolbox import layout, load_scenario
+from rhc_toolbox import load_scenario
+from rhc_toolbox.config import layout
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.scenario import scenario_from_dict
-from rhc_toolbox.scenarios import apply_overrides, read_scenario
-from rhc_toolbox.simulate import ClosedLoop
+from rhc_toolbox.scenarios import apply_overrides, read_scenario, scenario_from_dict
+from rhc_toolbox.sim.loop import ClosedLoop
 
 
 def pairwise(xy: np.ndarray) -> np.ndarray:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rhc_toolbox import metrics
-from rhc_toolbox.formation import Formation
-from rhc_toolbox.reference import PolylineReference
-from rhc_toolbox.scenario import Scenario
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.sim import metrics
+from rhc_toolbox.world.formation import Formation
+from rhc_toolbox.world.reference import PolylineReference
 
 
 @pytest.fixture()

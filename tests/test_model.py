@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rhc_toolbox import model
+from rhc_toolbox.world import model
 
 angles = st.floats(-10.0, 10.0, allow_nan=False)
 

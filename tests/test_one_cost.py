@@ -17,8 +17,9 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from rhc_toolbox import registry, solvers
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
+from rhc_toolbox import solvers
+from rhc_toolbox.config import registry
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
 from tests.helpers import straight_params
 

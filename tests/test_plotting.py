@@ -15,9 +15,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from rhc_toolbox import load_scenario, simulate
-from rhc_toolbox.metrics import vehicle_pairs
-from rhc_toolbox.plot_style import distinct_colors
-from rhc_toolbox.plotting import (
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.experiments.study_report import timing_figure, timing_series
+from rhc_toolbox.plots.runs import (
     admissible_gains,
     error_series,
     plot_distances,
@@ -27,9 +27,9 @@ from rhc_toolbox.plotting import (
     plot_trajectories,
     solve_time_series,
 )
-from rhc_toolbox.result import SimulationResult
-from rhc_toolbox.scenario import Scenario
-from rhc_toolbox.study_report import timing_figure, timing_series
+from rhc_toolbox.plots.style import distinct_colors
+from rhc_toolbox.sim.metrics import vehicle_pairs
+from rhc_toolbox.sim.result import SimulationResult
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rhc_toolbox import model
-from rhc_toolbox.problem import ProblemParameters, ProblemSettings, RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
+from rhc_toolbox.world import model
 from tests.helpers import straight_params
 
 
@@ -194,7 +194,7 @@ def test_rollout_reads_only_the_pose_and_current(problem: RHCProblem) -> None:
 def test_buffered_function_is_the_function_call() -> None:
     import casadi as ca
 
-    from rhc_toolbox.problem import BufferedFunction
+    from rhc_toolbox.control.problem import BufferedFunction
 
     x, y = ca.SX.sym("x", 3, 4), ca.SX.sym("y", 2, 4)
     f = ca.Function("f", [x, y], [ca.vertcat(ca.sin(x) * 2, y), ca.sum1(x)])

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rhc_toolbox import ScenarioError, solvers
-from rhc_toolbox.options import PSOOptions
-from rhc_toolbox.problem import RHCProblem
+from rhc_toolbox.config.options import PSOOptions
+from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.solvers.swarm import run_swarm, uniform_particles
 from tests.helpers import straight_params
 

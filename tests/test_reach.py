@@ -1,4 +1,4 @@
-"""Collision pruning by a bound on travel (rhc_toolbox.reach) against the brute force.
+"""Collision pruning by a bound on travel (rhc_toolbox.control.reach) against the brute force.
 
 Random vehicles, currents and broadcasts (many of them near the reach boundary), random
 admissible particles — and particles that drive straight at a neighbour at full speed,
@@ -17,9 +17,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rhc_toolbox import load_scenario, reach
-from rhc_toolbox.problem import ProblemParameters, ProblemSettings, RHCProblem
-from rhc_toolbox.simulate import ClosedLoop
+from rhc_toolbox import load_scenario
+from rhc_toolbox.control import reach
+from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
+from rhc_toolbox.sim.loop import ClosedLoop
 from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.swarm import uniform_particles
 

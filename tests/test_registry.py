@@ -16,10 +16,11 @@ from typing import Any
 
 import pytest
 
-from rhc_toolbox import compare_solvers, load_scenario, registry, simulate, solvers
+from rhc_toolbox import compare_solvers, load_scenario, simulate, solvers
 from rhc_toolbox.cli import main
+from rhc_toolbox.config import registry
+from rhc_toolbox.config.options import LINEAR_SOLVERS
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.options import LINEAR_SOLVERS
 
 NO_ALTERNATIVE = {"linear_solver"}
 """Keys with no other value that works here: CasADi's wheels ship only MUMPS."""

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rhc_toolbox.options import RHPSOOptions, SMCPSOOptions
-from rhc_toolbox.problem import ProblemParameters, ProblemSettings, RHCProblem
+from rhc_toolbox.config.options import RHPSOOptions, SMCPSOOptions
+from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
 from rhc_toolbox.solvers.rhpso import RHPSOSolver
 from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
 

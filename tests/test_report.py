@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rhc_toolbox.cli import main
-from rhc_toolbox.report import aggregate, find_summaries, markdown_table
+from rhc_toolbox.experiments.report import aggregate, find_summaries, markdown_table
 
 
 def fake(solver: str, seed: int, windows: list[int], steady: float) -> dict:

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from rhc_toolbox import ScenarioError, load_scenario
-from rhc_toolbox.options import PSOOptions, SMCPSOOptions
-from rhc_toolbox.scenario import Scenario, scenario_from_dict
-from rhc_toolbox.scenarios import bundled, parse_assignment, read_scenario
+from rhc_toolbox.config.options import PSOOptions, SMCPSOOptions
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.scenarios import bundled, parse_assignment, read_scenario, scenario_from_dict
 
 
 def test_paper_scenario_matches_design(paper: Scenario) -> None:

@@ -1,4 +1,4 @@
-"""The lane code of :mod:`rhc_toolbox.simd`: its trigonometry against the C library
+"""The lane code of :mod:`rhc_toolbox.control.simd`: its trigonometry against the C library
 (numpy), the problem's costs against CasADi's own evaluation, the operations it refuses,
 and the swarm driver that ranks particles with it."""
 
@@ -13,10 +13,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rhc_toolbox import solvers
-from rhc_toolbox.problem import RHCProblem
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.control.simd import (
+    LaneFunction,
+    UnsupportedOperationError,
+    lane_source,
+    lane_width,
+)
 from rhc_toolbox.scenarios import load_scenario
-from rhc_toolbox.simd import LaneFunction, UnsupportedOperationError, lane_source, lane_width
-from rhc_toolbox.simulate import initial_snapshot
+from rhc_toolbox.sim.loop import initial_snapshot
 from tests.helpers import straight_params
 
 x_sym = ca.SX.sym("z", 1)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from rhc_toolbox import ScenarioError, SimulationResult, load_scenario, simulate
-from rhc_toolbox.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.scenario import Scenario
-from rhc_toolbox.simulate import ClosedLoop, run_loop
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.sim.loop import ClosedLoop, run_loop
 from rhc_toolbox.solvers import SolveResult, SolveStatus
 
 

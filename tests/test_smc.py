@@ -13,8 +13,8 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from rhc_toolbox import solvers
-from rhc_toolbox.options import SMCPSOOptions
-from rhc_toolbox.problem import BatchEvaluator, ProblemParameters, RHCProblem, map_particles
+from rhc_toolbox.config.options import SMCPSOOptions
+from rhc_toolbox.control.problem import BatchEvaluator, ProblemParameters, RHCProblem, map_particles
 from rhc_toolbox.solvers.smc import (
     CompiledSMC,
     SMCInitialiser,
@@ -82,7 +82,7 @@ def test_last_input_is_the_terminal_controller(problem: RHCProblem) -> None:
     params = turning_params(problem)
     p = problem.pack(params)
     X = SMCInitialiser(problem, options)(params, p, np.random.default_rng(0))
-    from rhc_toolbox import model
+    from rhc_toolbox.world import model
 
     M = problem.horizon
     s = problem.settings
@@ -190,7 +190,7 @@ def test_compiled_initialisation_is_the_reference(
     assert solver.library is not None
     compiled = CompiledSMC(solver.library, problem, options)
     # the reference on the same compiled per-candidate function; the driver evaluates
-    # the candidates through their lane form (rhc_toolbox.simd), whose sin/cos may differ
+    # the candidates through their lane form (rhc_toolbox.control.simd), whose sin/cos may differ
     # from the C library's in the last bit: the same particles to rounding, and the same
     # resampled candidates (a different choice would differ by far more than 1e-12)
     function = solver.library.function("smc_penultimate")

@@ -14,20 +14,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rhc_toolbox
-from rhc_toolbox import model
-from rhc_toolbox.desired_motion import motion_bounds
+from rhc_toolbox.config.scenario import ControllerConfig, Scenario
+from rhc_toolbox.control.desired_motion import motion_bounds
 from rhc_toolbox.errors import StabilityWarning
-from rhc_toolbox.formation import Formation
-from rhc_toolbox.lyapunov import closed_loop_derivatives, symbolic_check
-from rhc_toolbox.reference import PolylineReference
-from rhc_toolbox.scenario import ControllerConfig, Scenario
-from rhc_toolbox.stability import (
+from rhc_toolbox.stability.gains import (
     GainReport,
     check_gains,
     eq21_conditions,
     gain_interval,
     warn_if_violated,
 )
+from rhc_toolbox.stability.lyapunov import closed_loop_derivatives, symbolic_check
+from rhc_toolbox.world import model
+from rhc_toolbox.world.formation import Formation
+from rhc_toolbox.world.reference import PolylineReference
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -38,7 +38,7 @@ def _with(scenario: Scenario, **controller: float) -> Scenario:
     )
 
 
-def _conditions(report: GainReport) -> dict[str, rhc_toolbox.stability.Condition]:
+def _conditions(report: GainReport) -> dict[str, rhc_toolbox.stability.gains.Condition]:
     return {c.name: c for c in report.conditions}
 
 

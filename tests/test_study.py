@@ -11,9 +11,16 @@ import numpy as np
 import pytest
 
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.study import TIMING_KEYS, RunOutcome, RunTask, execute, run_seed, run_study
-from rhc_toolbox.study_report import bootstrap_interval
-from rhc_toolbox.studyfile import bundled_studies, read_study, study_from_dict
+from rhc_toolbox.experiments.study import (
+    TIMING_KEYS,
+    RunOutcome,
+    RunTask,
+    execute,
+    run_seed,
+    run_study,
+)
+from rhc_toolbox.experiments.tables import bootstrap_interval
+from rhc_toolbox.experiments.studyfile import bundled_studies, read_study, study_from_dict
 from tests.helpers import assert_one_line_error, run_cli
 
 TINY: dict[str, Any] = {

@@ -3,7 +3,7 @@
 pso and ipopt entries are as they were at d315119; the smc-pso entries were
 re-recorded when the SMC initialisation moved into the compiled driver (issue 14: new
 random streams), and the rhpso entries when the compiled swarms began to rank
-particles with the lane code of rhc_toolbox.simd (its sin/cos differ from the C
+particles with the lane code of rhc_toolbox.control.simd (its sin/cos differ from the C
 library's in the last bit now and then; pso and smc-pso stayed bit for bit). These are
 the reference for the bit-for-bit checks of the
 current-field seam. Run from the project root: ``python tests/data/make_golden.py
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rhc_toolbox import load_scenario
-from rhc_toolbox.simulate import simulate
+from rhc_toolbox.sim.loop import simulate
 
 RUNS = [("pso", 20.0), ("rhpso", 20.0), ("smc-pso", 20.0), ("ipopt", 8.0)]
 PATH = Path("tests/data/golden_paper_runs.npz")

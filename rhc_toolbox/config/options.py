@@ -1,0 +1,334 @@
+"""Typed options of every backend and estimator.
+
+Options are plain frozen dataclasses on the lowest floor, so the scenario loader can
+validate a ``[solver]`` or ``[estimator]`` table at load time, before any solver is
+built, and the backends (a floor above) consume the same objects. Each class is
+registered once, with its factory, in :mod:`rhc_toolbox.config.registry`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rhc_toolbox.config.convert import check
+
+
+@dataclass(frozen=True)
+class PSOOptions:
+    """Options of the global-best PSO of Eq. 13 (Kennedy & Eberhart 1995).
+
+    Attributes
+    ----------
+    particles
+        Swarm size (paper: 50).
+    generations
+        Number of generations L_max (paper: 50 and 100).
+    c1, c2
+        Cognitive and social acceleration coefficients (paper: 2.0, 2.0).
+    w_start, w_end
+        Linear inertia schedule w_l = w_start − (w_start − w_end)·l/L_max
+        (paper: 0.9 − 0.5·l/L_max).
+    velocity_clamp
+        Per-coordinate velocity limit as a fraction of the input range (0, 1].
+    warm_start
+        Put the shifted previous plan into the initial swarm as one particle. Off by
+        default, as in the paper, whose methods start from random particles (Alg. 2;
+        conventional PSO uniform): with it on, every swarm inherits the previous
+        solution and the effect of the SMC initialisation (Fig. 8) cannot be seen.
+    compiled
+        Generate C for the swarm's functions and its generation loop and compile it
+        with the system compiler (cached on disk); without a compiler, or with
+        ``false``, the CasADi virtual machine and a numpy loop are used.
+    """
+
+    particles: int = 50
+    generations: int = 50
+    c1: float = 2.0
+    c2: float = 2.0
+    w_start: float = 0.9
+    w_end: float = 0.4
+    velocity_clamp: float = 0.5
+    warm_start: bool = False
+    compiled: bool = True
+
+    def __post_init__(self) -> None:
+        check(self.particles >= 2, "particles", f"must be ≥ 2 (got {self.particles})")
+        check(self.generations >= 0, "generations", f"must be ≥ 0 (got {self.generations})")
+        check(self.c1 >= 0, "c1", f"must be ≥ 0 (got {self.c1})")
+        check(self.c2 >= 0, "c2", f"must be ≥ 0 (got {self.c2})")
+        for name in ("w_start", "w_end"):
+            value = getattr(self, name)
+            check(0 <= value <= 2, name, f"must be in [0, 2] (got {value})")
+        check(
+            0 < self.velocity_clamp <= 1,
+            "velocity_clamp",
+            f"must be in (0, 1] (got {self.velocity_clamp})",
+        )
+
+
+@dataclass(frozen=True)
+class RHPSOOptions(PSOOptions):
+    """Options of RHPSO (Lee & Myung 2015, as the paper describes it).
+
+    Attributes
+    ----------
+    heading_repair
+        Repair each particle's yaw rates so the terminal heading error vanishes.
+    """
+
+    heading_repair: bool = True
+
+
+@dataclass(frozen=True)
+class SMCPSOOptions(PSOOptions):
+    """Options of the paper's SMC-PSO (Alg. 1–3, Eq. 26–28).
+
+    Attributes
+    ----------
+    candidates
+        Number of SMC candidates sampled and carried through the rounds; the last
+        resampling draws the swarm (``particles``) from them. Must be ≥ particles.
+    smc_iterations
+        Weight–resample–jitter rounds of the SMC initialisation (Alg. 2); 0 gives
+        uniform initial particles (with the Eq. 19 last input).
+    kernel_sigma
+        Standard deviation σ (m) of the Gaussian kernel of Eq. 26.
+    jitter
+        Standard deviation of the Gaussian jitter after resampling, as a fraction of
+        each input's range.
+    violation_weight
+        Factor applied to the kernel weight of a candidate violating Eq. 27, in [0, 1].
+    repair
+        Apply the collision repair of Alg. 3 / Eq. 28 at every generation.
+    repair_margin
+        Extra distance (m) beyond d_safe to which a repaired waypoint is moved, so that
+        rounding cannot leave it a hair inside d_safe.
+    """
+
+    candidates: int = 100
+    smc_iterations: int = 3
+    kernel_sigma: float = 0.5
+    jitter: float = 0.05
+    violation_weight: float = 1e-3
+    repair: bool = True
+    repair_margin: float = 1e-6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check(
+            self.candidates >= self.particles,
+            "candidates",
+            f"must be ≥ particles = {self.particles} (got {self.candidates})",
+        )
+        check(
+            self.smc_iterations >= 0, "smc_iterations", f"must be ≥ 0 (got {self.smc_iterations})"
+        )
+        check(self.kernel_sigma > 0, "kernel_sigma", f"must be > 0 m (got {self.kernel_sigma})")
+        check(0 <= self.jitter <= 1, "jitter", f"must be in [0, 1] (got {self.jitter})")
+        check(
+            0 <= self.violation_weight <= 1,
+            "violation_weight",
+            f"must be in [0, 1] (got {self.violation_weight})",
+        )
+        check(
+            0 <= self.repair_margin < 1,
+            "repair_margin",
+            f"must be in [0, 1) m (got {self.repair_margin})",
+        )
+
+
+LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
+"""IPOPT's linear solvers; CasADi's wheels ship ``mumps`` (the others need HSL/Pardiso)."""
+
+
+@dataclass(frozen=True)
+class IpoptOptions:
+    """Options of the IPOPT reference backend (``casadi.nlpsol('ipopt')``).
+
+    Attributes
+    ----------
+    max_iter
+        IPOPT's iteration limit.
+    tol
+        IPOPT's convergence tolerance.
+    max_cpu_time
+        IPOPT's CPU-time limit per solve (s); the paper's budget is δt = 0.2 s.
+    print_level
+        IPOPT's print level, 0–12 (0: silent).
+    linear_solver
+        IPOPT's linear solver (``mumps`` ships with CasADi).
+    terminal_region
+        The terminal region Ω of Eq. 22: ``off``; ``soft`` (penalty
+        ``terminal_weight``·(y_e(T)² + min(0, x_e(T))²)); ``hard`` (y_e(T) = 0,
+        x_e(T) ≥ 0 as constraints).
+    terminal_weight
+        Weight of the soft terminal-region penalty.
+    collision_margin
+        ε (m): the collision constraints ask for d_safe + ε, so that a solution on the
+        boundary stays outside d_safe despite IPOPT's constraint tolerance.
+    warm_start_duals
+        Also warm-start the multipliers from the same vehicle's previous solve (shifted).
+        On the paper run it lowers the median IPOPT solve from 3.2 to 2.6 ms.
+    """
+
+    max_iter: int = 100
+    tol: float = 1e-6
+    max_cpu_time: float = 0.2
+    print_level: int = 0
+    linear_solver: str = "mumps"
+    terminal_region: str = "off"
+    terminal_weight: float = 10.0
+    collision_margin: float = 1e-3
+    warm_start_duals: bool = True
+
+    def __post_init__(self) -> None:
+        check(self.max_iter >= 1, "max_iter", f"must be ≥ 1 (got {self.max_iter})")
+        check(self.tol > 0, "tol", f"must be > 0 (got {self.tol})")
+        check(self.max_cpu_time > 0, "max_cpu_time", f"must be > 0 s (got {self.max_cpu_time})")
+        check(
+            0 <= self.print_level <= 12, "print_level", f"must be in 0..12 (got {self.print_level})"
+        )
+        check(
+            self.linear_solver in LINEAR_SOLVERS,
+            "linear_solver",
+            f"must be one of {', '.join(LINEAR_SOLVERS)} (got {self.linear_solver!r})",
+        )
+        check(
+            self.terminal_region in ("off", "soft", "hard"),
+            "terminal_region",
+            f"must be 'off', 'soft' or 'hard' (got {self.terminal_region!r})",
+        )
+        check(
+            0 <= self.collision_margin <= 1,
+            "collision_margin",
+            f"must be in [0, 1] m (got {self.collision_margin})",
+        )
+        check(
+            self.terminal_weight >= 0,
+            "terminal_weight",
+            f"must be ≥ 0 (got {self.terminal_weight})",
+        )
+
+
+@dataclass(frozen=True)
+class TruthOptions:
+    """The ``truth`` estimator has no options: it returns the true current."""
+
+
+@dataclass(frozen=True)
+class NoCurrentOptions:
+    """The ``none`` estimator has no options: it assumes V̂_c = 0."""
+
+
+def observer_bias(lambda_c: float, K_c: float) -> float:
+    """Relative steady-state bias 1 − K_c/(1 − λ + K_c) of the Eq. 16 observer.
+
+    For a constant current V_c and exact inputs, the fixed point of Eq. 16 is
+    V̂_c = λV̂_c + (1 − λ)K_c(V_c − V̂_c) + λK_c(V_c − V̂_c), i.e.
+    V̂_c = K_c/(1 − λ + K_c)·V_c: the observer underestimates by (1 − λ)/(1 − λ + K_c).
+    """
+    return (1.0 - lambda_c) / (1.0 - lambda_c + K_c)
+
+
+@dataclass(frozen=True)
+class ObserverOptions:
+    """Options of the paper's current observer (Eq. 14–16, DESIGN.md §3).
+
+    Attributes
+    ----------
+    lambda_c
+        λ of Eq. 16, in (0, 1): the weight of the previous estimate.
+    K_c
+        The observer gain K_c > 0 of Ṽ_c = K_c ṽ.
+
+    Notes
+    -----
+    The steady-state gain for a constant current is K_c/(1 − λ + K_c)
+    (:func:`observer_bias`); the defaults λ = 0.999, K_c = 0.1 give 0.990, a bias of
+    0.99 % (under 2 %), with a dominant pole ≈ λ(1 − K_c) ≈ 0.90 per step (time
+    constant ≈ 10 steps = 2 s at δt = 0.2 s), which smooths the finite-difference
+    velocity without lagging the Gauss–Markov current (correlation time ≈ 100 steps).
+    """
+
+    lambda_c: float = 0.999
+    K_c: float = 0.1
+
+    def __post_init__(self) -> None:
+        check(0 < self.lambda_c < 1, "lambda_c", f"must be in (0, 1) (got {self.lambda_c})")
+        check(self.K_c > 0, "K_c", f"must be > 0 (got {self.K_c})")
+        a, b = self.lambda_c * (self.K_c - 1.0), (1.0 - self.lambda_c) * self.K_c
+        roots = np.roots([1.0, a, b])  # characteristic polynomial of Eq. 16 (2nd order)
+        check(
+            bool(np.all(np.abs(roots) < 1.0)),
+            "K_c",
+            f"with lambda_c = {self.lambda_c} the observer is unstable: the roots of "
+            f"z² + λ(K_c − 1)z + (1 − λ)K_c lie outside the unit circle (got K_c = {self.K_c})",
+        )
+
+
+POSITION_STD_FLOOR = 1e-3
+"""m: the Kalman filter's R floor when ``measurement.position_std`` is 0 (noise-free)."""
+
+
+def _symmetric_positive_definite(values: tuple[float, ...], size: int, field: str) -> None:
+    """Check that ``values`` (``size`` diagonal or size² row-major entries) are SPD."""
+    check(
+        len(values) in (0, size, size * size),
+        field,
+        f"must have {size} (diagonal) or {size * size} (row-major) entries, or be empty "
+        f"to derive it from the scenario (got {len(values)})",
+    )
+    if not values:
+        return
+    matrix = np.diag(values) if len(values) == size else np.reshape(values, (size, size))
+    check(bool(np.allclose(matrix, matrix.T)), field, "must be symmetric")
+    check(
+        bool(np.all(np.linalg.eigvalsh(matrix) > 0)),
+        field,
+        f"must be positive definite (eigenvalues {np.linalg.eigvalsh(matrix).round(12).tolist()})",
+    )
+
+
+@dataclass(frozen=True)
+class KalmanOptions:
+    """Options of the filterpy Kalman current estimator (state [x, y, V_x, V_y]).
+
+    Attributes
+    ----------
+    mean_reversion
+        Use the Gauss–Markov mean reversion V_{k+1} = F_V V_k + (I − F_V)V̄ with the
+        band's centre V̄ (``current.speed`` at ``current.direction_deg``, known to every
+        vehicle) as a known input; false: a random walk (F_V = I).
+    position_std_floor
+        R floor (m) used when ``measurement.position_std`` is 0: R = max(std, floor)² I.
+    initial_current_std
+        Prior standard deviation (m/s) of each current component around V̄.
+    Q
+        Explicit process noise (4 diagonal or 16 row-major entries, SPD); empty:
+        derived from the scenario's Gauss–Markov σ's.
+    R
+        Explicit measurement noise (2 diagonal or 4 row-major entries, SPD); empty:
+        position_std² I with the floor.
+    """
+
+    mean_reversion: bool = True
+    position_std_floor: float = POSITION_STD_FLOOR
+    initial_current_std: float = 0.3
+    Q: tuple[float, ...] = ()
+    R: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        check(
+            self.position_std_floor > 0,
+            "position_std_floor",
+            f"must be > 0 m (got {self.position_std_floor})",
+        )
+        check(
+            self.initial_current_std > 0,
+            "initial_current_std",
+            f"must be > 0 m/s (got {self.initial_current_std})",
+        )
+        _symmetric_positive_definite(self.Q, 4, "Q")
+        _symmetric_positive_definite(self.R, 2, "R")

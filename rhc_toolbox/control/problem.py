@@ -1,0 +1,486 @@
+"""The RHC problem of Eq. 9–12, written once in CasADi.
+
+:class:`RHCProblem` builds, once per structure (:class:`ProblemSettings`), the symbolic
+rollout over M Euler steps and the cost terms of Eq. 10 as separate
+:class:`casadi.Function` objects of ``(z, p)``:
+
+- ``rollout``: predicted poses η^0..η^M (3 × (M+1));
+- ``errors``: body-frame errors η_e^0..η_e^M of Eq. 3 (3 × (M+1));
+- ``tracking_cost``: (γ/2)|η_e^M|² + Σ_m δt(η_e^mᵀQη_e^m + u_e^mᵀRu_e^m);
+- ``collision_indicator``: h^m, m = 1..M (1 when the predicted position at step m is
+  closer than d_safe to any other vehicle's broadcast position at step m; step 0 is
+  the measured pose, which no input can move, so it is not charged);
+- ``collision_count``: Σ_{m=1}^{M} h^m;
+- ``cost``: tracking_cost + δt·P·Σ_{m=1}^{M} h^m — the one cost (DESIGN.md §3) that
+  every backend minimises and reports;
+- ``cost_and_count``: (cost, collision_count) from one rollout, the same expression as
+  ``cost`` (the swarm backends' objective with its fused collision check);
+- ``collision_margins``: |p^m − o_i^m|² − d_safe² for m = 1..M (smooth, for IPOPT);
+- ``terminal_residuals``: [y_e^M, x_e^M] of the terminal region Ω (Eq. 22).
+
+``z`` is the decision vector of Eq. 17, ``[u_0..u_{M−1}, ω_0..ω_{M−1}]``; ``p`` packs a
+:class:`ProblemParameters`. Backends get everything from this object; it knows no
+solver.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.world import model
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ProblemSettings:
+    """Everything that fixes the structure and constants of the symbolic problem."""
+
+    horizon: int
+    dt: float
+    gamma: float
+    Q: tuple[float, float, float]
+    R: tuple[float, float]
+    collision_penalty: float
+    d_safe: float
+    u_min: float
+    u_max: float
+    omega_max: float
+    K_x: float
+    K_psi: float
+    n_others: int
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> ProblemSettings:
+        """Per-vehicle problem settings of a scenario (n_others = N − 1)."""
+        c, v = scenario.controller, scenario.vehicles
+        return cls(
+            horizon=c.horizon,
+            dt=c.dt,
+            gamma=c.gamma,
+            Q=c.Q,
+            R=c.R,
+            collision_penalty=c.collision_penalty,
+            d_safe=c.d_safe,
+            u_min=v.u_min,
+            u_max=v.u_max,
+            omega_max=v.omega_max,
+            K_x=c.K_x,
+            K_psi=c.K_psi,
+            n_others=v.count - 1,
+        )
+
+
+@dataclass(frozen=True)
+class ProblemParameters:
+    """Numerical data of one vehicle's RHC problem at one time step.
+
+    Attributes
+    ----------
+    eta0
+        Measured pose η_j(t_k), shape (3,).
+    eta_d
+        Desired poses at steps 0..M, shape (M+1, 3).
+    u_d
+        Desired speeds at steps 0..M, shape (M+1,).
+    omega_d
+        Desired yaw rates at steps 0..M−1, shape (M,).
+    current
+        Current estimate V̂_c = [V_x, V_y] held over the horizon, shape (2,).
+    others
+        Other vehicles' broadcast positions at steps 0..M, shape (N−1, M+1, 2).
+    """
+
+    eta0: FloatArray
+    eta_d: FloatArray
+    u_d: FloatArray
+    omega_d: FloatArray
+    current: FloatArray
+    others: FloatArray
+
+
+@dataclass(frozen=True)
+class ProblemSymbols:
+    """The symbolic pieces of a problem, for backends that build their own Functions.
+
+    Backends compose these expressions (and call the problem's Functions on symbolic
+    arguments) instead of writing a second rollout or cost.
+
+    Attributes
+    ----------
+    z, p
+        Decision and parameter symbols.
+    etas
+        Predicted poses η^0..η^M as expressions of (z, p), each 3 × 1.
+    eta_d
+        Desired poses (3 × (M+1)); column m is step m.
+    u_d, omega_d
+        Desired speeds (M+1) and yaw rates (M).
+    current
+        V̂_c (2 × 1).
+    others
+        Other vehicles' broadcast positions, 2 × (n_others·(M+1)); vehicle i at step m
+        is column i·(M+1) + m.
+    """
+
+    z: ca.SX
+    p: ca.SX
+    etas: tuple[ca.SX, ...]
+    eta_d: ca.SX
+    u_d: ca.SX
+    omega_d: ca.SX
+    current: ca.SX
+    others: ca.SX
+
+    def other(self, i: int, m: int) -> ca.SX:
+        """Broadcast position (2 × 1) of other vehicle ``i`` at step ``m``."""
+        M = len(self.etas) - 1
+        return self.others[:, i * (M + 1) + m]
+
+
+class RHCProblem:
+    """One vehicle's RHC problem (Eq. 10–12), built once from :class:`ProblemSettings`.
+
+    Parameters
+    ----------
+    settings
+        Structure and constants. Problems with equal settings are interchangeable.
+    """
+
+    def __init__(self, settings: ProblemSettings) -> None:
+        self.settings = settings
+        M = settings.horizon
+        self.n_z = 2 * M
+        self.n_p = self._offsets[-1]
+        self.lower = np.concatenate([np.full(M, settings.u_min), np.full(M, -settings.omega_max)])
+        self.upper = np.concatenate([np.full(M, settings.u_max), np.full(M, settings.omega_max)])
+        self._batches: dict[tuple[str, int, int], tuple[ca.Function, BatchEvaluator]] = {}
+        self._build()
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> RHCProblem:
+        """The per-vehicle problem of a scenario."""
+        return cls(ProblemSettings.from_scenario(scenario))
+
+    @property
+    def horizon(self) -> int:
+        """Number of prediction steps M."""
+        return self.settings.horizon
+
+    # -- parameters ---------------------------------------------------------------
+    @functools.cached_property
+    def _fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """The :class:`ProblemParameters` fields in the order of ``p``, with their shapes."""
+        M, n_o = self.horizon, self.settings.n_others
+        return (
+            ("eta0", (3,)),
+            ("eta_d", (M + 1, 3)),
+            ("u_d", (M + 1,)),
+            ("omega_d", (M,)),
+            ("current", (2,)),
+            ("others", (n_o, M + 1, 2)),
+        )
+
+    @functools.cached_property
+    def _offsets(self) -> tuple[int, ...]:
+        """Start of every :class:`ProblemParameters` field in ``p``, and n_p last."""
+        sizes = [int(np.prod(shape)) for _, shape in self._fields]
+        return tuple(int(x) for x in np.concatenate([[0], np.cumsum(sizes)]))
+
+    def pack(self, params: ProblemParameters) -> FloatArray:
+        """Flatten :class:`ProblemParameters` into the parameter vector ``p``."""
+        parts = [getattr(params, name) for name, _ in self._fields]
+        for array, (name, shape) in zip(parts, self._fields, strict=True):
+            if np.shape(array) != shape:
+                raise ValueError(
+                    f"ProblemParameters.{name}: expected shape {shape}, got {np.shape(array)}"
+                )
+        return np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
+
+    def pack_fleet(
+        self,
+        eta0: FloatArray,
+        eta_d: FloatArray,
+        u_d: FloatArray,
+        omega_d: FloatArray,
+        current: FloatArray,
+        others: FloatArray,
+    ) -> tuple[FloatArray, list[ProblemParameters]]:
+        """:meth:`pack` for K vehicles at once: the fields of :class:`ProblemParameters`
+        stacked on a first axis of length K (``others`` (K, n_others, M+1, 2)).
+
+        Returns the parameter vectors (K × n_p), row v equal to ``pack`` of vehicle v's
+        parameters, and each vehicle's :class:`ProblemParameters` as read-only views of
+        its row (so the two cannot disagree).
+        """
+        K, M, n_o = len(eta0), self.horizon, self.settings.n_others
+        parts = (eta0, eta_d, u_d, omega_d, current, others)
+        for array, (name, shape) in zip(parts, self._fields, strict=True):
+            if np.shape(array) != (K, *shape):
+                raise ValueError(
+                    f"pack_fleet: {name}: expected shape {(K, *shape)}, got {np.shape(array)}"
+                )
+        P = np.concatenate([np.reshape(a, (K, -1)) for a in parts], axis=1)
+        P.flags.writeable = False
+        o = self._offsets
+        params = [
+            ProblemParameters(
+                eta0=row[o[0] : o[1]],
+                eta_d=row[o[1] : o[2]].reshape(M + 1, 3),
+                u_d=row[o[2] : o[3]],
+                omega_d=row[o[3] : o[4]],
+                current=row[o[4] : o[5]],
+                others=row[o[5] : o[6]].reshape(n_o, M + 1, 2),
+            )
+            for row in P
+        ]
+        return P, params
+
+    def rollout_parameters(self, eta0: FloatArray, current: FloatArray) -> FloatArray:
+        """Parameter vectors (K × n_p) for :attr:`rollout` of K vehicles: the rollout
+        reads only η⁰ and V̂_c from ``p`` (Eq. 1 from the measured pose), so the other
+        entries are left zero. ``eta0`` is (K, 3), ``current`` (K, 2)."""
+        at = self._offsets[4]  # where the current starts in p (see pack)
+        P = np.zeros((len(eta0), self.n_p))
+        P[:, :3] = eta0
+        P[:, at : at + 2] = current
+        return P
+
+    def split(self, z: npt.ArrayLike) -> FloatArray:
+        """Decision vector (2M,) → inputs (M × 2) with columns [u, ω]."""
+        z = np.asarray(z, dtype=float)
+        return np.column_stack([z[: self.horizon], z[self.horizon :]])
+
+    @staticmethod
+    def join(inputs: npt.ArrayLike) -> FloatArray:
+        """Inputs (M × 2) → decision vector (2M,) of Eq. 17."""
+        return np.asarray(inputs, dtype=float).T.ravel().copy()
+
+    @staticmethod
+    def shift(z: npt.ArrayLike, blocks: int = 2) -> FloatArray:
+        """Shift a stacked vector one step, repeating its last step (the warm start).
+
+        ``z`` is ``blocks`` equal blocks of per-step values — (2M,) decision vectors
+        [u; ω] of Eq. 17 by default; each block drops its first entry and repeats its
+        last.
+        """
+        parts = np.asarray(z, dtype=float).reshape(blocks, -1)
+        return np.concatenate([parts[:, 1:], parts[:, -1:]], axis=1).ravel()
+
+    # -- symbolic construction ------------------------------------------------------
+    def _unpack(self, p: ca.SX) -> tuple[ca.SX, ...]:
+        M, n_o = self.horizon, self.settings.n_others
+        o = self._offsets
+        eta0, eta_d, u_d, omega_d, current, others = (p[o[i] : o[i + 1]] for i in range(len(o) - 1))
+        # row-major (M+1, 3) and (n_o, M+1, 2) blocks, read as CasADi column-major
+        eta_d = ca.reshape(eta_d, 3, M + 1)
+        others = ca.reshape(others, 2, n_o * (M + 1))
+        return eta0, eta_d, u_d, omega_d, current, others
+
+    def _build(self) -> None:
+        s = self.settings
+        M, n_o, dt = s.horizon, s.n_others, s.dt
+        z = ca.SX.sym("z", self.n_z)
+        p = ca.SX.sym("p", self.n_p)
+        eta0, eta_d, u_d, omega_d, current, others = self._unpack(p)
+        Q = ca.diag(ca.DM(s.Q))
+        R = ca.diag(ca.DM(s.R))
+
+        etas = [eta0]
+        for m in range(M):
+            etas.append(model.euler_step(etas[-1], ca.vertcat(z[m], z[M + m]), current, dt))
+        errors = [model.body_error(etas[m], eta_d[:, m]) for m in range(M + 1)]
+        running = 0
+        input_errors = []
+        for m in range(M):
+            u_e = model.control_split(
+                ca.vertcat(z[m], z[M + m]), etas[m][2], errors[m][2], u_d[m], omega_d[m], current
+            )
+            input_errors.append(u_e)
+            running += ca.bilin(Q, errors[m]) + ca.bilin(R, u_e)
+        tracking = 0.5 * s.gamma * ca.sumsqr(errors[M]) + dt * running
+
+        d2 = s.d_safe**2
+        indicator: list[ca.SX] = []
+        margins: list[ca.SX] = []
+        for m in range(1, M + 1):
+            dist2 = [ca.sumsqr(etas[m][:2] - others[:, i * (M + 1) + m]) for i in range(n_o)]
+            close = ca.if_else(ca.mmin(ca.vertcat(*dist2)) < d2, 1, 0) if dist2 else ca.SX(0)
+            indicator.append(close)
+            margins.extend(d - d2 for d in dist2)
+        h = ca.vertcat(*indicator)
+        count = ca.sum1(h)
+        cost = tracking + dt * s.collision_penalty * count
+
+        self.symbols = ProblemSymbols(z, p, tuple(etas), eta_d, u_d, omega_d, current, others)
+        X = ca.horzcat(*etas)
+        E = ca.horzcat(*errors)
+        args, names = [z, p], ["z", "p"]
+        opts = {"cse": True}
+        self.rollout = ca.Function("rollout", args, [X], names, ["eta"], opts)
+        self.errors = ca.Function("errors", args, [E], names, ["eta_e"], opts)
+        self.input_errors = ca.Function(
+            "input_errors", args, [ca.horzcat(*input_errors)], names, ["u_e"]
+        )
+        self.tracking_cost = ca.Function("tracking_cost", args, [tracking], names, ["J"], opts)
+        self.collision_indicator = ca.Function("collision_indicator", args, [h], names, ["h"], opts)
+        self.collision_count = ca.Function("collision_count", args, [count], names, ["n"], opts)
+        self.cost = ca.Function("cost", args, [cost], names, ["J"], opts)
+        self.cost_and_count = ca.Function(
+            "cost_and_count", args, [cost, count], names, ["J", "n"], opts
+        )
+        self.collision_margins = ca.Function(
+            "collision_margins",
+            args,
+            [ca.vertcat(*margins) if margins else ca.SX(0, 1)],
+            names,
+            ["g"],
+        )
+        self.terminal_residuals = ca.Function(
+            "terminal_residuals", args, [ca.vertcat(errors[M][1], errors[M][0])], names, ["r"]
+        )
+
+    # -- numerical helpers ----------------------------------------------------------
+    def evaluate_cost(self, z: npt.ArrayLike, p: FloatArray) -> float:
+        """The shared cost J(z, p) of Eq. 10 (collision penalty included)."""
+        return float(self._cost_call(z, p)[0][0, 0])
+
+    @functools.cached_property
+    def _cost_call(self) -> BufferedFunction:
+        """:attr:`cost` on bound buffers (the same evaluation, no DM conversion)."""
+        return BufferedFunction(self.cost)
+
+    def trajectory(self, z: npt.ArrayLike, p: FloatArray) -> FloatArray:
+        """Predicted poses η^0..η^M for decision vector ``z``, shape (M+1, 3)."""
+        return np.asarray(self.rollout(np.asarray(z, dtype=float), p)).T
+
+    def terminal_plan(self, params: ProblemParameters) -> FloatArray:
+        """The terminal controller of Eq. 19 (with the current compensation of Eq. 5) at
+        the current pose, held over the horizon and clipped: decision vector (2M,).
+
+        Used as IPOPT's cold start and as the simulator's fallback; zeros where the
+        controller is not finite (e.g. a NaN current estimate).
+        """
+        s = self.settings
+        control = model.terminal_control_function(s.K_x, s.K_psi)
+        first = np.asarray(
+            control(params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current)
+        ).ravel()
+        first = np.where(np.isfinite(first), first, 0.0)
+        M = self.horizon
+        return self.clip(np.concatenate([np.full(M, first[0]), np.full(M, first[1])]))
+
+    def clip(self, z: FloatArray) -> FloatArray:
+        """Project decision vectors onto the input bounds of Eq. 12b–c."""
+        return np.clip(z, self.lower, self.upper)
+
+    def batch(self, function: str | ca.Function, n: int) -> BatchEvaluator:
+        """A zero-copy evaluator of a ``(z, p)`` Function over ``n`` particles.
+
+        ``function`` is the name of one of the problem's Functions ('cost',
+        'tracking_cost', …) or any Function of ``(z, p)``. Built once per
+        (function, n) and reused on every later call.
+        """
+        fun = getattr(self, function) if isinstance(function, str) else function
+        key = (fun.name(), id(fun), n)
+        entry = self._batches.get(key)
+        # the entry holds the Function, so its id cannot be reused by another one while
+        # cached (a collected Function's id could otherwise return a stale evaluator)
+        if entry is None or entry[0] is not fun:
+            entry = self._batches[key] = (fun, BatchEvaluator(map_particles(fun, n), n))
+        return entry[1]
+
+
+def map_particles(function: ca.Function, n: int) -> ca.Function:
+    """``function`` of (z, p) mapped over ``n`` particles with ``p`` shared: name ``f_xn``."""
+    return function.map(f"{function.name()}_x{n}", "serial", n, [1], [])
+
+
+class BufferedFunction:
+    """Call a dense :class:`casadi.Function` on preallocated float64 buffers.
+
+    Bound once through :meth:`casadi.Function.buffer`, so a call copies its arguments
+    into the buffers and runs the Function with no conversion to ``DM`` (DESIGN.md §5
+    performance facts); the result is the same evaluation as ``function(*args)``. Each
+    argument and result is a numpy array of the Function's shape (rows × columns).
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        for i in range(function.n_in()):
+            if not function.sparsity_in(i).is_dense():
+                raise ValueError(f"{function.name()}: input {i} is not dense")
+        for i in range(function.n_out()):
+            if not function.sparsity_out(i).is_dense():
+                raise ValueError(f"{function.name()}: output {i} is not dense")
+        self.function = function
+        self.inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._in_shapes = [function.size_in(i)[::-1] for i in range(function.n_in())]
+        self._out_shapes = [function.size_out(i)[::-1] for i in range(function.n_out())]
+        # casadi's stub declares set_arg(i, buffer, size); the SWIG binding takes
+        # (i, memoryview) and derives the size itself, so bind through ``Any``.
+        buffer: Any
+        buffer, self._trigger = function.buffer()
+        for i, arg in enumerate(self.inputs):
+            buffer.set_arg(i, arg.data)
+        for i, res in enumerate(self.outputs):
+            buffer.set_res(i, res.data)
+        self._buffer = buffer
+
+    def run(self) -> None:
+        """Evaluate on what :attr:`inputs` hold now, into :attr:`outputs` (flat,
+        column-major as CasADi stores them)."""
+        self._trigger()
+
+    def __call__(self, *args: npt.ArrayLike) -> list[FloatArray]:
+        """``function(*args)`` as numpy arrays of the Function's output shapes."""
+        for buf, shape, arg in zip(self.inputs, self._in_shapes, args, strict=True):
+            np.copyto(buf.reshape(shape), np.asarray(arg, dtype=float).T)
+        self._trigger()
+        return [
+            out.reshape(shape).T.copy()
+            for out, shape in zip(self.outputs, self._out_shapes, strict=True)
+        ]
+
+
+class BatchEvaluator:
+    """Evaluate a ``(z, p)`` Function over many particles with bound buffers.
+
+    ``mapped`` is the Function mapped over ``n`` particles with ``p`` shared (see
+    :func:`map_particles`; it may be a compiled :func:`casadi.external`), evaluated
+    through a :class:`BufferedFunction`, so no per-element conversion happens on a call.
+    Output ``i`` of size s_i per particle comes back as an array (n × s_i); scalar
+    outputs as (n,).
+    """
+
+    def __init__(self, mapped: ca.Function, n: int) -> None:
+        self.n = n
+        self._call = BufferedFunction(mapped)
+        self._z, self._p = self._call.inputs
+        self._shapes = [
+            (n,) if mapped.nnz_out(i) == n else (n, mapped.nnz_out(i) // n)
+            for i in range(mapped.n_out())
+        ]
+        self.calls = 0
+
+    def evaluate(self, Z: FloatArray, p: FloatArray) -> list[FloatArray]:
+        """All outputs for particles ``Z`` (n × n_z) at ``p``, as fresh arrays."""
+        np.copyto(self._z.reshape(Z.shape), Z)
+        np.copyto(self._p, p)
+        self._call.run()
+        self.calls += 1
+        return [
+            out.reshape(shape).copy()
+            for out, shape in zip(self._call.outputs, self._shapes, strict=True)
+        ]
+
+    def __call__(self, Z: FloatArray, p: FloatArray) -> FloatArray:
+        """The first output for particles ``Z`` (n × n_z) at ``p``."""
+        return self.evaluate(Z, p)[0]

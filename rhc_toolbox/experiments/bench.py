@@ -1,0 +1,609 @@
+"""Performance harness behind ``rhc-toolbox bench`` (DESIGN.md §6; never a timed test).
+
+For every backend and horizon M it runs the paper scenario in closed loop and reports
+per-vehicle solve times (median, p95) and, where a backend records them, the median of
+each component (the paper's Fig. 9). It also reports the wall time of the full paper
+run with smc-pso at M = 10 and how its control steps compare with the sum of its solve
+times (``run_vs_solves``: the loop's own work), the resident-memory growth over many
+consecutive solves, and — when pyswarms is installed — pyswarms' GlobalBestPSO on the
+same cost and swarm size as a reference ratio.
+
+**The limit.** For every row it also times a plain scalar C loop, compiled with the
+backends' compiler and flags (:mod:`rhc_toolbox.control.codegen`), that does a solve's work and
+nothing else: the backend's generated swarm cost function of the same problem called
+(L_max + 1)·particles times and, for smc-pso, its generated Alg. 2 candidate function
+(:func:`~rhc_toolbox.solvers.smc.penultimate_function`) called candidates·rounds +
+particles times (the rounds' candidate rollouts and the Eq. 19 last input) — no PSO
+update, no resampling, no collision repair, no Python. Each row reports ``limit_ms`` and
+``vs_limit`` = median solve time / limit (ipopt is set against the pso loop of the
+same M). :func:`limit_loop` measures one loop, right after the row's closed-loop run
+(:func:`with_limit`), so a shared machine's load moves both alike.
+
+**Paired.** Because separate closed-loop runs of a shared machine differ by tens of
+percent, ``paired`` (:func:`bench_paired`) also times pso and smc-pso alternately on the
+same snapshots of the paper run, interleaved with their limit loops: the steadier
+smc-pso/pso and solve/limit ratios.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import platform
+import statistics
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from tqdm import tqdm
+
+from rhc_toolbox import solvers
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.codegen import compile_library, find_compiler
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source, lane_width
+from rhc_toolbox.scenarios import load_scenario
+from rhc_toolbox.sim.loop import initial_snapshot, simulate
+from rhc_toolbox.solvers.base import FloatArray
+from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
+
+DEFAULT_HORIZONS = (10, 15, 20, 25, 30)
+DEFAULT_BACKENDS = solvers.available()
+"""Every registered backend, the IPOPT reference included."""
+SWARM_BACKENDS = ("pso", "rhpso", "smc-pso")
+"""Backends with a limit loop of their own; the others are set against pso's."""
+
+
+LIMIT_SOURCE = r"""
+/* The limit loop (rhc_toolbox.experiments.bench): LIMIT_COST called n_cost times and, if defined,
+ * LIMIT_INIT n_init times per repetition, on particles cycled from Z (n_z x d). */
+#include <stdlib.h>
+#include <time.h>
+
+static double rhc_limit_now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static void rhc_limit_work(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w) {
+  casadi_int a1, r1, i1, w1;
+  LIMIT_COST_WORK(a, r, i, w);
+#ifdef LIMIT_INIT
+  LIMIT_INIT_WORK(&a1, &r1, &i1, &w1);
+  if (a1 > *a) *a = a1; if (r1 > *r) *r = r1; if (i1 > *i) *i = i1; if (w1 > *w) *w = w1;
+#endif
+  (void)a1; (void)r1; (void)i1; (void)w1;
+}
+
+/* One repetition's evaluations: the scalar cost n_cost times or, with `lanes`, the lane
+ * cost n_cost times (RHC_W particles a call); then the initialisation n_init times
+ * (through its lane form with `lanes` when there is one). Returns 0 on success. */
+static int rhc_limit_once(int lanes, int n_cost, int n_init, int n_z, int d, const double* Z,
+                          const double* p, const casadi_real** arg, casadi_real** res,
+                          casadi_int* iw, casadi_real* work, double* acc) {
+  int c, blocks = 1;
+  double out[64];
+#ifdef LIMIT_LANE_COST
+  double outJ[RHC_W], outN[RHC_W];
+  blocks = n_z / RHC_W;
+  if (lanes) {
+    for (c = 0; c < n_cost; ++c) {
+#if LIMIT_LANE_OUTS > 1
+      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ, outN);
+#else
+      LIMIT_LANE_COST(Z + (size_t)(c % blocks) * RHC_W * d, d, p, outJ);
+#endif
+      *acc += outJ[0];
+    }
+  }
+  (void)outN;
+#endif
+  if (!lanes) {
+    for (c = 0; c < n_cost; ++c) {
+      arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out; res[1] = out + 1;
+      if (LIMIT_COST(arg, res, iw, work, 0)) return 2;
+      *acc += out[0];
+    }
+  }
+#ifdef LIMIT_LANE_INIT
+  if (lanes) { /* n_init counts lane calls here */
+    double init_out[64 * RHC_W];
+    for (c = 0; c < n_init; ++c) {
+      LIMIT_LANE_INIT(Z + (size_t)(c % blocks) * RHC_W * d, d, p, init_out);
+      *acc += init_out[0];
+    }
+    return 0;
+  }
+#endif
+#ifdef LIMIT_INIT
+  for (c = 0; c < n_init; ++c) {
+    arg[0] = Z + (size_t)(c % n_z) * d; arg[1] = p; res[0] = out;
+    if (LIMIT_INIT(arg, res, iw, work, 0)) return 2;
+    *acc += out[0];
+  }
+#endif
+  (void)blocks; (void)n_init;
+  return 0;
+}
+
+/* `reps` repetitions of rhc_limit_once; seconds[k]: wall time of repetition k; *sink: sum
+ * of the first outputs (kept so the calls cannot be dropped). `lanes` needs the lane
+ * cost and at least RHC_W rows in Z. Returns 0 on success. */
+CASADI_SYMBOL_EXPORT int rhc_limit_run(int lanes, int n_cost, int n_init, int n_z, int d,
+                                       const double* Z, const double* p, int reps,
+                                       double* seconds, double* sink) {
+  casadi_int a, r, i, w;
+  int k, status = 1;
+  double acc = 0.0;
+  const casadi_real** arg;
+  casadi_real** res;
+  casadi_int* iw;
+  casadi_real* work;
+#ifdef LIMIT_LANE_COST
+  if (lanes && n_z < RHC_W) return 1;
+#else
+  if (lanes) return 1;
+#endif
+  rhc_limit_work(&a, &r, &i, &w);
+  arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));
+  res = malloc(sizeof(casadi_real*) * (size_t)(r + 1));
+  iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
+  work = malloc(sizeof(casadi_real) * (size_t)(w + 1));
+  if (!arg || !res || !iw || !work) goto done;
+  for (k = 0; k < reps; ++k) {
+    double t0 = rhc_limit_now();
+    if ((status = rhc_limit_once(lanes, n_cost, n_init, n_z, d, Z, p, arg, res, iw, work,
+                                 &acc)))
+      goto done;
+    seconds[k] = rhc_limit_now() - t0;
+  }
+  *sink = acc;
+  status = 0;
+done:
+  free(arg); free(res); free(iw); free(work);
+  return status;
+}
+"""
+
+
+class LimitLoop:
+    """The compiled limit loop of one swarm backend's solve, built once, timed on demand.
+
+    The loop calls the backend's own generated swarm cost Function (``cost`` or
+    ``cost_and_count``) (L_max + 1)·particles times and, for smc-pso, the Alg. 2
+    candidate Function candidates·smc_iterations + particles times, on random particles
+    within the bounds at the scenario's initial snapshot (module docstring). Use
+    :meth:`build`, which returns ``None`` for a backend that is not a swarm or when no
+    compiler works.
+    """
+
+    def __init__(
+        self,
+        run: Any,
+        problem: RHCProblem,
+        particles: int,
+        cost_calls: int,
+        init_calls: int,
+        seed: int,
+        has_lanes: bool = False,
+        lane_init_calls: int = 0,
+    ) -> None:
+        self._run = run
+        self.has_lanes = has_lanes
+        self.cost_calls = cost_calls
+        self.initialisation_calls = init_calls
+        self.lane_calls = (cost_calls // particles) * -(-particles // lane_width())
+        self.lane_initialisation_calls = lane_init_calls
+        self._Z = uniform_particles(
+            particles, problem.lower, problem.upper, np.random.default_rng(seed)
+        )
+        self._d = problem.n_z
+        self._p = np.zeros(problem.n_p)
+        self._sink = np.zeros(1)
+
+    @classmethod
+    def build(cls, scenario: Scenario, solver: str, seed: int = 0) -> LimitLoop | None:
+        """The limit loop of backend ``solver`` on ``scenario``'s problem."""
+        problem = RHCProblem.from_scenario(scenario)
+        options = scenario.solver.options_for(solver)
+        backend = solvers.make(solver, problem, options)
+        if not isinstance(backend, SwarmBackend):
+            return None
+        functions = backend.functions
+        n, L = backend.options.particles, backend.options.generations
+        init = functions.initialise
+        init_calls = 0 if init is None else options.candidates * options.smc_iterations + n
+        defines = [
+            f"#define LIMIT_COST {functions.cost.name()}",
+            f"#define LIMIT_COST_WORK {functions.cost.name()}_work",
+        ]
+        if init is not None:
+            defines += [
+                f"#define LIMIT_INIT {init.name()}",
+                f"#define LIMIT_INIT_WORK {init.name()}_work",
+            ]
+        lane_init_calls = 0
+        try:  # the lane forms the driver uses (rhc_toolbox.control.simd)
+            lanes = lane_source(functions.cost, "limit_lane_cost")
+            defines += [
+                lanes,
+                "#define LIMIT_LANE_COST limit_lane_cost",
+                f"#define LIMIT_LANE_OUTS {functions.cost.n_out()}",
+            ]
+        except UnsupportedOperationError:
+            lanes = ""
+        if lanes and init is not None:
+            try:
+                defines += [
+                    lane_source(init, "limit_lane_init", header=False),
+                    "#define LIMIT_LANE_INIT limit_lane_init",
+                ]
+                W = lane_width()
+                lane_init_calls = options.smc_iterations * -(-options.candidates // W)
+                lane_init_calls += -(-n // W)
+            except UnsupportedOperationError:
+                lane_init_calls = init_calls  # the scalar function, in the lane loop too
+        library = compile_library(
+            [functions.cost, *([init] if init is not None else [])],
+            f"rhc_limit_{solver.replace('-', '_')}",
+            "\n".join([*defines, LIMIT_SOURCE]),
+        )
+        if library is None:
+            return None
+        ptr, c_int = ctypes.c_void_p, ctypes.c_int
+        run = library.cdll.rhc_limit_run
+        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
+        run.restype = c_int
+        loop = cls(run, problem, n, (L + 1) * n, init_calls, seed, bool(lanes), lane_init_calls)
+        loop._p[:] = problem.pack(initial_snapshot(scenario))
+        return loop
+
+    def time(self, reps: int, lanes: bool = False) -> FloatArray:
+        """Wall time (s) of each of ``reps`` repetitions of the loop: the scalar limit,
+        or with ``lanes`` the lane limit (:attr:`lane_calls` calls of the lane cost
+        instead of :attr:`cost_calls` scalar ones)."""
+        if lanes and not self.has_lanes:
+            raise ValueError("this backend's cost has no lane form")
+        seconds = np.zeros(reps)
+        if lanes:
+            calls, init = self.lane_calls, self.lane_initialisation_calls
+        else:
+            calls, init = self.cost_calls, self.initialisation_calls
+        status = self._run(
+            int(lanes), calls, init, len(self._Z), self._d,
+            self._Z.ctypes.data, self._p.ctypes.data, reps, seconds.ctypes.data,
+            self._sink.ctypes.data,
+        )  # fmt: skip
+        if status != 0:
+            raise RuntimeError(f"rhc_limit_run failed with status {status}")
+        return seconds
+
+
+def limit_loop(scenario: Scenario, solver: str, reps: int, seed: int = 0) -> dict[str, Any] | None:
+    """Time the plain C loop of one solve's work for swarm backend ``solver``
+    (:class:`LimitLoop`).
+
+    Returns
+    -------
+    dict or None
+        ``ms`` (median of ``reps`` repetitions), ``min_ms``, ``cost_calls``,
+        ``initialisation_calls`` and ``reps``; ``None`` for a backend that is not a
+        swarm or when no compiler works.
+    """
+    loop = LimitLoop.build(scenario, solver, seed)
+    if loop is None:
+        return None
+    seconds = loop.time(reps)
+    lane = loop.time(reps, lanes=True) if loop.has_lanes else None
+    return {
+        "ms": 1e3 * float(np.median(seconds)),
+        "min_ms": 1e3 * float(seconds.min()),
+        "cost_calls": loop.cost_calls,
+        "initialisation_calls": loop.initialisation_calls,
+        "reps": reps,
+        "lane_ms": None if lane is None else 1e3 * float(np.median(lane)),
+        "lane_calls": loop.lane_calls if loop.has_lanes else None,
+        "lane_initialisation_calls": loop.lane_initialisation_calls if loop.has_lanes else None,
+    }
+
+
+PAIRED = ("pso", "smc-pso")
+
+
+def bench_paired(scenario: Scenario, snapshots: int, rounds: int) -> dict[str, Any] | None:
+    """pso and smc-pso timed alternately on the same snapshots, with their limit loops.
+
+    ``snapshots`` problems are recorded from one closed-loop smc-pso run
+    (:func:`~rhc_toolbox.experiments.compare.record_snapshots`); each of ``rounds`` rounds solves
+    all of them with each backend in turn (the order alternating between rounds) and
+    times a few repetitions of each backend's limit loop, so that the load of a shared
+    machine falls on all four alike. Reports the median solve and limit times, each
+    backend's ``vs_limit`` and ``smc_pso_vs_pso``; ``None`` without a compiler.
+    """
+    from rhc_toolbox.experiments.compare import record_snapshots
+
+    snaps = record_snapshots(scenario, snapshots, source="smc-pso", seed=scenario.seed)
+    problem = RHCProblem.from_scenario(scenario)
+    backends = {
+        name: solvers.make(name, problem, scenario.solver.options_for(name)) for name in PAIRED
+    }
+    loops = {name: LimitLoop.build(scenario, name) for name in PAIRED}
+    built = {name: loop for name, loop in loops.items() if loop is not None}
+    if len(built) != len(PAIRED):
+        return None
+    solve_s: dict[str, list[float]] = {name: [] for name in PAIRED}
+    limit_s: dict[str, list[float]] = {name: [] for name in PAIRED}
+    rng = np.random.default_rng(0)
+    reps = max(1, len(snaps) // 5)
+    for round_ in range(rounds):
+        for name in PAIRED if round_ % 2 == 0 else PAIRED[::-1]:
+            for snap in snaps:
+                solve_s[name].append(backends[name].solve(snap.params, None, rng).wall_time_s)
+            limit_s[name].extend(built[name].time(reps))
+    median = {name: 1e3 * statistics.median(solve_s[name]) for name in PAIRED}
+    limit = {name: 1e3 * statistics.median(limit_s[name]) for name in PAIRED}
+    return {
+        "snapshots": len(snaps),
+        "rounds": rounds,
+        "median_ms": median,
+        "limit_ms": limit,
+        "vs_limit": {name: median[name] / limit[name] for name in PAIRED},
+        "smc_pso_vs_pso": median["smc-pso"] / median["pso"],
+    }
+
+
+def machine_info() -> dict[str, Any]:
+    """What the numbers were measured on."""
+    cpu = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text(encoding="utf-8", errors="replace").splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "casadi": ca.CasadiMeta.version(),
+        "numpy": np.__version__,
+        "compiler": find_compiler(),
+    }
+
+
+def rss_mb() -> float:
+    """Resident set size of this process (MB), from /proc (Linux) or ru_maxrss."""
+    statm = Path("/proc/self/statm")
+    if statm.exists():
+        pages = int(statm.read_text().split()[1])
+        return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def bench_closed_loop(scenario: Scenario, solver: str, horizon: int) -> dict[str, Any]:
+    """Per-vehicle solve-time statistics of one closed-loop run at horizon M."""
+    run = load_scenario_like(scenario, horizon)
+    result = simulate(run, solver=solver, seed=run.seed)
+    ms = 1e3 * result.solve_times.ravel()
+    return {
+        "solver": solver,
+        "horizon": horizon,
+        "median_ms": float(np.median(ms)),
+        "p95_ms": float(np.percentile(ms, 95)),
+        "max_ms": float(ms.max()),
+        "solves": int(ms.size),
+        "components_ms": {k: float(np.median(v)) for k, v in result.components.items()},
+        "run_wall_s": result.wall_time_s,
+        "run_loop_s": result.loop_time_s,
+        "solve_sum_s": float(result.solve_times.sum()),
+        "steady_error": result.summary()["steady_error"],
+    }
+
+
+def with_limit(row: dict[str, Any], scenario: Scenario, reps: int) -> dict[str, Any]:
+    """``row`` of :func:`bench_closed_loop` with its limit loop, timed right after the run.
+
+    Timed in the same window as the run it is compared with, so that a shared machine's
+    changing load moves both alike. Backends other than the swarms are set against the
+    pso loop of the same M.
+    """
+    name = row["solver"] if row["solver"] in SWARM_BACKENDS else "pso"
+    limit = limit_loop(load_scenario_like(scenario, row["horizon"]), name, reps)
+    return {
+        **row,
+        "limit": None if limit is None else {"of": name, **limit},
+        "limit_ms": None if limit is None else limit["ms"],
+        "vs_limit": None if limit is None else row["median_ms"] / limit["ms"],
+        "vs_lane_limit": None
+        if limit is None or limit["lane_ms"] is None
+        else row["median_ms"] / limit["lane_ms"],
+    }
+
+
+def load_scenario_like(scenario: Scenario, horizon: int) -> Scenario:
+    """``scenario`` with another horizon (re-validated)."""
+    data = scenario.to_dict()
+    data["controller"]["horizon"] = horizon
+    from rhc_toolbox.scenarios import scenario_from_dict
+
+    return scenario_from_dict(data)
+
+
+def bench_memory(scenario: Scenario, solver: str, solves: int) -> dict[str, Any]:
+    """Resident-memory growth over ``solves`` consecutive solves of one built solver."""
+    problem = RHCProblem.from_scenario(scenario)
+    backend = solvers.make(solver, problem, scenario.solver.options_for(solver))
+    params = initial_snapshot(scenario)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        backend.solve(params, None, rng)
+    before = rss_mb()
+    for _ in range(solves):
+        backend.solve(params, None, rng)
+    return {
+        "solver": solver,
+        "solves": solves,
+        "rss_before_mb": before,
+        "growth_mb": rss_mb() - before,
+    }
+
+
+def bench_pyswarms(scenario: Scenario, repeats: int) -> dict[str, Any] | None:
+    """pyswarms' GlobalBestPSO on the same shared cost and swarm size as ``pso``, timed
+    alternately with ``pso`` (one solve of each per repeat).
+
+    Two ways of giving pyswarms the cost: ``casadi`` — the problem's CasADi Function
+    mapped over the swarm and called with numpy arrays, the ordinary way to use it;
+    ``compiled`` — the toolbox's own zero-copy compiled evaluator, which isolates
+    pyswarms' optimiser overhead.
+    """
+    try:
+        from pyswarms.single import GlobalBestPSO
+    except ImportError:
+        return None
+    logging.getLogger("pyswarms").setLevel(logging.ERROR)
+    problem = RHCProblem.from_scenario(scenario)
+    options = scenario.solver.options
+    pso = solvers.make("pso", problem, particles=options.particles, generations=options.generations)
+    params = initial_snapshot(scenario)
+    p = problem.pack(params)
+    compiled = pso.evaluator(problem.cost, options.particles)  # type: ignore[attr-defined]
+    mapped = problem.cost.map(options.particles)
+    objectives = {
+        "casadi": lambda X: np.asarray(mapped(X.T, p)).ravel(),
+        "compiled": lambda X: compiled(np.ascontiguousarray(X), p),
+    }
+    rng = np.random.default_rng(0)
+    ours: list[float] = []
+    theirs: dict[str, list[float]] = {label: [] for label in objectives}
+    for _ in range(repeats):  # interleaved, so a shared machine's load falls on all alike
+        ours.append(pso.solve(params, None, rng).wall_time_s)
+        for label, objective in objectives.items():
+            swarm = GlobalBestPSO(
+                n_particles=options.particles,
+                dimensions=problem.n_z,
+                options={"c1": options.c1, "c2": options.c2, "w": options.w_start},
+                bounds=(problem.lower, problem.upper),
+            )
+            start = time.perf_counter()
+            swarm.optimize(objective, iters=options.generations, verbose=False)
+            theirs[label].append(time.perf_counter() - start)
+    report: dict[str, Any] = {"pso_median_ms": 1e3 * statistics.median(ours)}
+    for label, times in theirs.items():
+        report[f"pyswarms_{label}_median_ms"] = 1e3 * statistics.median(times)
+        report[f"speedup_vs_{label}"] = statistics.median(times) / statistics.median(ours)
+    return report
+
+
+def run_bench(
+    horizons: Sequence[int] = DEFAULT_HORIZONS,
+    backends: Sequence[str] = DEFAULT_BACKENDS,
+    quick: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """All measurements as one JSON-ready object (see the module docstring).
+
+    ``quick`` runs 10 s of the scenario instead of 160 s, 100 memory solves instead of
+    10,000, 20 limit-loop repetitions instead of 1,000 and 3 pyswarms repeats instead of
+    20: a smoke test of the harness.
+    """
+    scenario = load_scenario("paper-square", **({"duration": 10.0} if quick else {}))
+    jobs = [(s, m) for s in backends for m in horizons]
+    reps = 20 if quick else 1000  # full: a window of seconds, like the run's
+    results = [
+        with_limit(bench_closed_loop(scenario, s, m), scenario, reps)
+        for s, m in tqdm(jobs, desc="bench", disable=not progress, unit="run")
+    ]
+    headline = next(
+        (r for r in results if r["solver"] == "smc-pso" and r["horizon"] == 10),
+        None,
+    )
+    if headline is None:  # the headline run is not among the jobs: measure it on its own
+        headline = bench_closed_loop(scenario, "smc-pso", 10)
+    full = headline["run_wall_s"]
+    out: dict[str, Any] = {
+        "machine": machine_info(),
+        "quick": quick,
+        "scenario_duration_s": scenario.duration,
+        "results": results,
+        "full_run_s": None if quick else full,
+        "run_s": full,
+        "run_vs_solves": headline["run_loop_s"] / headline["solve_sum_s"],
+        "memory": bench_memory(scenario, "smc-pso", 100 if quick else 10_000),
+        "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
+        "paired": bench_paired(scenario, 10 if quick else 50, 2 if quick else 20),
+    }
+    for row in results:
+        if row["horizon"] == 30:
+            base = next(r for r in results if r["solver"] == row["solver"] and r["horizon"] == 10)
+            row["growth_vs_m10"] = row["median_ms"] / base["median_ms"]
+    return out
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """A human-readable summary of :func:`run_bench`'s report."""
+    lines = [
+        "| solver | M | median (ms) | p95 (ms) | C limit (ms) | × limit "
+        "| lane limit (ms) | × lane limit | components, median (ms) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in report["results"]:
+        comps = ", ".join(f"{k} {v:.2f}" for k, v in r["components_ms"].items())
+        cells = [
+            r["solver"],
+            str(r["horizon"]),
+            f"{r['median_ms']:.2f}",
+            f"{r['p95_ms']:.2f}",
+            "—" if r.get("limit_ms") is None else f"{r['limit_ms']:.3f}",
+            "—"
+            if r.get("vs_limit") is None
+            else f"{r['vs_limit']:.2f}" + ("" if r["limit"]["of"] == r["solver"] else " (pso's)"),
+            "—" if r.get("vs_lane_limit") is None else f"{r['limit']['lane_ms']:.3f}",
+            "—" if r.get("vs_lane_limit") is None else f"{r['vs_lane_limit']:.2f}",
+            comps,
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(
+        "C limit: the backend's generated cost (and, for smc-pso, Alg. 2 candidate) "
+        "function called in a plain scalar C loop as often as in one solve; lane limit: "
+        f"the same with the cost's lane form ({lane_width()} particles a call), which the "
+        "compiled swarms rank particles with"
+    )
+    run = report["full_run_s"] if report["full_run_s"] is not None else report["run_s"]
+    duration = report["scenario_duration_s"]
+    lines.append(
+        f"smc-pso closed-loop run ({duration:.0f} s scenario): {run:.1f} s wall; its control "
+        f"steps take {report['run_vs_solves']:.2f}x the sum of its solve times"
+    )
+    paired = report.get("paired")
+    if paired:
+        parts = ", ".join(
+            f"{name} {paired['median_ms'][name]:.2f} ms ({paired['vs_limit'][name]:.2f}x its limit)"
+            for name in PAIRED
+        )
+        lines.append(
+            f"paired on {paired['snapshots']} snapshots x {paired['rounds']} rounds: {parts}; "
+            f"smc-pso/pso {paired['smc_pso_vs_pso']:.2f}"
+        )
+    mem = report["memory"]
+    lines.append(f"memory growth over {mem['solves']} smc-pso solves: {mem['growth_mb']:.1f} MB")
+    if report["pyswarms"]:
+        ps = report["pyswarms"]
+        for label in ("casadi", "compiled"):
+            lines.append(
+                f"pyswarms GlobalBestPSO with the {label} cost "
+                f"{ps[f'pyswarms_{label}_median_ms']:.1f} ms vs pso {ps['pso_median_ms']:.2f} ms: "
+                f"{ps[f'speedup_vs_{label}']:.1f}x"
+            )
+    else:
+        lines.append("pyswarms not installed: no reference ratio")
+    return "\n".join(lines)

@@ -1,0 +1,339 @@
+"""Solver-swap comparison on identical states (``rhc-toolbox compare-solvers``).
+
+K snapshots — one vehicle's complete RHC problem at one step (measured pose, desired
+horizon, current estimate, the others' broadcast positions) and the warm start it was
+given — are recorded from a closed-loop run with a *source* backend. Every chosen
+backend then solves every snapshot from exactly the same parameters and warm start,
+and each answer is judged by the problem's own CasADi Functions, not by the backend's
+internal number:
+
+- ``cost``: the shared cost of Eq. 10, collision penalty included;
+- ``tracking_cost``: its smooth part (what IPOPT minimises);
+- ``violation_m``: how far the plan comes inside d_safe of a broadcast position
+  (max(0, d_safe − min distance), m);
+- iterations, cost evaluations, wall time and status.
+
+A snapshot has *active collision constraints* when a neighbour's broadcast position is
+within d_safe (+ ``active_tol``) of the reference solution's (IPOPT's) predicted path,
+or IPOPT did not solve it; the headline figure — on how many of the other snapshots
+IPOPT's cost is no worse than the best PSO-family backend's — is computed on the
+snapshots without.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import statistics
+import types
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from tqdm import tqdm
+
+from rhc_toolbox import solvers
+from rhc_toolbox.config import registry
+from rhc_toolbox.config.convert import options_of
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.files import atomic_write_csv
+from rhc_toolbox.sim.loop import Snapshot, simulate
+
+DEFAULT_SOLVERS = registry.names(registry.BACKENDS)
+SWARM_FAMILY = frozenset(spec.name for spec in registry.BACKENDS if spec.stochastic)
+"""Backends counted as 'PSO' in the headline figure: the registry's stochastic ones."""
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One backend's answer to one snapshot (one CSV row)."""
+
+    snapshot: int
+    step: int
+    time_s: float
+    vehicle: int
+    solver: str
+    status: str
+    cost: float
+    tracking_cost: float
+    violation_m: float
+    min_distance_m: float
+    iterations: int
+    evaluations: int
+    solve_ms: float
+    collision_active: bool
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """All rows of one comparison, with the summaries people ask for."""
+
+    scenario: str
+    source: str
+    seed: int
+    solvers: tuple[str, ...]
+    rows: tuple[ComparisonRow, ...]
+    options: Mapping[str, Mapping[str, Any]] = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({})
+    )
+    """The options in force of every built backend, as plain data."""
+
+    @property
+    def snapshots(self) -> int:
+        """Number of snapshots compared."""
+        return len({r.snapshot for r in self.rows})
+
+    def by_snapshot(self) -> dict[int, dict[str, ComparisonRow]]:
+        """Rows grouped as ``{snapshot: {solver: row}}``."""
+        grouped: dict[int, dict[str, ComparisonRow]] = {}
+        for r in self.rows:
+            grouped.setdefault(r.snapshot, {})[r.solver] = r
+        return grouped
+
+    def ipopt_no_worse(self, tol: float = 1e-6) -> tuple[int, int]:
+        """(snapshots where IPOPT's cost ≤ best PSO-family cost + ``tol``, snapshots
+        without active collision constraints). Needs ``ipopt`` and a PSO backend."""
+        wins = total = 0
+        for answers in self.by_snapshot().values():
+            swarm = [r.cost for name, r in answers.items() if name in SWARM_FAMILY]
+            if "ipopt" not in answers or not swarm:
+                continue
+            if answers["ipopt"].collision_active:
+                continue
+            total += 1
+            wins += answers["ipopt"].cost <= min(swarm) + tol
+        return wins, total
+
+    def solver_summary(self) -> list[dict[str, float | str | int]]:
+        """Per backend: median relative cost gap to the per-snapshot best, worst
+        violation, median iterations and solve time, ok count."""
+        best = {
+            k: min(r.cost for r in answers.values()) for k, answers in self.by_snapshot().items()
+        }
+        out: list[dict[str, float | str | int]] = []
+        for name in self.solvers:
+            rows = [r for r in self.rows if r.solver == name]
+            gaps = [(r.cost - best[r.snapshot]) / max(abs(best[r.snapshot]), 1e-12) for r in rows]
+            out.append(
+                {
+                    "solver": name,
+                    "median_cost_gap": statistics.median(gaps),
+                    "best_on": sum(r.cost <= best[r.snapshot] + 1e-9 for r in rows),
+                    "max_violation_m": max(r.violation_m for r in rows),
+                    "median_iterations": statistics.median(r.iterations for r in rows),
+                    "median_evaluations": statistics.median(r.evaluations for r in rows),
+                    "median_solve_ms": statistics.median(r.solve_ms for r in rows),
+                    "ok": sum(solvers.SolveStatus(r.status).ok for r in rows),
+                }
+            )
+        return out
+
+    def table(self) -> str:
+        """A short markdown table plus the headline IPOPT figure."""
+        lines = [
+            "| solver | median cost gap to best | best on | max violation (m) "
+            "| median iterations | median evaluations | median solve (ms) | ok |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        n = self.snapshots
+        for s in self.solver_summary():
+            lines.append(
+                f"| {s['solver']} | {100 * float(s['median_cost_gap']):.2f} % "
+                f"| {s['best_on']}/{n} | {float(s['max_violation_m']):.3f} "
+                f"| {s['median_iterations']:g} | {s['median_evaluations']:g} "
+                f"| {float(s['median_solve_ms']):.2f} | {s['ok']}/{n} |"
+            )
+        wins, total = self.ipopt_no_worse()
+        if total:
+            lines.append("")
+            lines.append(
+                f"IPOPT cost ≤ best PSO-family cost (+1e-6) on {wins}/{total} snapshots "
+                f"without active collision constraints ({100 * wins / total:.1f} %)"
+            )
+        return "\n".join(lines)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write every row to ``path`` atomically."""
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        columns = [f.name for f in fields(ComparisonRow)]
+        atomic_write_csv(target, (asdict(r) for r in self.rows), columns)
+        return target
+
+    def plot(self) -> Figure:
+        """Cost relative to the per-snapshot best, and solve times, per backend."""
+        fig = Figure(figsize=(10.0, 4.2), layout="constrained")
+        ax_cost, ax_time = fig.subplots(1, 2)
+        grouped = self.by_snapshot()
+        keys = sorted(grouped)
+        for name in self.solvers:
+            gap, active = [], []
+            for k in keys:
+                answers = grouped[k]
+                best = min(r.cost for r in answers.values())
+                gap.append(answers[name].cost - best)
+                active.append(answers[name].collision_active)
+            x = np.arange(len(keys))
+            ax_cost.plot(x, np.maximum(gap, 1e-9), marker="o", ms=3, lw=0.8, label=name)
+            hit = np.flatnonzero(active)
+            if hit.size and name == self.solvers[0]:
+                ax_cost.scatter(
+                    hit, np.full(hit.size, 1e-9), marker="|", color="k", label="collision active"
+                )
+        ax_cost.set_yscale("log")
+        ax_cost.set_xlabel("snapshot")
+        ax_cost.set_ylabel("shared cost − best cost (floored at 1e-9)")
+        ax_cost.set_title("Cost on identical snapshots")
+        ax_cost.legend(fontsize=8)
+        times = [[r.solve_ms for r in self.rows if r.solver == name] for name in self.solvers]
+        ax_time.boxplot(times)
+        ax_time.set_xticks(range(1, len(self.solvers) + 1), list(self.solvers))
+        ax_time.set_yscale("log")
+        ax_time.set_ylabel("solve time (ms)")
+        ax_time.set_title("Per-vehicle solve time")
+        fig.suptitle(f"{self.scenario}: snapshots from a {self.source} run (seed {self.seed})")
+        return fig
+
+
+def snapshot_steps(total_steps: int, count: int) -> list[int]:
+    """``count`` control steps spread evenly over a run of ``total_steps`` (step 0
+    excluded: nothing has been broadcast yet)."""
+    if count < 1:
+        raise ScenarioError("snapshots", f"must be ≥ 1 (got {count})")
+    if count > total_steps - 1:
+        raise ScenarioError(
+            "snapshots", f"must be ≤ {total_steps - 1} for this scenario (got {count})"
+        )
+    return [int(k) for k in np.linspace(1, total_steps - 1, count).round()]
+
+
+def record_snapshots(
+    scenario: Scenario,
+    count: int,
+    source: str = "smc-pso",
+    seed: int | None = None,
+    progress: bool = False,
+) -> list[Snapshot]:
+    """Run ``scenario`` with ``source`` and keep ``count`` snapshots, cycling over the
+    vehicles (snapshot i is vehicle i mod N at the i-th of ``count`` evenly spread steps)."""
+    steps = snapshot_steps(scenario.steps, count)
+    result = simulate(scenario, solver=source, seed=seed, progress=progress, snapshot_steps=steps)
+    table = {(s.step, s.vehicle): s for s in result.snapshots}
+    N = scenario.vehicles.count
+    return [table[(k, i % N)] for i, k in enumerate(steps)]
+
+
+def _judge(
+    problem: RHCProblem, snapshot: Snapshot, z: np.ndarray
+) -> tuple[float, float, float, float]:
+    """(cost, tracking cost, violation, min distance) of plan ``z`` on ``snapshot``."""
+    p = problem.pack(snapshot.params)
+    eta = problem.trajectory(z, p)[1:, :2]
+    others = snapshot.params.others[:, 1:, :]
+    distance = float(np.linalg.norm(others - eta[None], axis=2).min()) if others.size else math.inf
+    d_safe = problem.settings.d_safe
+    return (
+        problem.evaluate_cost(z, p),
+        float(problem.tracking_cost(z, p)),
+        max(0.0, d_safe - distance),
+        distance,
+    )
+
+
+def compare_solvers(
+    scenario: Scenario,
+    solver_names: Sequence[str] = DEFAULT_SOLVERS,
+    snapshots: int = 50,
+    source: str = "smc-pso",
+    seed: int | None = None,
+    active_tol: float = 1e-2,
+    progress: bool = False,
+) -> Comparison:
+    """Solve the same recorded snapshots with every backend in ``solver_names``.
+
+    Parameters
+    ----------
+    scenario
+        The scenario to record from; every backend gets the keys of its whole
+        ``[solver]`` table that apply to it (defaults for the others).
+    solver_names
+        Registered backends to compare.
+    snapshots
+        K, the number of snapshots (spread evenly over the run, cycling vehicles).
+    source
+        The backend that drives the recording run.
+    seed
+        Seed of the recording run (the scenario's by default); snapshot i is solved by
+        every stochastic backend with ``default_rng([seed, i])``.
+    active_tol
+        Distance (m) beyond d_safe within which a collision constraint counts as active.
+    progress
+        Show progress bars.
+
+    Returns
+    -------
+    Comparison
+        One row per (snapshot, backend).
+    """
+    unknown = [n for n in (*solver_names, source) if n not in solvers.available()]
+    if unknown:
+        raise ScenarioError(
+            "solvers", f"unknown solver {unknown[0]!r}; available: {', '.join(solvers.available())}"
+        )
+    if not solver_names:
+        raise ScenarioError("solvers", "name at least one backend")
+    seed = scenario.seed if seed is None else seed
+    recorded = record_snapshots(scenario, snapshots, source, seed, progress)
+    problem = RHCProblem.from_scenario(scenario)
+    backends = {
+        name: solvers.make(name, problem, scenario.solver.options_for(name))
+        for name in solver_names
+    }
+    reference = backends.get("ipopt")
+    d_safe = problem.settings.d_safe
+    rows: list[ComparisonRow] = []
+    for i, snap in enumerate(tqdm(recorded, desc="compare", disable=not progress, unit="snap")):
+        answers = {
+            name: backend.solve(snap.params, snap.warm_start, np.random.default_rng([seed, i]))
+            for name, backend in backends.items()
+        }
+        judged = {name: _judge(problem, snap, r.z) for name, r in answers.items()}
+        if reference is not None:
+            ref = answers["ipopt"]
+            active = (not ref.status.ok) or judged["ipopt"][3] <= d_safe + active_tol
+        else:
+            active = min(j[3] for j in judged.values()) <= d_safe + active_tol
+        for name, r in answers.items():
+            cost, tracking, violation, distance = judged[name]
+            rows.append(
+                ComparisonRow(
+                    snapshot=i,
+                    step=snap.step,
+                    time_s=snap.step * scenario.controller.dt,
+                    vehicle=snap.vehicle,
+                    solver=name,
+                    status=r.status.value,
+                    cost=cost,
+                    tracking_cost=tracking,
+                    violation_m=violation,
+                    min_distance_m=distance,
+                    iterations=r.iterations,
+                    evaluations=r.evaluations,
+                    solve_ms=1e3 * r.wall_time_s,
+                    collision_active=active,
+                )
+            )
+    options = {name: options_of(backend) for name, backend in backends.items()}
+    return Comparison(
+        scenario.name,
+        source,
+        seed,
+        tuple(solver_names),
+        tuple(rows),
+        types.MappingProxyType(options),
+    )

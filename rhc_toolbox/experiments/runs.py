@@ -1,0 +1,135 @@
+"""The stored runs of studies: tasks, outcomes, the run folder, and what a report reads.
+
+A study's folder holds ``runs/<cell>/<i>.npz`` (the traces) and ``runs/<cell>/<i>.json``
+(the summary that marks a run done), and ``failed/`` with the traceback of each run that
+raised. :class:`RunStore` reads and writes them, each file atomically; :class:`CellRuns`
+and :class:`StudyResult` are what the runner (:mod:`rhc_toolbox.experiments.study`)
+hands the reports (:mod:`~rhc_toolbox.experiments.study_report`,
+:mod:`~rhc_toolbox.experiments.paper_report`), so neither report imports the runner.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox.experiments.studyfile import Cell, StudySpec
+from rhc_toolbox.files import atomic_write
+
+Traces = dict[str, npt.NDArray[np.floating[Any]]]
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run to execute: a resolved scenario (plain data) and its seed."""
+
+    cell: str
+    index: int
+    seed: int
+    scenario: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a worker sends back: the summary and traces of a run, or a traceback."""
+
+    task: RunTask
+    summary: dict[str, Any] | None = None
+    traces: Traces = field(default_factory=dict)
+    error: str | None = None
+
+
+class RunStore:
+    """The folder of a study's runs: ``runs/<cell>/<i>.{npz,json}``, ``failed/``."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.runs = root / "runs"
+        self.failed = root / "failed"
+
+    def _paths(self, cell: str, index: int) -> tuple[Path, Path]:
+        folder = self.runs / cell
+        return folder / f"{index}.json", folder / f"{index}.npz"
+
+    def load(self, cell: str, index: int, seed: int) -> dict[str, Any] | None:
+        """The summary of a done run, or None (missing, truncated, or another run's)."""
+        summary_path, traces_path = self._paths(cell, index)
+        try:
+            summary: dict[str, Any] = json.loads(summary_path.read_text(encoding="utf-8"))
+            with np.load(traces_path, allow_pickle=False) as data:
+                data["errors"]
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            return None
+        if summary.get("cell") != cell or summary.get("seed") != seed:
+            return None
+        return summary
+
+    def traces(self, cell: str, index: int) -> Traces:
+        """The stored traces of a done run."""
+        with np.load(self._paths(cell, index)[1], allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+
+    def save(self, outcome: RunOutcome) -> None:
+        """Write a finished run (traces, then the summary that marks it done) or its
+        failure, each file atomically."""
+        task = outcome.task
+        if outcome.summary is None:
+            self.failed.mkdir(parents=True, exist_ok=True)
+            text = f"cell {task.cell} run {task.index} seed {task.seed}\n{outcome.error}"
+            path = self.failed / f"{task.cell}-{task.index}.txt"
+            atomic_write(path, lambda f: f.write(text.encode()))
+            return
+        summary_path, traces_path = self._paths(task.cell, task.index)
+        summary_path.parent.mkdir(parents=True, exist_ok=True)
+        buffer = io.BytesIO()
+        arrays: dict[str, Any] = dict(outcome.traces)
+        np.savez_compressed(buffer, **arrays)
+        atomic_write(traces_path, lambda f: f.write(buffer.getvalue()))
+        text = json.dumps(outcome.summary, indent=1, sort_keys=True) + "\n"
+        atomic_write(summary_path, lambda f: f.write(text.encode()))
+        (self.failed / f"{task.cell}-{task.index}.txt").unlink(missing_ok=True)
+
+    def failure(self, cell: str, index: int) -> str | None:
+        """The recorded traceback of a failed run, if any."""
+        path = self.failed / f"{cell}-{index}.txt"
+        return path.read_text(encoding="utf-8") if path.exists() else None
+
+
+@dataclass(frozen=True)
+class CellRuns:
+    """The runs of one cell as stored: summaries of done runs, failures, expected count."""
+
+    cell: Cell
+    expected: int
+    summaries: tuple[dict[str, Any], ...]
+    indices: tuple[int, ...]
+    failures: tuple[int, ...]
+
+    @property
+    def complete(self) -> bool:
+        """Every expected run is done."""
+        return len(self.summaries) == self.expected
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """The cells of one study with their stored runs (from :func:`run_study`)."""
+
+    spec: StudySpec
+    root: Path
+    quick: bool
+    cells: tuple[CellRuns, ...]
+    computed: int
+    failed: int
+
+    @property
+    def store(self) -> RunStore:
+        """The run store the results were read from."""
+        return RunStore(self.root)

@@ -1,0 +1,161 @@
+"""Performance metrics: Eq. 29, collisions per corner window, events, solve times.
+
+Conventions (DESIGN.md §3): a collision is a pairwise distance below 2ρ; N_co counts,
+per run, one observation per corner window; p_ca = (1 − N_co/N_total)·100 %.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox.world import model
+from rhc_toolbox.world.formation import Formation
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CollisionEvent:
+    """One contiguous interval in which a pair is closer than the threshold."""
+
+    pair: tuple[int, int]
+    start: float
+    end: float
+    min_distance: float
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready form (1-based vehicle ids)."""
+        return {
+            "pair": [self.pair[0] + 1, self.pair[1] + 1],
+            "start": self.start,
+            "end": self.end,
+            "min_distance": self.min_distance,
+        }
+
+
+def tracking_errors(
+    formation: Formation,
+    time: FloatArray,
+    states: FloatArray,
+    weights: Sequence[float] = (0.2, 0.2, 0.0),
+) -> FloatArray:
+    """e(t) of Eq. 29: √((1/N) Σ_j η_jeᵀ W η_je), η_je from Eq. 2–3 with actual states.
+
+    The desired heading does not enter with the paper's weights (0.2, 0.2, 0); it is
+    taken equal to the actual heading, so the ψ weight must be 0 for the paper's value.
+
+    Parameters
+    ----------
+    formation
+        Patterns, graph and reference.
+    time
+        Times (K,).
+    states
+        Actual poses (K, N, 3).
+    weights
+        Diagonal of W.
+    """
+    K, N, _ = states.shape
+    # every time at once: desired_now(t, ·) of each step, element for element
+    desired = formation.desired_positions_all(time, states[:, :, :2].transpose(1, 0, 2))
+    desired = desired.transpose(1, 0, 2)
+    eta_d = np.concatenate([desired, states[:, :, 2:3]], axis=2).reshape(K * N, 3)
+    eta_e = np.asarray(model.error_function(K * N)(states.reshape(K * N, 3).T, eta_d.T)).T
+    weighted = (eta_e**2 @ np.asarray(weights, dtype=float)).reshape(K, N)
+    return np.asarray(np.sqrt(weighted.mean(axis=1)), dtype=float)
+
+
+def vehicle_pairs(n: int) -> tuple[tuple[int, int], ...]:
+    """All unordered pairs (i, j), i < j, 0-based."""
+    return tuple(itertools.combinations(range(n), 2))
+
+
+def pairwise_distances(states: FloatArray) -> FloatArray:
+    """Distances of every pair of :func:`vehicle_pairs` over time, shape (K, n_pairs)."""
+    pairs = vehicle_pairs(states.shape[1])
+    if not pairs:
+        return np.zeros((states.shape[0], 0))
+    i, j = (np.array(idx) for idx in zip(*pairs, strict=True))
+    return np.asarray(np.linalg.norm(states[:, i, :2] - states[:, j, :2], axis=2), dtype=float)
+
+
+def collision_events(
+    time: FloatArray,
+    distances: FloatArray,
+    threshold: float,
+    pairs: Sequence[tuple[int, int]],
+) -> list[CollisionEvent]:
+    """Every contiguous interval with a pair distance below ``threshold`` (= 2ρ).
+
+    ``pairs`` names the columns of ``distances`` (see :func:`vehicle_pairs`).
+    """
+    events = []
+    for col, pair in enumerate(pairs):
+        below = distances[:, col] < threshold
+        if not below.any():
+            continue
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], below.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            events.append(
+                CollisionEvent(
+                    pair, float(time[a]), float(time[b - 1]), float(distances[a:b, col].min())
+                )
+            )
+    return sorted(events, key=lambda e: (e.start, e.pair))
+
+
+def collisions_per_window(
+    time: FloatArray,
+    distances: FloatArray,
+    threshold: float,
+    windows: Sequence[tuple[float, float]],
+) -> tuple[int, ...]:
+    """One 0/1 observation per window [a, b) (the last window is closed, [a, b])."""
+    below = np.zeros(len(time), dtype=bool)
+    if distances.size:
+        below = np.asarray((distances < threshold).any(axis=1), dtype=bool)
+    flags = []
+    for n, (lo, hi) in enumerate(windows):
+        upper = time <= hi if n == len(windows) - 1 else time < hi
+        flags.append(int(below[(time >= lo) & upper].any()))
+    return tuple(flags)
+
+
+def success_rate(n_collisions: int, n_observations: int) -> float:
+    """p_ca = (1 − N_co / N_total)·100 %."""
+    return (1.0 - n_collisions / n_observations) * 100.0
+
+
+def steady_error(time: FloatArray, errors: FloatArray, window: float) -> float:
+    """Mean e(t) over the last ``window`` seconds, t ∈ (T − window, T]."""
+    return float(errors[time >= time[-1] - window + 1e-9].mean())
+
+
+def solve_time_stats(solve_times_s: FloatArray) -> dict[str, float]:
+    """Median, 95th percentile and maximum of per-vehicle solve times, in ms."""
+    ms = np.asarray(solve_times_s, dtype=float).ravel() * 1e3
+    return {
+        "median": float(np.median(ms)),
+        "p95": float(np.percentile(ms, 95)),
+        "max": float(ms.max()),
+    }
+
+
+def current_rmse(estimate: FloatArray, true: FloatArray) -> FloatArray:
+    """Per-vehicle current-estimation RMSE √(mean_k |V̂_c(k) − V_c(k)|²), shape (N,).
+
+    ``estimate`` (K, N, 2) holds the estimates the controllers used at steps k, ``true``
+    (K, N, 2) the true currents over those steps; the mean runs over the whole run,
+    the initial transient included. Steps with a non-finite estimate count as missing.
+    """
+    squared = np.sum((np.asarray(estimate) - np.asarray(true)) ** 2, axis=-1)
+    finite = np.isfinite(squared)
+    counts = finite.sum(axis=0)
+    total = np.where(finite, squared, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.sqrt(total / counts), dtype=float)
