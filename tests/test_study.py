@@ -19,8 +19,8 @@ from rhc_toolbox.experiments.study import (
     run_seed,
     run_study,
 )
-from rhc_toolbox.experiments.tables import bootstrap_interval
 from rhc_toolbox.experiments.studyfile import bundled_studies, read_study, study_from_dict
+from rhc_toolbox.experiments.tables import bootstrap_interval
 from tests.helpers import assert_one_line_error, run_cli
 
 TINY: dict[str, Any] = {
