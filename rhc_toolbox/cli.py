@@ -45,6 +45,7 @@ def _scenario(args: argparse.Namespace) -> Scenario:
 def _cmd_run(args: argparse.Namespace) -> int:
     from rhc_toolbox.plots.runs import animate, save_figures
     from rhc_toolbox.sim.loop import simulate
+    from rhc_toolbox.sim.result import HEADLINE_KEYS
 
     scenario = _scenario(args)
     out = (
@@ -62,23 +63,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             names.append(animate(result, staging / "animation.gif").name)
     written = [out / name for name in names]
     summary = result.summary()
-    brief = {
-        k: summary[k]
-        for k in (
-            "scenario",
-            "solver",
-            "estimator",
-            "seed",
-            "mean_error",
-            "steady_error",
-            "current_rmse",
-            "collisions_per_window",
-            "min_distance",
-            "solve_time_ms",
-            "fallbacks",
-            "wall_time_s",
-        )
-    }
+    brief = {k: summary[k] for k in HEADLINE_KEYS}
     print(json.dumps(brief, indent=2))
     for path in written:
         print(f"wrote {path}")

@@ -148,7 +148,7 @@ def test_closed_loop_with_slots_equals_brute_force(solver: str) -> None:
         states, inputs, used = [], [], []
         while not loop.done:
             record = loop.step()
-            states.append(record.state)
+            states.append(record.states)
             inputs.append(record.inputs)
             used.append(record.collision_others)
         runs.append((np.array(states), np.array(inputs)))

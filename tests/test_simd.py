@@ -21,7 +21,7 @@ from rhc_toolbox.control.simd import (
     lane_width,
 )
 from rhc_toolbox.scenarios import load_scenario
-from rhc_toolbox.sim.loop import initial_snapshot
+from rhc_toolbox.sim.fleet import initial_snapshot
 from tests.helpers import straight_params
 
 x_sym = ca.SX.sym("z", 1)

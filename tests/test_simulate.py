@@ -13,6 +13,7 @@ from rhc_toolbox import ScenarioError, SimulationResult, load_scenario, simulate
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.sim.loop import ClosedLoop, run_loop
+from rhc_toolbox.sim.result import CONTRACT_KEYS
 from rhc_toolbox.solvers import SolveResult, SolveStatus
 
 
@@ -48,20 +49,7 @@ def test_save_and_load_round_trip(tmp_path: Path, run0: SimulationResult) -> Non
         np.testing.assert_array_equal(getattr(loaded, name), getattr(run0, name))
     assert loaded.scenario == run0.scenario
     summary = json.loads((tmp_path / "summary.json").read_text())
-    for key in (
-        "scenario",
-        "solver",
-        "estimator",
-        "seed",
-        "mean_error",
-        "steady_error",
-        "collisions_per_window",
-        "collision_events",
-        "min_distance",
-        "solve_time_ms",
-        "wall_time_s",
-    ):
-        assert key in summary
+    assert set(CONTRACT_KEYS) <= set(summary), set(CONTRACT_KEYS) - set(summary)
     assert set(summary["solve_time_ms"]) == {"median", "p95", "max"}
     assert len(summary["collisions_per_window"]) == 3
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind
@@ -171,7 +159,7 @@ def test_loop_steps_one_at_a_time(short: Scenario) -> None:
         loop.step()
     reference = simulate(short, solver="pso", seed=0)
     np.testing.assert_array_equal(np.stack([r.inputs for r in records]), reference.inputs)
-    np.testing.assert_array_equal(records[-1].state, reference.states[-1])
+    np.testing.assert_array_equal(records[-1].states, reference.states[-1])
 
 
 def test_simulate_warns_once_when_a_stability_condition_fails(short: Scenario) -> None:

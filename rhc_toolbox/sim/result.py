@@ -1,7 +1,8 @@
-"""The result of one closed-loop run (:class:`SimulationResult`) and problem snapshots.
+"""The result of one closed-loop run (:class:`SimulationResult`).
 
 Pure data with its derived metrics, ``summary.json`` content and atomic save/load; it
-sits below the simulator, which fills it through its recorder.
+sits below the simulator, which fills it through its recorder. Its per-vehicle arrays
+are the quantities declared once in :mod:`rhc_toolbox.sim.quantities`.
 """
 
 from __future__ import annotations
@@ -20,64 +21,57 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.config.scenario import Scenario
-from rhc_toolbox.control.problem import ProblemParameters
 from rhc_toolbox.files import atomic_write
 from rhc_toolbox.scenarios import scenario_from_dict
 from rhc_toolbox.sim import metrics
+from rhc_toolbox.sim.quantities import Snapshot, VehicleQuantities, quantities
 
 FloatArray = npt.NDArray[np.float64]
 
-_ARRAYS = (
-    "time",
-    "states",
-    "inputs",
-    "current_true",
-    "current_estimate",
-    "errors",
-    "distances",
-    "solve_times",
-    "costs",
-    "statuses",
-    "fallbacks",
-    "desired_speed_peak",
-    "desired_yaw_rate_peak",
-    "current_covariance_trace",
-    "measurement_missing",
-)
-_ABSENT_BEFORE_ESTIMATORS = {
-    "current_covariance_trace": float("nan"),
-    "measurement_missing": False,
-}
-"""Arrays results saved before issue 9 lack: filled with these values, shaped (K, N)."""
+_RUN_ARRAYS = ("time", "errors", "distances")
+"""The run's arrays that are not per-vehicle quantities."""
 _COMPONENT = "component__"
 
+HEADLINE_KEYS = (
+    "scenario",
+    "solver",
+    "estimator",
+    "seed",
+    "mean_error",
+    "steady_error",
+    "current_rmse",
+    "collisions_per_window",
+    "min_distance",
+    "solve_time_ms",
+    "fallbacks",
+    "wall_time_s",
+)
+"""The ``summary.json`` entries ``rhc-toolbox run`` prints: what a run is and how it went."""
 
-@dataclass(frozen=True)
-class Snapshot:
-    """One vehicle's RHC problem at one step of a run, as its solver saw it.
-
-    Attributes
-    ----------
-    step
-        Control step k (t = k·δt).
-    vehicle
-        0-based vehicle index j.
-    params
-        The problem data: measured pose, desired horizon, current estimate and the
-        others' believed positions.
-    warm_start
-        The decision vector (2M,) the solver was given (the shifted previous plan), or
-        ``None`` at the first step.
-    """
-
-    step: int
-    vehicle: int
-    params: ProblemParameters
-    warm_start: FloatArray | None
+CONTRACT_KEYS = (
+    "scenario",
+    "solver",
+    "estimator",
+    "seed",
+    "mean_error",
+    "steady_error",
+    "collisions_per_window",
+    "collision_events",
+    "min_distance",
+    "solve_time_ms",
+    "wall_time_s",
+    "current_speed",
+    "solver_options",
+    "estimator_options",
+    "horizon",
+    "config_hash",
+    "current_rmse",
+)
+"""The ``summary.json`` entries DESIGN.md §6 promises users (more are welcome)."""
 
 
-@dataclass(frozen=True)
-class SimulationResult:
+@dataclass(frozen=True, kw_only=True)
+class SimulationResult(VehicleQuantities):
     """Arrays and metadata of one closed-loop run.
 
     Attributes
@@ -90,36 +84,15 @@ class SimulationResult:
         The run's seed.
     time
         Sample times t_k, shape (K+1,).
-    states
-        True poses, shape (K+1, N, 3).
-    inputs
-        Applied inputs [u, ω], shape (K, N, 2).
-    current_true
-        True current velocities, shape (K+1, N, 2).
-    current_estimate
-        Estimates used by the controllers, shape (K, N, 2).
     errors
         e(t) of Eq. 29, shape (K+1,).
     distances
         Pairwise distances, shape (K+1, n_pairs), columns as :attr:`pairs`.
-    solve_times
-        Per-vehicle solve wall times (s), shape (K, N).
-    costs
-        Shared cost of the applied plan's solve, shape (K, N).
-    statuses
-        Solver status values, shape (K, N).
-    fallbacks
-        True where the fallback plan was applied, shape (K, N).
-    desired_speed_peak, desired_yaw_rate_peak
-        The raw peak u_jd and |ω_jd| of every vehicle's desired horizon before they were
-        saturated to [0, u_max] and [−ω_max, ω_max], shape (K, N): the transients of
-        sharp corners and pattern switches stay visible.
-    current_covariance_trace
-        Trace of each estimator's current covariance (V_x, V_y block of P) with the
-        estimate of that step, shape (K, N); NaN for estimators without one.
-    measurement_missing
-        True where a vehicle's measurement after step k was missing (non-finite) and
-        its estimator made a predict-only step, shape (K, N).
+    states, current_true, inputs, current_estimate, solve_times, costs, statuses, ...
+        Every per-vehicle quantity of
+        :class:`~rhc_toolbox.sim.quantities.VehicleQuantities`, stacked over the run:
+        (K+1, N, ...) for the states after each step (the initial one first), (K, N,
+        ...) for the rest.
     components
         Per-component solve wall times (ms) by name, each shape (K, N), for backends
         that report them (smc-pso: initialisation, collision_check, repair,
@@ -141,20 +114,8 @@ class SimulationResult:
     estimator: str
     seed: int
     time: FloatArray
-    states: FloatArray
-    inputs: FloatArray
-    current_true: FloatArray
-    current_estimate: FloatArray
     errors: FloatArray
     distances: FloatArray
-    solve_times: FloatArray
-    costs: FloatArray
-    statuses: npt.NDArray[np.str_]
-    fallbacks: npt.NDArray[np.bool_]
-    desired_speed_peak: FloatArray
-    desired_yaw_rate_peak: FloatArray
-    current_covariance_trace: FloatArray
-    measurement_missing: npt.NDArray[np.bool_]
     components: Mapping[str, FloatArray]
     wall_time_s: float
     loop_time_s: float = math.nan
@@ -212,7 +173,9 @@ class SimulationResult:
         return metrics.current_rmse(self.current_estimate, self.current_true[:K])
 
     def summary(self) -> dict[str, Any]:
-        """The ``summary.json`` content (DESIGN.md §6)."""
+        """The ``summary.json`` content (DESIGN.md §6): the run's settings and metrics,
+        and the entry of every quantity that declares one
+        (:class:`~rhc_toolbox.sim.quantities.VehicleQuantities`)."""
         s = self.scenario
         return {
             "scenario": s.name,
@@ -234,20 +197,15 @@ class SimulationResult:
             },
             "position_std": s.measurement.position_std,
             "heading_std": s.measurement.heading_std,
-            "measurement_missing": int(self.measurement_missing.sum()),
             "collisions_per_window": list(self.collisions_per_window()),
             "collision_events": [e.to_dict() for e in self.collision_events()],
             "min_distance": float(self.distances.min()) if self.distances.size else None,
             "collision_threshold": self.collision_threshold,
             "d_safe": s.controller.d_safe,
             "d_safe_formula": s.d_safe_formula,
-            "solve_time_ms": metrics.solve_time_stats(self.solve_times),
             "solve_components_ms": {
                 name: float(np.median(values)) for name, values in self.components.items()
             },
-            "fallbacks": int(self.fallbacks.sum()),
-            "desired_speed_peak": float(self.desired_speed_peak.max(initial=0.0)),
-            "desired_yaw_rate_peak": float(self.desired_yaw_rate_peak.max(initial=0.0)),
             "desired_saturated_steps": int(
                 (
                     (self.desired_speed_peak > s.vehicles.u_max)
@@ -256,9 +214,10 @@ class SimulationResult:
                 .any(axis=1)
                 .sum()
             ),
-            "statuses": {
-                str(v): int(c)
-                for v, c in zip(*np.unique(self.statuses, return_counts=True), strict=True)
+            **{
+                q.summary_key: q.summarize(getattr(self, q.name))
+                for q in quantities()
+                if q.summary_key is not None and q.summarize is not None
             },
             "wall_time_s": self.wall_time_s,
             "loop_time_s": self.loop_time_s,
@@ -278,7 +237,8 @@ class SimulationResult:
             "solver_options": dict(self.solver_options),
             "estimator_options": dict(self.estimator_options),
         }
-        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        arrays = {name: getattr(self, name) for name in _RUN_ARRAYS}
+        arrays.update({q.name: getattr(self, q.name) for q in quantities()})
         arrays.update({f"{_COMPONENT}{k}": v for k, v in self.components.items()})
         atomic_write(
             out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays)
@@ -292,12 +252,19 @@ class SimulationResult:
         """Read a result written by :meth:`save`."""
         with np.load(Path(directory) / "result.npz", allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
-            arrays = {name: data[name] for name in _ARRAYS if name in data.files}
+            arrays = {name: data[name] for name in _RUN_ARRAYS}
+            steps, n_vehicles = data["costs"].shape
+            for q in quantities():
+                if q.name in data.files:
+                    arrays[q.name] = data[q.name]
+                elif q.fill is not None:  # saved before this quantity was recorded
+                    shape = (steps + q.sample, n_vehicles, *q.shape)
+                    arrays[q.name] = np.full(shape, q.fill, dtype=q.dtype)
+                else:
+                    raise KeyError(f"{directory}: result.npz has no {q.name!r} array")
             components = {
                 k[len(_COMPONENT) :]: data[k] for k in data.files if k.startswith(_COMPONENT)
             }
-        for name, fill in _ABSENT_BEFORE_ESTIMATORS.items():
-            arrays.setdefault(name, np.full(arrays["costs"].shape, fill))
         return cls(
             scenario=scenario_from_dict(meta["scenario"]),
             solver=meta["solver"],

@@ -29,6 +29,8 @@ violations of the Lyapunov decrease of Eq. 18 from sampled terminal states in Ω
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import warnings
 from dataclasses import asdict, dataclass
@@ -485,14 +487,40 @@ def check_gains(
     return GainReport(scenario.name, conditions, motion, symbolic, empirical)
 
 
+class _ByConditions:
+    """A scenario hashed and compared by the tables the gain conditions read (not its
+    seed, backend or estimator), so the runs of a study share one check."""
+
+    __slots__ = ("key", "scenario")
+
+    def __init__(self, scenario: Scenario) -> None:
+        data = scenario.to_dict()
+        for name in ("seed", "solver", "estimator"):
+            data.pop(name)
+        self.scenario = scenario
+        self.key = json.dumps(data, sort_keys=True)
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _ByConditions) and other.key == self.key
+
+
+@functools.lru_cache(maxsize=16)
+def _deterministic_report(scenario: _ByConditions) -> GainReport:
+    return check_gains(scenario.scenario, symbolic_points=0, empirical_samples=0)
+
+
 def warn_if_violated(scenario: Scenario) -> GainReport:
-    """Check the conditions (no random checks) and warn once if any fails; never raises.
+    """Check the conditions (no random checks) and warn if any fails; never raises.
 
     Issues exactly one :class:`~rhc_toolbox.errors.StabilityWarning` naming every
     failing condition and its equation, and none when all hold. Meant to be called by
-    the simulator before a run.
+    the simulator before a run. The check itself runs once per scenario (cached on
+    everything but the seed, backend and estimator); the warning is issued every call.
     """
-    report = check_gains(scenario, symbolic_points=0, empirical_samples=0)
+    report = _deterministic_report(_ByConditions(scenario))
     if not report.holds:
         warnings.warn(
             f"scenario {scenario.name!r} breaks the stability conditions of Section 3.1: "

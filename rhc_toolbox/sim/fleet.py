@@ -1,0 +1,290 @@
+"""The fleet of RHC controllers (Alg. 1, lines 1–17), one per vehicle.
+
+At each step every vehicle builds its desired horizon from the reference and its
+neighbors' last broadcast predictions (shifted one step), solves its own RHC problem
+through the solver protocol, and applies the first input; then all vehicles broadcast
+their new predictions (a synchronous, Jacobi-style exchange). The solves of one step are
+fleet-batched: one call per distinct problem (the full one, and the one pruned to the
+reachable neighbors, :mod:`rhc_toolbox.control.reach`).
+
+A failed solve (status not ``ok`` or non-finite inputs) never reaches the plant: the
+controller applies the shifted previous plan, or the terminal controller of Eq. 19
+when there is none, and records the fallback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Collection
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox import solvers as solver_registry
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control import reach
+from rhc_toolbox.control.problem import BufferedFunction, ProblemParameters, RHCProblem
+from rhc_toolbox.sim.quantities import QuantityValues, Snapshot
+from rhc_toolbox.solvers import Solver, SolveResult
+from rhc_toolbox.solvers.base import FleetJob, solve_fleet
+from rhc_toolbox.world.fields import make_field
+from rhc_toolbox.world.formation import Formation, ReferenceFrames, shift_trajectories
+
+FloatArray = npt.NDArray[np.float64]
+SolverFactory = Callable[[RHCProblem], Solver]
+FRAME_CHUNK = 64
+"""Control steps whose reference frames the fleet computes at once."""
+
+
+def believed_positions(broadcasts: FloatArray, horizon: int) -> FloatArray:
+    """Positions every vehicle is believed to have at steps 0..M+1 (Alg. 1 line 1).
+
+    ``broadcasts`` are the last broadcast predictions (N, M+1, 3), made one step ago;
+    each is shifted one step and extended at constant velocity. Shape (N, M+2, 2).
+    """
+    return shift_trajectories(broadcasts[..., :2], horizon + 2)
+
+
+def fallback_plan(
+    previous: FloatArray | None, params: ProblemParameters, problem: RHCProblem
+) -> FloatArray:
+    """The safe plan after a failed solve: the shifted previous plan, or the Eq. 19
+    controller held over the horizon."""
+    if previous is not None and np.isfinite(previous).all():
+        return problem.split(problem.clip(problem.shift(problem.join(previous))))
+    return problem.split(problem.terminal_plan(params))
+
+
+def initial_snapshot(scenario: Scenario, j: int = 0) -> ProblemParameters:
+    """Vehicle ``j``'s problem at t = 0 of ``scenario`` (true initial current, no
+    broadcast yet: every vehicle believed to hold its initial pose), as the fleet builds
+    it: a realistic single-solve instance for benchmarks."""
+    M, dt = scenario.controller.horizon, scenario.controller.dt
+    formation = Formation.from_scenario(scenario)
+    eta = np.array(scenario.vehicles.initial, dtype=float)
+    believed = believed_positions(np.repeat(eta[:, None, :], M + 1, axis=1), M)
+    field = make_field(scenario.current)
+    field.reset(len(eta), np.random.default_rng(scenario.seed))
+    current = field.velocity(eta[:, :2], 0.0)
+    desired = formation.desired_horizon(j, 0.0, dt, M, believed)
+    return ProblemParameters(
+        eta0=eta[j],
+        eta_d=desired.eta_d,
+        u_d=desired.u_d,
+        omega_d=desired.omega_d,
+        current=np.asarray(current[j], dtype=float),
+        others=believed[np.arange(len(believed)) != j, : M + 1],
+    )
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the fleet decided at one control step.
+
+    Attributes
+    ----------
+    inputs
+        Inputs [u, ω] to apply, (N, 2): the first of each plan.
+    results
+        Every vehicle's :class:`~rhc_toolbox.solvers.SolveResult`.
+    snapshots
+        The vehicles' problems, when the step was asked for.
+    quantities
+        The per-vehicle quantities the fleet produces, by their declared names
+        (:class:`~rhc_toolbox.sim.quantities.VehicleQuantities`): ``inputs``,
+        ``solve_times``, ``costs``, ``statuses``, ``fallbacks``, the desired peaks and
+        ``collision_others``.
+    """
+
+    inputs: FloatArray
+    results: tuple[SolveResult, ...]
+    snapshots: tuple[Snapshot, ...]
+    quantities: QuantityValues
+
+
+class ControllerFleet:
+    """Every vehicle's controller, built once for a scenario and a backend.
+
+    Parameters
+    ----------
+    scenario
+        The scenario, whose ``[solver]`` names the backend (unless ``factory`` is given).
+    factory
+        A callable ``problem -> Solver`` for a custom backend, or ``None``.
+    snapshot_steps
+        Control steps k at which every vehicle's problem is kept in the decision.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        factory: SolverFactory | None = None,
+        snapshot_steps: Collection[int] = (),
+    ) -> None:
+        self.scenario = scenario
+        self.n_vehicles = scenario.vehicles.count
+        self.horizon, self.dt = scenario.controller.horizon, scenario.controller.dt
+        self.steps = scenario.steps
+        self.snapshot_steps = frozenset(snapshot_steps)
+        self.problem = RHCProblem.from_scenario(scenario)
+        self.formation = Formation.from_scenario(scenario)
+        self._factory = factory
+        self._problems: dict[int, RHCProblem] = {self.problem.settings.n_others: self.problem}
+        self._backends: dict[int, Solver] = {}
+        slots = scenario.controller.collision_slots
+        self.collision_slots = slots if 0 < slots < self.n_vehicles - 1 else 0
+        self._rollout = BufferedFunction(self.problem.rollout.map(self.n_vehicles))
+        self.backend_for(self.problem.settings.n_others)  # built here, not inside a step
+        if self.collision_slots:
+            self.backend_for(self.collision_slots)
+        N = self.n_vehicles
+        # row j: the other vehicles' indices, in order
+        self._others_index = np.array(
+            [[i for i in range(N) if i != j] for j in range(N)], dtype=np.intp
+        ).reshape(N, N - 1)
+        self.broadcasts = np.zeros((N, self.horizon + 1, 3))
+        self.plans: list[FloatArray | None] = [None] * N
+        self._plan_z = np.zeros((N, self.problem.n_z))
+        self._frame_chunk: tuple[int, ReferenceFrames | None] = (0, None)
+        self._rngs: list[np.random.Generator] = []
+
+    def problem_for(self, n_others: int) -> RHCProblem:
+        """The problem whose collision terms hold ``n_others`` other vehicles (built once)."""
+        if n_others not in self._problems:
+            settings = dataclasses.replace(self.problem.settings, n_others=n_others)
+            self._problems[n_others] = RHCProblem(settings)
+        return self._problems[n_others]
+
+    def backend_for(self, n_others: int) -> Solver:
+        """The backend of :meth:`problem_for` ``(n_others)``, built on first use (the
+        fleet builds those it uses, the full problem's and the pruned one's, up front)."""
+        if n_others not in self._backends:
+            problem = self.problem_for(n_others)
+            s = self.scenario.solver
+            self._backends[n_others] = (
+                self._factory(problem)
+                if self._factory is not None
+                else solver_registry.make(s.name, problem, s.options)
+            )
+        return self._backends[n_others]
+
+    @property
+    def backend(self) -> Solver:
+        """The backend of the first solves: the pruned problem's with ``collision_slots``,
+        else the full problem's."""
+        return self.backend_for(self.collision_slots or self.problem.settings.n_others)
+
+    def reset(self, eta: FloatArray, rngs: list[np.random.Generator]) -> None:
+        """Start a run from the true initial poses ``eta`` (N, 3), before t = 0: every
+        vehicle believed to hold its pose, no plan yet; ``rngs`` are the vehicles'
+        solver streams. A backend with a ``reset()`` method (state across solves, e.g.
+        IPOPT's remembered multipliers) has it called."""
+        for backend in self._backends.values():
+            reset_backend = getattr(backend, "reset", None)
+            if callable(reset_backend):
+                reset_backend()
+        self._rngs = rngs
+        self.broadcasts = np.repeat(eta[:, None, :], self.horizon + 1, axis=1)
+        self.plans = [None] * self.n_vehicles
+        self._plan_z = np.zeros((self.n_vehicles, self.problem.n_z))
+        self._frame_chunk = (0, None)
+
+    def _frames(self, k: int) -> ReferenceFrames:
+        """Step ``k``'s reference frames (Eq. 2's position-independent part), computed
+        for ``FRAME_CHUNK`` steps at a time: the times t_k + mδt as the step forms them."""
+        first, frames = self._frame_chunk
+        if frames is None or not first <= k < first + len(frames.times):
+            steps = np.arange(k, min(k + FRAME_CHUNK, self.steps))
+            ahead = self.dt * np.arange(self.horizon + 2, dtype=np.float64)
+            times = (steps * self.dt)[:, None] + ahead[None, :]  # as t = k·δt; t + mδt
+            first, frames = k, self.formation.reference_frames(times)
+            self._frame_chunk = (first, frames)
+        return frames.at(k - first)
+
+    def _collision_terms(
+        self, params: ProblemParameters, keep: npt.NDArray[np.bool_] | None
+    ) -> tuple[ProblemParameters, int]:
+        """The parameters to solve with and their number of other vehicles: pruned to the
+        reachable ones (``keep``) in ``collision_slots`` slots, or all N − 1 when more are
+        reachable (or without slots). Exact either way (:mod:`rhc_toolbox.control.reach`)."""
+        if self.collision_slots:
+            pruned = reach.prune(params, self.problem.settings, self.collision_slots, keep)
+            if pruned is not None:
+                return pruned, self.collision_slots
+        return params, self.problem.settings.n_others
+
+    def act(self, k: int, pose: FloatArray, estimate: FloatArray) -> Decision:
+        """Control step ``k`` of every vehicle from the poses ``pose`` (N, 3) its
+        controller uses and its estimate V̂_c (N, 2): desired horizons, solves,
+        fallbacks, then the broadcast of every new prediction."""
+        N, M, problem = self.n_vehicles, self.horizon, self.problem
+        believed = believed_positions(self.broadcasts, M)
+        horizons = self.formation.desired_horizons_at(self._frames(k), self.dt, believed)
+        reachable = (
+            reach.reachable_fleet(pose, estimate, believed[:, : M + 1], problem.settings)
+            if self.collision_slots
+            else None
+        )
+        others = believed[self._others_index][:, :, : M + 1]  # (N, N−1, M+1, 2)
+        P, every = problem.pack_fleet(
+            pose, horizons.eta_d, horizons.u_d, horizons.omega_d, estimate, others
+        )
+        collision_others = np.zeros(N, dtype=int)
+        snapshots: list[Snapshot] = []
+        groups: dict[int, list[tuple[int, FleetJob]]] = {}
+        for j, params in enumerate(every):
+            # the previous plan shifted (its decision vector was kept at the last step)
+            warm = None if self.plans[j] is None else problem.shift(self._plan_z[j])
+            if k in self.snapshot_steps:
+                snapshots.append(Snapshot(k, j, params, warm))
+            keep = None if reachable is None else reachable[j]
+            solve_params, n_others = self._collision_terms(params, keep)
+            collision_others[j] = n_others
+            packed = P[j] if solve_params is params else None
+            job = FleetJob(solve_params, warm, self._rngs[j], packed)
+            groups.setdefault(n_others, []).append((j, job))
+        solved: dict[int, SolveResult] = {}
+        for n_others, members in groups.items():  # one fleet-batched call per problem
+            batch = solve_fleet(self.backend_for(n_others), [job for _, job in members])
+            solved.update((j, result) for (j, _), result in zip(members, batch, strict=True))
+        results = tuple(solved[j] for j in range(N))
+        all_plans = np.stack([result.inputs for result in results])  # (N, M, 2)
+        fallbacks = np.zeros(N, dtype=bool)
+        usable = np.isfinite(all_plans).all(axis=(1, 2))
+        if not (usable.all() and all(result.status.ok for result in results)):
+            usable &= np.array([result.status.ok for result in results])
+            for failed in np.flatnonzero(~usable).tolist():  # fall back to a safe plan
+                all_plans[failed] = fallback_plan(self.plans[failed], every[failed], problem)
+                fallbacks[failed] = True
+        self.plans = list(all_plans)
+        self._broadcast(all_plans, pose, estimate)
+        inputs = all_plans[:, 0].copy()
+        return Decision(
+            inputs=inputs,
+            results=results,
+            snapshots=tuple(snapshots),
+            quantities={
+                "inputs": inputs,
+                "solve_times": np.array([r.wall_time_s for r in results]),
+                "costs": np.array([r.cost for r in results]),
+                "statuses": np.array([r.status.value for r in results]),
+                "fallbacks": fallbacks,
+                "desired_speed_peak": horizons.u_d_peak,
+                "desired_yaw_rate_peak": horizons.omega_d_peak,
+                "collision_others": collision_others,
+            },
+        )
+
+    def _broadcast(self, all_plans: FloatArray, pose: FloatArray, estimate: FloatArray) -> None:
+        """Every vehicle's predicted trajectory of its plan, from one mapped rollout; a
+        vehicle whose prediction is not finite broadcasts its pose held over the horizon."""
+        N, M = self.n_vehicles, self.horizon
+        plans = all_plans.transpose(0, 2, 1).reshape(N, -1)  # problem.join of each plan
+        packed = self.problem.rollout_parameters(pose, estimate)
+        predicted = self._rollout(plans.T, packed.T)[0].T.reshape(N, M + 1, 3)
+        self._plan_z = plans
+        finite = np.isfinite(predicted).all(axis=(1, 2))
+        if not finite.all():
+            predicted[~finite] = pose[~finite][:, None, :]
+        self.broadcasts = predicted

@@ -1,0 +1,202 @@
+"""The per-vehicle quantities of the closed loop, declared once.
+
+:class:`VehicleQuantities` lists every quantity the loop produces per vehicle and step:
+its name, per-vehicle shape, dtype, whether it is a *sample* (the state after the step,
+with the initial value before step 0) and, where it has one, its ``summary.json`` entry.
+One step's :class:`~rhc_toolbox.sim.record.StepRecord` holds each as an (N, ...) array;
+the run's :class:`~rhc_toolbox.sim.result.SimulationResult` holds each stacked over
+steps, (K, N, ...) or (K+1, N, ...) for samples. The recorder, ``result.npz``,
+``summary.json`` and loading derive from this declaration: a new quantity is one field
+here and one value where the loop computes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox.control.problem import ProblemParameters
+from rhc_toolbox.sim import metrics
+
+FloatArray = npt.NDArray[np.float64]
+QuantityValues = dict[str, npt.NDArray[Any]]
+"""Per-vehicle quantities by their declared names, as a part of the loop produces them."""
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """How one per-vehicle quantity is stored (the metadata of its field).
+
+    Attributes
+    ----------
+    name
+        Its field name: the attribute of a step record and a result, the key in
+        ``result.npz``.
+    shape
+        Shape per vehicle (``()`` for a scalar).
+    dtype
+        numpy dtype of the stored array.
+    sample
+        True for a state after the step: a run stores K + 1 values (the initial one
+        first), else K.
+    fill
+        Value for results saved before the quantity existed; ``None``: always saved.
+    summary_key, summarize
+        Its ``summary.json`` entry and the function of the run's array that gives it
+        (none when ``summary_key`` is ``None``).
+    """
+
+    name: str
+    shape: tuple[int, ...] = ()
+    dtype: str = "float64"
+    sample: bool = False
+    fill: Any = None
+    summary_key: str | None = None
+    summarize: Callable[[npt.NDArray[Any]], Any] | None = None
+
+    def empty(self, steps: int, n_vehicles: int) -> npt.NDArray[Any]:
+        """A zeroed run array: (steps [+ 1 for a sample], N, *shape)."""
+        return np.zeros((steps + self.sample, n_vehicles, *self.shape), dtype=self.dtype)
+
+
+def _spec(
+    shape: tuple[int, ...] = (),
+    dtype: str = "float64",
+    *,
+    sample: bool = False,
+    fill: Any = None,
+    summary_key: str | None = None,
+    summarize: Callable[[npt.NDArray[Any]], Any] | None = None,
+) -> dict[str, Any]:
+    """The metadata of a field of :class:`VehicleQuantities`: its :class:`Quantity`
+    (whose name is the field's)."""
+    spec = {
+        "shape": shape,
+        "dtype": dtype,
+        "sample": sample,
+        "fill": fill,
+        "summary_key": summary_key,
+        "summarize": summarize,
+    }
+    return {"quantity": spec}
+
+
+def _count(values: npt.NDArray[Any]) -> int:
+    return int(values.sum())
+
+
+def _peak(values: npt.NDArray[Any]) -> float:
+    return float(values.max(initial=0.0))
+
+
+def _status_counts(values: npt.NDArray[Any]) -> dict[str, int]:
+    return {str(v): int(c) for v, c in zip(*np.unique(values, return_counts=True), strict=True)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleQuantities:
+    """Every per-vehicle quantity of the closed loop (shapes per step: N rows).
+
+    Attributes
+    ----------
+    states
+        True poses [x, y, ψ] after the step (sample), (N, 3).
+    current_true
+        True current velocities after the step (sample), (N, 2).
+    inputs
+        Applied inputs [u, ω], (N, 2).
+    current_estimate
+        Current estimates V̂_c the controllers used, (N, 2).
+    solve_times
+        Solve wall times (s), (N,); ``summary.json``: ``solve_time_ms`` (median, p95,
+        max).
+    costs
+        Shared cost of each solve's plan, (N,).
+    statuses
+        Solver status values, (N,); ``summary.json``: counts by status.
+    fallbacks
+        True where the fallback plan was applied, (N,); ``summary.json``: the count.
+    desired_speed_peak, desired_yaw_rate_peak
+        The raw peak u_jd and |ω_jd| of each desired horizon before they were saturated
+        to [0, u_max] and [−ω_max, ω_max], (N,): the transients of sharp corners and
+        pattern switches stay visible; ``summary.json``: the run's peak.
+    current_covariance_trace
+        Trace of each estimator's current covariance (the V_x, V_y block of P) that
+        went with the estimate; NaN for estimators without one, (N,).
+    measurement_missing
+        True where the measurement after the step was missing (non-finite), so the
+        estimator made a predict-only step, (N,); ``summary.json``: the count.
+    collision_others
+        How many other vehicles each solve held in its collision terms:
+        ``controller.collision_slots`` when the reachable ones fit, else N − 1, (N,)
+        (−1 in results saved before it was recorded).
+    """
+
+    states: FloatArray = field(metadata=_spec((3,), sample=True))
+    current_true: FloatArray = field(metadata=_spec((2,), sample=True))
+    inputs: FloatArray = field(metadata=_spec((2,)))
+    current_estimate: FloatArray = field(metadata=_spec((2,)))
+    solve_times: FloatArray = field(
+        metadata=_spec(summary_key="solve_time_ms", summarize=metrics.solve_time_stats)
+    )
+    costs: FloatArray = field(metadata=_spec())
+    statuses: npt.NDArray[np.str_] = field(
+        metadata=_spec(dtype="<U16", summary_key="statuses", summarize=_status_counts)
+    )
+    fallbacks: npt.NDArray[np.bool_] = field(
+        metadata=_spec(dtype="bool", summary_key="fallbacks", summarize=_count)
+    )
+    desired_speed_peak: FloatArray = field(
+        metadata=_spec(summary_key="desired_speed_peak", summarize=_peak)
+    )
+    desired_yaw_rate_peak: FloatArray = field(
+        metadata=_spec(summary_key="desired_yaw_rate_peak", summarize=_peak)
+    )
+    current_covariance_trace: FloatArray = field(metadata=_spec(fill=math.nan))
+    measurement_missing: npt.NDArray[np.bool_] = field(
+        metadata=_spec(
+            dtype="bool", fill=False, summary_key="measurement_missing", summarize=_count
+        )
+    )
+    collision_others: npt.NDArray[np.int_] = field(metadata=_spec(dtype="int64", fill=-1))
+
+
+def quantities() -> Iterator[Quantity]:
+    """The declared quantities, in field order."""
+    for f in dataclasses.fields(VehicleQuantities):
+        yield Quantity(f.name, **f.metadata["quantity"])
+
+
+def quantity_values(source: VehicleQuantities) -> QuantityValues:
+    """Every declared quantity of ``source`` (a step record or a result) by name."""
+    return {q.name: getattr(source, q.name) for q in quantities()}
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One vehicle's RHC problem at one step of a run, as its solver saw it.
+
+    Attributes
+    ----------
+    step
+        Control step k (t = k·δt).
+    vehicle
+        0-based vehicle index j.
+    params
+        The problem data: measured pose, desired horizon, current estimate and the
+        others' believed positions.
+    warm_start
+        The decision vector (2M,) the solver was given (the shifted previous plan), or
+        ``None`` at the first step.
+    """
+
+    step: int
+    vehicle: int
+    params: ProblemParameters
+    warm_start: FloatArray | None

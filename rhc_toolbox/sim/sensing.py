@@ -1,0 +1,162 @@
+"""What each vehicle knows: its measured pose, the pose its controller uses, and its
+current estimator (DESIGN.md §5: estimators see only what a vehicle could measure).
+
+One estimator per vehicle supplies V̂_c to its controller: ``predict`` with the step's
+known input, then ``update`` with the new measured pose. Only the ``truth`` oracle is
+handed the true current, through its own channel
+(:meth:`~rhc_toolbox.estimation.estimators.TruthEstimator.reveal`). A missing
+(non-finite) measurement makes that estimator's step predict-only, and the controller
+uses the pose dead-reckoned from its last one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.estimation.estimators import (
+    Estimator,
+    EstimatorSetup,
+    StepInput,
+    TruthEstimator,
+    make_estimator,
+)
+from rhc_toolbox.sim.quantities import QuantityValues
+
+FloatArray = npt.NDArray[np.float64]
+EstimatorFactory = Callable[[EstimatorSetup], Estimator]
+
+
+def covariance_trace(estimator: Estimator) -> float:
+    """Trace of the current block of ``estimator.P`` (its last 2 × 2), NaN without one."""
+    P = getattr(estimator, "P", None)
+    if P is None:
+        return float("nan")
+    block = np.asarray(P, dtype=float)[-2:, -2:]
+    return float(np.trace(block))
+
+
+class Sensing:
+    """The fleet's on-board sensing and estimation, built once per scenario.
+
+    Parameters
+    ----------
+    scenario
+        Its ``[estimator]`` table (name and options), ``[current]`` and
+        ``[measurement]`` tables are what an estimator is set up with.
+    factory
+        A callable ``setup -> Estimator`` building one vehicle's custom estimator, or
+        ``None`` for the scenario's registered one.
+
+    Attributes
+    ----------
+    estimators
+        One per vehicle, built fresh at every :meth:`reset` (empty before the first).
+    pose
+        The poses the controllers use, (N, 3): the measurements, dead-reckoned where
+        one is missing.
+    measured
+        The last measurements, (N, 3) (non-finite rows where one was missing).
+    """
+
+    def __init__(self, scenario: Scenario, factory: EstimatorFactory | None = None) -> None:
+        self.scenario = scenario
+        self.factory = factory
+        self.dt = scenario.controller.dt
+        self.setups = [
+            EstimatorSetup(j, self.dt, scenario.current, scenario.measurement)
+            for j in range(scenario.vehicles.count)
+        ]
+        self.estimators: list[Estimator] = []
+        self.pose = np.zeros((len(self.setups), 3))
+        self.measured = self.pose.copy()
+
+    @property
+    def name(self) -> str:
+        """The estimators' name: the registered one, or a custom estimator's own (known
+        once it is built)."""
+        if self.factory is None:
+            return self.scenario.estimator.name
+        if not self.estimators:
+            raise RuntimeError("a custom estimator's name is known after reset()")
+        return self.estimators[0].name
+
+    def _build(self) -> list[Estimator]:
+        if self.factory is not None:
+            return [self.factory(setup) for setup in self.setups]
+        s = self.scenario.estimator
+        return [make_estimator(s.name, setup, s.options) for setup in self.setups]
+
+    def reset(self, measured: FloatArray, current_true: FloatArray) -> None:
+        """Fresh estimators; the first measurement (it must be complete) and the
+        oracle's true current."""
+        self.estimators = self._build()
+        self.measured = measured
+        self.pose = self.control_pose(measured, None, None, None)
+        for j, est in enumerate(self.estimators):
+            est.update(measured[j])
+        self._reveal(current_true)
+
+    def estimates(self) -> FloatArray:
+        """The estimates V̂_c the controllers use now, (N, 2)."""
+        return np.array([est.current for est in self.estimators], dtype=float).reshape(-1, 2)
+
+    def belief(self) -> QuantityValues:
+        """What the controllers are about to use, by the declared quantity names:
+        ``current_estimate`` (the estimates V̂_c, (N, 2)) and
+        ``current_covariance_trace`` (each estimator's :func:`covariance_trace`, (N,))."""
+        return {
+            "current_estimate": self.estimates(),
+            "current_covariance_trace": np.array([covariance_trace(e) for e in self.estimators]),
+        }
+
+    def observe(
+        self,
+        measured: FloatArray,
+        inputs: FloatArray,
+        estimate: FloatArray,
+        current_true: FloatArray,
+    ) -> QuantityValues:
+        """After a step with ``inputs`` (N, 2) and ``estimate`` (N, 2): the new
+        measurement ``measured`` (N, 3) updates the controllers' poses and every
+        estimator (predict with the known input and the previous heading, then
+        update); the oracle gets ``current_true``. Returns ``measurement_missing``:
+        where the measurement was missing, (N,)."""
+        previous, self.measured = self.pose, measured
+        self.pose = self.control_pose(measured, previous, inputs, estimate)
+        missing = np.asarray(~np.isfinite(measured[:, :2]).all(axis=1), dtype=bool)
+        for j, est in enumerate(self.estimators):
+            u, omega = float(inputs[j, 0]), float(inputs[j, 1])
+            est.predict(StepInput(u, omega, previous[j, 2], self.dt))
+            est.update(measured[j])
+        self._reveal(current_true)
+        return {"measurement_missing": missing}
+
+    def _reveal(self, current_true: FloatArray) -> None:
+        """The oracle channel: only :class:`TruthEstimator` instances get the true current."""
+        for j, est in enumerate(self.estimators):
+            if type(est) is TruthEstimator:
+                est.reveal(current_true[j])
+
+    def control_pose(
+        self,
+        measured: FloatArray,
+        previous: FloatArray | None,
+        inputs: FloatArray | None,
+        estimate: FloatArray | None,
+    ) -> FloatArray:
+        """The pose each controller uses: its measurement, or, where that is missing,
+        the previous pose dead-reckoned over δt with the applied inputs and V̂_c."""
+        pose = np.array(measured, dtype=float)
+        if np.isfinite(pose).all():
+            return pose
+        for j in np.flatnonzero(~np.isfinite(pose).all(axis=1)):  # missing (is_missing) or ψ
+            if previous is None or inputs is None or estimate is None:
+                raise ValueError(f"vehicle {j + 1}: the first measurement is missing")
+            step = StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], self.dt)
+            xy = previous[j, :2] + self.dt * (step.water_velocity() + estimate[j])
+            pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * inputs[j, 1]]
+        return pose
