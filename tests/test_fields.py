@@ -1,4 +1,8 @@
-"""Current fields V_c(x, y, t) (``current.kind``): the seam, the analytic fields, grids."""
+"""Current fields V_c(x, y, t) (``current.kind``): the seam, the analytic fields, grids.
+
+That the default Gauss–Markov field behind the seam reproduces the recorded golden runs
+bit for bit is checked in ``tests/test_golden.py``.
+"""
 
 from __future__ import annotations
 
@@ -32,30 +36,6 @@ from rhc_toolbox.world.checks import current_peak_speed
 from rhc_toolbox.world.currents import CurrentField, GaussMarkovCurrent, GaussMarkovField
 from rhc_toolbox.world.fields import DoubleGyreField, GridField, VortexField, make_field
 from tests.helpers import assert_one_line_error, run_cli
-
-GOLDEN = Path(__file__).parent / "data" / "golden_paper_runs.npz"
-GOLDEN_RUNS = [
-    ("pso", "truth", 20.0),
-    ("rhpso", "truth", 20.0),
-    ("smc-pso", "truth", 20.0),
-    ("smc-pso", "kalman", 20.0),
-    ("ipopt", "truth", 8.0),
-]
-
-
-@pytest.mark.parametrize(("solver", "estimator", "duration"), GOLDEN_RUNS)
-def test_gauss_markov_is_bit_for_bit_the_recorded_runs(
-    solver: str, estimator: str, duration: float
-) -> None:
-    # Recorded by tests/data/make_golden.py (its docstring says when each entry was).
-    scenario = load_scenario("paper-square", duration=duration)
-    result = simulate(scenario, solver=solver, estimator=estimator, seed=3)
-    key = f"{solver}_{estimator}"
-    with np.load(GOLDEN) as golden:
-        assert np.array_equal(result.states, golden[f"{key}_states"])
-        assert np.array_equal(result.inputs, golden[f"{key}_inputs"])
-        assert np.array_equal(result.current_true, golden[f"{key}_current"])
-
 
 # --- helpers ---------------------------------------------------------------------------
 

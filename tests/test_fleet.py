@@ -3,21 +3,20 @@
 Job v of ``solve_fleet`` is what ``solve`` gives for it — same inputs bit for bit, same
 re-evaluated cost, the same draws from its generator — for every PSO-family backend,
 with and without warm starts; backends without a fleet method fall back to one solve per
-job; the closed loop with fleet calls reproduces the recorded golden runs.
+job. The closed loop solves through fleet calls; that it reproduces the recorded golden
+runs bit for bit is checked in ``tests/test_golden.py``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rhc_toolbox import load_scenario, solvers
+from rhc_toolbox import solvers
 from rhc_toolbox.config import registry
 from rhc_toolbox.control.problem import RHCProblem
-from rhc_toolbox.sim.loop import simulate
 from rhc_toolbox.solvers.base import FleetJob, solve_fleet
 from tests.helpers import straight_params
 
@@ -94,12 +93,3 @@ def test_vm_backends_fall_back_to_single_solves(problem: RHCProblem) -> None:
     fleet = solve_fleet(backend, jobs)
     single = [backend.solve(t.params, t.warm_start, t.rng) for t in twins]
     assert all(np.array_equal(a.inputs, b.inputs) for a, b in zip(fleet, single, strict=True))
-
-
-def test_closed_loop_reproduces_the_golden_runs() -> None:
-    """The loop solves through fleet calls; its runs are the recorded ones bit for bit."""
-    golden = np.load(Path(__file__).parent / "data" / "golden_paper_runs.npz")
-    for name in ("pso", "rhpso"):
-        result = simulate(load_scenario("paper-square", duration=20.0), solver=name, seed=3)
-        assert np.array_equal(result.states, golden[f"{name}_truth_states"])
-        assert np.array_equal(result.inputs, golden[f"{name}_truth_inputs"])

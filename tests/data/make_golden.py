@@ -5,41 +5,132 @@ re-recorded when the SMC initialisation moved into the compiled driver (issue 14
 random streams), and the rhpso entries when the compiled swarms began to rank
 particles with the lane code of rhc_toolbox.control.simd (its sin/cos differ from the C
 library's in the last bit now and then; pso and smc-pso stayed bit for bit). These are
-the reference for the bit-for-bit checks of the
-current-field seam. Run from the project root: ``python tests/data/make_golden.py
-[SOLVER ...]``; with solver names, only their entries are re-recorded and the others are
-kept from the existing file. Re-record only when a change is meant to move results, and
-say so in the commit.
+the reference for the bit-for-bit checks of tests/test_golden.py. Run from the project
+root: ``python tests/data/make_golden.py [SOLVER ...]``; with solver names, only their
+entries are re-recorded and the others are kept from the existing file (refused when
+the file's provenance differs from this environment's: then re-record every entry).
+Re-record only when a change is meant to move results, and say so in the commit.
+
+Provenance: the entry ``meta`` is a JSON object with the ``casadi`` and ``numpy``
+versions, ``compiled`` (whether the swarm backends ran generated C: a C compiler was
+found, see rhc_toolbox.control.codegen.find_compiler, and their library built) and
+``compiled_solvers`` (the recorded solvers whose solves ran compiled C; ipopt runs on
+the CasADi virtual machine either way). The CasADi virtual machine differs from the
+compiled C in the last bits, and a PSO run diverges from there.
+
+The meta was added after the fact (issue 19), with ``--meta-only``, to entries recorded
+with casadi 3.8.2 and numpy 2.4.6 and compiled swarms (gcc): that step rewrote the file
+with every recorded array unchanged (checked with ``np.array_equal``; this environment
+reproduces every entry bit for bit).
 """
 
-import sys
-from pathlib import Path
+from __future__ import annotations
 
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import casadi
 import numpy as np
+import numpy.typing as npt
 
 from rhc_toolbox import load_scenario
+from rhc_toolbox import solvers as backends
+from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.sim.loop import simulate
 
 RUNS = [("pso", 20.0), ("rhpso", 20.0), ("smc-pso", 20.0), ("ipopt", 8.0)]
 PATH = Path("tests/data/golden_paper_runs.npz")
+META = "meta"
 
-only = set(sys.argv[1:])
-unknown = only - {name for name, _ in RUNS}
-if unknown:
-    sys.exit(f"unknown solvers: {', '.join(sorted(unknown))}")
-out = {}
-if only:
-    with np.load(PATH) as kept:
-        out = {key: kept[key] for key in kept.files}
-for name, duration in RUNS:
-    if only and name not in only:
-        continue
-    for estimator in ("truth", "kalman") if name == "smc-pso" else ("truth",):
-        scenario = load_scenario("paper-square", duration=duration)
-        r = simulate(scenario, solver=name, estimator=estimator, seed=3)
-        key = f"{name}_{estimator}"
-        out[key + "_states"] = r.states
-        out[key + "_inputs"] = r.inputs
-        out[key + "_current"] = r.current_true
-np.savez_compressed(PATH, **out)
-print(sorted(out))
+
+def provenance() -> dict[str, object]:
+    """casadi and numpy versions and which of the recorded solvers run compiled C here."""
+    problem = RHCProblem.from_scenario(load_scenario("paper-square"))
+    compiled = [
+        name for name, _ in RUNS if getattr(backends.make(name, problem), "compiled", False)
+    ]
+    return {
+        "casadi": str(casadi.CasadiMeta.version()),
+        "numpy": np.__version__,
+        "compiled": bool(compiled),
+        "compiled_solvers": compiled,
+    }
+
+
+def load(path: Path) -> dict[str, npt.NDArray[np.float64]]:
+    """The recorded arrays of ``path`` (without the meta)."""
+    with np.load(path) as kept:
+        return {key: kept[key] for key in kept.files if key != META}
+
+
+def recorded_meta(path: Path) -> dict[str, object] | None:
+    """The meta of ``path``, or None when it has none."""
+    with np.load(path) as kept:
+        return json.loads(str(kept[META])) if META in kept.files else None
+
+
+def save(path: Path, arrays: dict[str, npt.NDArray[np.float64]], meta: dict[str, object]) -> None:
+    """Write the arrays and the meta (a JSON string) to ``path``."""
+    payload: dict[str, Any] = {**arrays, META: np.array(json.dumps(meta, sort_keys=True))}
+    np.savez_compressed(path, **payload)
+
+
+def record(only: set[str]) -> dict[str, npt.NDArray[np.float64]]:
+    """The arrays of every entry, re-recording the runs of the ``only`` solvers (all if
+    empty) and keeping the others from the existing file."""
+    out = load(PATH) if only else {}
+    for name, duration in RUNS:
+        if only and name not in only:
+            continue
+        for estimator in ("truth", "kalman") if name == "smc-pso" else ("truth",):
+            scenario = load_scenario("paper-square", duration=duration)
+            r = simulate(scenario, solver=name, estimator=estimator, seed=3)
+            key = f"{name}_{estimator}"
+            out[key + "_states"] = r.states
+            out[key + "_inputs"] = r.inputs
+            out[key + "_current"] = r.current_true
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("solvers", nargs="*", help="re-record only these solvers' entries")
+    parser.add_argument(
+        "--meta-only",
+        action="store_true",
+        help="add this environment's provenance to the file; every recorded array is kept",
+    )
+    args = parser.parse_args()
+    unknown = set(args.solvers) - {name for name, _ in RUNS}
+    if unknown:
+        parser.error(f"unknown solvers: {', '.join(sorted(unknown))}")
+    meta = provenance()
+    if args.meta_only:
+        if args.solvers:
+            parser.error("--meta-only takes no solver names")
+        before = load(PATH)
+        save(PATH, before, meta)
+        after = load(PATH)
+        same = sorted(before) == sorted(after) and all(
+            before[k].dtype == after[k].dtype and np.array_equal(before[k], after[k])
+            for k in before
+        )
+        if not same:
+            raise SystemExit("the rewritten file's arrays differ from the recorded ones")
+        print(f"{len(after)} arrays unchanged; meta: {json.dumps(meta, sort_keys=True)}")
+        return
+    only = set(args.solvers)
+    if only and recorded_meta(PATH) != meta:
+        raise SystemExit(
+            f"the kept entries were recorded with {recorded_meta(PATH)}, this environment is "
+            f"{meta}: re-record every entry (no solver names)"
+        )
+    out = record(only)
+    save(PATH, out, meta)
+    print(sorted(out), json.dumps(meta, sort_keys=True))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,262 @@
+"""The golden runs: short paper-scenario runs of every backend (seed 3) in
+``tests/data/golden_paper_runs.npz``, recorded by ``tests/data/make_golden.py`` (its
+docstring says when each entry was recorded, and with what).
+
+Every entry is reproduced bit for bit (states, inputs and true current): the field seam,
+the batched desired motion, the fleet-batched solves and the pruning must leave them so.
+Besides equality, the tests assert what the recorded runs show, computed from the
+recorded arrays with numpy written here (not the toolbox's metrics): every solve ok and
+no fallback, no pairwise distance below 2ρ = 1 m and the closest approach of each run,
+e(t) of Eq. 29 falling from 2.56 at t = 0 (the initial poses are far from the formation)
+below 0.15 from 5 s on, inputs within Eq. 12 and the true current within its band.
+
+The file's ``meta`` records the casadi and numpy versions and whether the swarm backends
+ran compiled C. Where they did and no C compiler exists here, their entries skip:
+interpreted CasADi differs in the last bits, and a PSO run diverges from there (ipopt
+runs on the CasADi virtual machine either way and is checked everywhere). A failed
+equality names both versions when the installed casadi or numpy major.minor differs
+from the recorded one.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import casadi
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from rhc_toolbox import load_scenario, simulate
+from rhc_toolbox.control.codegen import find_compiler
+from rhc_toolbox.sim.result import SimulationResult
+from rhc_toolbox.solvers import SolveStatus
+
+FloatArray = npt.NDArray[np.float64]
+
+GOLDEN = Path(__file__).parent / "data" / "golden_paper_runs.npz"
+FIELDS = {"states": "states", "inputs": "inputs", "current": "current_true"}
+
+# The paper scenario (DESIGN.md §4), written out here rather than read from the toolbox.
+DT = 0.2  # δt (s)
+N_VEHICLES = 4
+TWO_RHO = 1.0  # 2ρ (m): a collision is a pairwise distance below this
+U_MAX, OMEGA_MAX = 2.0, np.pi / 2  # Eq. 12b-c (u_min = 0)
+SPEED_BAND = (0.4 * 0.85, 0.4 * 1.15)  # V_c = 0.4 m/s ± 15 %: also the clip range
+DIRECTION_BAND_DEG = (45.0 * 0.9, 45.0 * 1.1)  # ψ_c = 45° ± 10 %
+# P1 (single file), active 0-80 s: offsets in the path frame, vehicles 1..4 (0-based here)
+P1 = np.array([[2.5, 0.0], [-2.5, 0.0], [7.5, 0.0], [-7.5, 0.0]])
+NEIGHBORS = ((), (0,), (0,), (1,))  # N_1 = {}, N_2 = {1}, N_3 = {1}, N_4 = {2}
+MU = (1.0, 1.0, 1.0, 1.0)
+REFERENCE_SPEED = 0.5  # m/s along +x from (0, 0) at t = 0, until the first corner at 40 s
+FIRST_CORNER = 40.0
+
+# e(t): from the initial poses (far from the formation) e(0) = 2.5636 in every run
+# (an rms position error of 5.7 m); from 5 s on, e(t) stays below E_SETTLED in every
+# recorded run (measured peaks over t ≥ 5 s: pso 0.1108, rhpso 0.1439, smc-pso 0.1301
+# (truth) and 0.1296 (kalman), ipopt 0.0984 over its 8 s; e(4 s) is still 0.36-0.37).
+E_INITIAL = 2.5636
+SETTLED_FROM = 5.0  # s
+E_SETTLED = 0.15  # an rms position error of 0.34 m
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One recorded run and what it shows.
+
+    Attributes
+    ----------
+    solver, estimator, duration
+        How the run is made: ``simulate(load_scenario("paper-square",
+        duration=duration), solver=solver, estimator=estimator, seed=3)``.
+    min_distance
+        The run's closest approach (m): the minimum over every recorded sample and all
+        six vehicle pairs of the distance between recorded positions, computed by
+        :func:`pairwise_distances` from the file and rounded to 4 decimals.
+    """
+
+    solver: str
+    estimator: str
+    duration: float
+    min_distance: float
+
+    @property
+    def key(self) -> str:
+        """The prefix of the entry's arrays in the file."""
+        return f"{self.solver}_{self.estimator}"
+
+
+ENTRIES = [
+    # pso never comes closer than the initial spacing: vehicles 1-2 (and 1-3, 2-4) at t = 0
+    Entry("pso", "truth", 20.0, min_distance=4.0),
+    # the others close in on it by a few mm to 1 cm, vehicles 2-4 within the first second
+    Entry("rhpso", "truth", 20.0, min_distance=3.9897),  # at t = 0.6 s
+    Entry("smc-pso", "truth", 20.0, min_distance=3.9973),  # at t = 0.2 s
+    Entry("smc-pso", "kalman", 20.0, min_distance=3.9946),  # at t = 0.4 s
+    Entry("ipopt", "truth", 8.0, min_distance=3.9940),  # at t = 0.4 s
+]
+
+
+@pytest.fixture(scope="module")
+def recorded() -> dict[str, Any]:
+    """Every array of the golden file by key, and its meta (parsed)."""
+    with np.load(GOLDEN) as golden:
+        out: dict[str, Any] = {key: golden[key] for key in golden.files if key != "meta"}
+        out["meta"] = json.loads(str(golden["meta"]))
+    return out
+
+
+@pytest.fixture(scope="module", params=ENTRIES, ids=[e.key for e in ENTRIES])
+def entry(request: pytest.FixtureRequest) -> Entry:
+    return cast(Entry, request.param)
+
+
+@pytest.fixture(scope="module")
+def run(entry: Entry, recorded: dict[str, Any]) -> SimulationResult:
+    """The entry's run made again (skipped where its recorded compiled C cannot be)."""
+    meta = recorded["meta"]
+    if meta["compiled"] and entry.solver in meta["compiled_solvers"] and find_compiler() is None:
+        pytest.skip(
+            f"{entry.key} was recorded with compiled C and no C compiler is found here "
+            "($CC, cc, gcc): interpreted CasADi differs in the last bits"
+        )
+    scenario = load_scenario("paper-square", duration=entry.duration)
+    return simulate(scenario, solver=entry.solver, estimator=entry.estimator, seed=3)
+
+
+def major_minor(version: str) -> tuple[str, ...]:
+    return tuple(version.split(".")[:2])
+
+
+def version_note(meta: dict[str, Any]) -> str:
+    """Why an equality may fail: the installed casadi or numpy major.minor is not the
+    recorded one (empty when both are)."""
+    installed = {"casadi": str(casadi.CasadiMeta.version()), "numpy": np.__version__}
+    differ = [
+        f"{name} {meta[name]} recorded, {version} installed"
+        for name, version in installed.items()
+        if major_minor(version) != major_minor(meta[name])
+    ]
+    if not differ:
+        return ""
+    return f" ({'; '.join(differ)}: results may differ in the last bits between versions)"
+
+
+def pairwise_distances(states: FloatArray) -> FloatArray:
+    """Distances of every vehicle pair i < j at every sample, shape (K+1, n_pairs)."""
+    positions = states[:, :, :2]
+    i, j = np.triu_indices(states.shape[1], k=1)
+    return np.asarray(np.linalg.norm(positions[:, i] - positions[:, j], axis=-1), dtype=float)
+
+
+def formation_errors(states: FloatArray, time: FloatArray) -> FloatArray:
+    """e(t) of Eq. 29 for P1 on the reference's first leg (t < 40 s), from the states.
+
+    Desired positions (Eq. 2, ψ_r = 0 so R(ψ_r) = I): η_jd = (Σ_{i∈N_j}(p_i + p_j^o −
+    p_i^o) + μ_j(p_r + p_j^o)) / (|N_j| + μ_j) with offsets p^o, the actual positions p_i
+    and p_r = (0.5 t, 0); errors in the body frame (Eq. 3), e = √(mean_j 0.2(x_e² + y_e²)).
+    """
+    assert time[-1] < FIRST_CORNER
+    positions = states[:, :, :2]
+    reference = np.stack([REFERENCE_SPEED * time, np.zeros_like(time)], axis=1)
+    squared = np.zeros(time.shape)
+    for j, (neighbors, mu) in enumerate(zip(NEIGHBORS, MU, strict=True)):
+        total = mu * (reference + P1[j])
+        for i in neighbors:
+            total = total + positions[:, i] + (P1[j] - P1[i])
+        desired = total / (len(neighbors) + mu)
+        dx, dy = (desired - positions[:, j]).T
+        psi = states[:, j, 2]
+        x_e = np.cos(psi) * dx + np.sin(psi) * dy  # R(ψ_j)ᵀ (η_jd − η_j), positions
+        y_e = -np.sin(psi) * dx + np.cos(psi) * dy
+        squared += 0.2 * (x_e**2 + y_e**2)
+    return np.asarray(np.sqrt(squared / N_VEHICLES), dtype=float)
+
+
+def sample_times(entry: Entry) -> FloatArray:
+    return np.asarray(DT * np.arange(round(entry.duration / DT) + 1), dtype=float)
+
+
+def test_the_file_holds_the_entries_and_their_provenance(recorded: dict[str, Any]) -> None:
+    keys = {f"{e.key}_{field}" for e in ENTRIES for field in FIELDS}
+    assert set(recorded) == keys | {"meta"}
+    for e in ENTRIES:
+        steps = round(e.duration / DT)
+        assert recorded[f"{e.key}_states"].shape == (steps + 1, N_VEHICLES, 3)
+        assert recorded[f"{e.key}_inputs"].shape == (steps, N_VEHICLES, 2)
+        assert recorded[f"{e.key}_current"].shape == (steps + 1, N_VEHICLES, 2)
+    meta = recorded["meta"]
+    assert meta["casadi"] == "3.8.2" and major_minor(meta["numpy"]) == ("2", "4")
+    assert meta["compiled"] is True and meta["compiled_solvers"] == ["pso", "rhpso", "smc-pso"]
+
+
+def test_runs_are_the_recorded_ones_bit_for_bit(
+    entry: Entry, run: SimulationResult, recorded: dict[str, Any]
+) -> None:
+    note = version_note(recorded["meta"])
+    for field, attribute in FIELDS.items():
+        got, want = getattr(run, attribute), recorded[f"{entry.key}_{field}"]
+        assert got.shape == want.shape, f"{entry.key} {field}: shape {got.shape}{note}"
+        differ = got != want
+        assert not differ.any(), (
+            f"{entry.key} {field}: {int(differ.sum())} of {differ.size} values differ, "
+            f"largest by {np.abs(got - want).max():.3g}{note}"
+        )
+
+
+def test_every_solve_was_ok_and_no_step_fell_back(run: SimulationResult) -> None:
+    assert not run.fallbacks.any()
+    assert all(SolveStatus(status).ok for status in run.statuses.ravel())
+    assert set(run.statuses.ravel()) == {"success"}  # as measured: never merely acceptable
+
+
+def test_the_runs_eq29_errors_are_the_independent_ones(
+    entry: Entry, run: SimulationResult, recorded: dict[str, Any]
+) -> None:
+    time = sample_times(entry)
+    assert np.allclose(run.time, time, rtol=0, atol=1e-9)
+    expected = formation_errors(recorded[f"{entry.key}_states"], time)
+    np.testing.assert_allclose(run.errors, expected, rtol=0, atol=1e-12)
+
+
+def test_no_pair_comes_within_two_radii(entry: Entry, recorded: dict[str, Any]) -> None:
+    assert 2 * load_scenario("paper-square").vehicles.radius == TWO_RHO
+    distances = pairwise_distances(recorded[f"{entry.key}_states"])
+    assert distances.min() >= TWO_RHO
+    assert distances.min() == pytest.approx(entry.min_distance, abs=1e-4)
+
+
+def test_the_formation_error_settles_after_the_initial_transient(
+    entry: Entry, recorded: dict[str, Any]
+) -> None:
+    time = sample_times(entry)
+    errors = formation_errors(recorded[f"{entry.key}_states"], time)
+    assert errors[0] == pytest.approx(E_INITIAL, abs=1e-4)
+    assert errors[time >= SETTLED_FROM - 1e-9].max() < E_SETTLED
+
+
+def test_inputs_and_true_current_stay_in_their_bounds(
+    entry: Entry, recorded: dict[str, Any]
+) -> None:
+    inputs = recorded[f"{entry.key}_inputs"]
+    assert inputs[..., 0].min() >= 0.0 and inputs[..., 0].max() <= U_MAX
+    assert np.abs(inputs[..., 1]).max() <= OMEGA_MAX
+    current = recorded[f"{entry.key}_current"]
+    speed = np.hypot(current[..., 0], current[..., 1])
+    direction = np.degrees(np.arctan2(current[..., 1], current[..., 0]))
+    tol = 1e-12
+    assert SPEED_BAND[0] - tol <= speed.min() and speed.max() <= SPEED_BAND[1] + tol
+    assert DIRECTION_BAND_DEG[0] - tol <= direction.min()
+    assert direction.max() <= DIRECTION_BAND_DEG[1] + tol
+
+
+def test_the_true_current_is_the_seeds_not_the_controllers(recorded: dict[str, Any]) -> None:
+    """The current process draws from its own stream: the same in every entry of seed 3
+    (the 8 s ipopt run's is the start of the others)."""
+    first = recorded[f"{ENTRIES[0].key}_current"]
+    for e in ENTRIES[1:]:
+        current = recorded[f"{e.key}_current"]
+        assert np.array_equal(current, first[: len(current)])
