@@ -8,7 +8,9 @@ Besides equality, the tests assert what the recorded runs show, computed from th
 recorded arrays with numpy written here (not the toolbox's metrics): every solve ok and
 no fallback, no pairwise distance below 2ρ = 1 m and the closest approach of each run,
 e(t) of Eq. 29 falling from 2.56 at t = 0 (the initial poses are far from the formation)
-below 0.15 from 5 s on, inputs within Eq. 12 and the true current within its band.
+below 0.16 from 5 s on, jumping at the first corner (40 s) and back below 0.16 within
+6 s (the 50 s ``_corner`` entries), inputs within Eq. 12 and the true current within
+its band.
 
 The file's ``meta`` records the casadi and numpy versions and whether the swarm backends
 ran compiled C. Where they did and no C compiler exists here, their entries skip:
@@ -51,16 +53,24 @@ DIRECTION_BAND_DEG = (45.0 * 0.9, 45.0 * 1.1)  # ψ_c = 45° ± 10 %
 P1 = np.array([[2.5, 0.0], [-2.5, 0.0], [7.5, 0.0], [-7.5, 0.0]])
 NEIGHBORS = ((), (0,), (0,), (1,))  # N_1 = {}, N_2 = {1}, N_3 = {1}, N_4 = {2}
 MU = (1.0, 1.0, 1.0, 1.0)
-REFERENCE_SPEED = 0.5  # m/s along +x from (0, 0) at t = 0, until the first corner at 40 s
+REFERENCE_SPEED = 0.5  # m/s along +x from (0, 0) at t = 0, then +y from (20, 0) at 40 s
 FIRST_CORNER = 40.0
+SECOND_CORNER = 80.0
 
 # e(t): from the initial poses (far from the formation) e(0) = 2.5636 in every run
-# (an rms position error of 5.7 m); from 5 s on, e(t) stays below E_SETTLED in every
-# recorded run (measured peaks over t ≥ 5 s: pso 0.1108, rhpso 0.1439, smc-pso 0.1301
-# (truth) and 0.1296 (kalman), ipopt 0.0984 over its 8 s; e(4 s) is still 0.36-0.37).
+# (an rms position error of 5.7 m); from 5 s to 36 s, e(t) stays below E_SETTLED in
+# every recorded run (measured peaks over t ∈ [5, 36] s: pso 0.1108, rhpso 0.1439,
+# smc-pso 0.1301 (truth) and 0.1296 (kalman), ipopt 0.0984 over its 8 s; in the 50 s
+# runs pso 0.1306, rhpso 0.1556, smc-pso 0.1301, ipopt 0.1266; e(4 s) is still
+# 0.36-0.37). At the first corner (40 s) the offsets rotate with the reference heading,
+# which moves the desired points by up to 7.5·√2 m: e(t) jumps above E_CORNER (measured
+# 2.41-2.45 at t = 40 s) and is back below E_SETTLED from 46 s on (measured peaks over
+# [46, 50] s: pso 0.1195, rhpso 0.0809, smc-pso 0.1247, ipopt 0.0816).
 E_INITIAL = 2.5636
-SETTLED_FROM = 5.0  # s
-E_SETTLED = 0.15  # an rms position error of 0.34 m
+SETTLED_FROM, SETTLED_UNTIL = 5.0, 36.0  # s
+E_SETTLED = 0.16  # an rms position error of 0.36 m
+E_CORNER = 2.0
+RECOVERED_FROM = 46.0  # s: 6 s after the corner
 
 
 @dataclass(frozen=True)
@@ -82,11 +92,12 @@ class Entry:
     estimator: str
     duration: float
     min_distance: float
+    corner: bool = False
 
     @property
     def key(self) -> str:
         """The prefix of the entry's arrays in the file."""
-        return f"{self.solver}_{self.estimator}"
+        return f"{self.solver}_{self.estimator}" + ("_corner" if self.corner else "")
 
 
 ENTRIES = [
@@ -97,7 +108,16 @@ ENTRIES = [
     Entry("smc-pso", "truth", 20.0, min_distance=3.9973),  # at t = 0.2 s
     Entry("smc-pso", "kalman", 20.0, min_distance=3.9946),  # at t = 0.4 s
     Entry("ipopt", "truth", 8.0, min_distance=3.9940),  # at t = 0.4 s
+    # 50 s, past the first corner (recorded before the move into subpackages); the
+    # closest approaches are in the corner's turn, as measured
+    Entry("pso", "truth", 50.0, min_distance=3.1246, corner=True),
+    Entry("rhpso", "truth", 50.0, min_distance=3.3034, corner=True),
+    Entry("smc-pso", "truth", 50.0, min_distance=3.7918, corner=True),
+    Entry("ipopt", "truth", 50.0, min_distance=3.7811, corner=True),
 ]
+
+
+CORNER_ENTRIES = [e for e in ENTRIES if e.corner]
 
 
 @pytest.fixture(scope="module")
@@ -152,21 +172,38 @@ def pairwise_distances(states: FloatArray) -> FloatArray:
     return np.asarray(np.linalg.norm(positions[:, i] - positions[:, j], axis=-1), dtype=float)
 
 
-def formation_errors(states: FloatArray, time: FloatArray) -> FloatArray:
-    """e(t) of Eq. 29 for P1 on the reference's first leg (t < 40 s), from the states.
+def reference_pose(time: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The square's reference on its first two legs: positions (K+1, 2) and headings
+    ψ_r (K+1,): +x from (0, 0), then +y from (20, 0) from the first corner on."""
+    assert time[-1] < SECOND_CORNER
+    first = time < FIRST_CORNER
+    along = REFERENCE_SPEED * time
+    x = np.where(first, along, REFERENCE_SPEED * FIRST_CORNER)
+    y = np.where(first, 0.0, along - REFERENCE_SPEED * FIRST_CORNER)
+    return np.stack([x, y], axis=1), np.where(first, 0.0, np.pi / 2)
 
-    Desired positions (Eq. 2, ψ_r = 0 so R(ψ_r) = I): η_jd = (Σ_{i∈N_j}(p_i + p_j^o −
-    p_i^o) + μ_j(p_r + p_j^o)) / (|N_j| + μ_j) with offsets p^o, the actual positions p_i
-    and p_r = (0.5 t, 0); errors in the body frame (Eq. 3), e = √(mean_j 0.2(x_e² + y_e²)).
+
+def formation_errors(states: FloatArray, time: FloatArray) -> FloatArray:
+    """e(t) of Eq. 29 for P1 on the reference's first two legs (t < 80 s), from the
+    states.
+
+    Desired positions (Eq. 2, offsets p^o in the path frame, rotated by R(ψ_r)):
+    η_jd = (Σ_{i∈N_j}(p_i + R(ψ_r)(p_j^o − p_i^o)) + μ_j(p_r + R(ψ_r)p_j^o)) / (|N_j| +
+    μ_j) with the actual positions p_i and the reference p_r; errors in the body frame
+    (Eq. 3), e = √(mean_j 0.2(x_e² + y_e²)).
     """
-    assert time[-1] < FIRST_CORNER
     positions = states[:, :, :2]
-    reference = np.stack([REFERENCE_SPEED * time, np.zeros_like(time)], axis=1)
+    reference, psi_r = reference_pose(time)
+    c, s = np.cos(psi_r)[:, None], np.sin(psi_r)[:, None]
+
+    def rotated(offset: FloatArray) -> FloatArray:
+        return np.hstack([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]])
+
     squared = np.zeros(time.shape)
     for j, (neighbors, mu) in enumerate(zip(NEIGHBORS, MU, strict=True)):
-        total = mu * (reference + P1[j])
+        total = mu * (reference + rotated(P1[j]))
         for i in neighbors:
-            total = total + positions[:, i] + (P1[j] - P1[i])
+            total = total + positions[:, i] + rotated(P1[j] - P1[i])
         desired = total / (len(neighbors) + mu)
         dx, dy = (desired - positions[:, j]).T
         psi = states[:, j, 2]
@@ -235,7 +272,19 @@ def test_the_formation_error_settles_after_the_initial_transient(
     time = sample_times(entry)
     errors = formation_errors(recorded[f"{entry.key}_states"], time)
     assert errors[0] == pytest.approx(E_INITIAL, abs=1e-4)
-    assert errors[time >= SETTLED_FROM - 1e-9].max() < E_SETTLED
+    settled = (time >= SETTLED_FROM - 1e-9) & (time <= SETTLED_UNTIL + 1e-9)
+    assert errors[settled].max() < E_SETTLED
+
+
+@pytest.mark.parametrize("entry", CORNER_ENTRIES, ids=[e.key for e in CORNER_ENTRIES])
+def test_the_formation_error_recovers_after_the_first_corner(
+    entry: Entry, recorded: dict[str, Any]
+) -> None:
+    time = sample_times(entry)
+    errors = formation_errors(recorded[f"{entry.key}_states"], time)
+    at_corner = np.flatnonzero(np.isclose(time, FIRST_CORNER))[0]
+    assert errors[at_corner] > E_CORNER > errors[at_corner - 1]
+    assert errors[time >= RECOVERED_FROM - 1e-9].max() < E_SETTLED
 
 
 def test_inputs_and_true_current_stay_in_their_bounds(
@@ -255,8 +304,9 @@ def test_inputs_and_true_current_stay_in_their_bounds(
 
 def test_the_true_current_is_the_seeds_not_the_controllers(recorded: dict[str, Any]) -> None:
     """The current process draws from its own stream: the same in every entry of seed 3
-    (the 8 s ipopt run's is the start of the others)."""
-    first = recorded[f"{ENTRIES[0].key}_current"]
-    for e in ENTRIES[1:]:
+    (each shorter run's is the start of the longest's)."""
+    longest = max(ENTRIES, key=lambda e: e.duration)
+    first = recorded[f"{longest.key}_current"]
+    for e in ENTRIES:
         current = recorded[f"{e.key}_current"]
-        assert np.array_equal(current, first[: len(current)])
+        assert np.array_equal(current, first[: len(current)]), e.key

@@ -22,6 +22,11 @@ The meta was added after the fact (issue 19), with ``--meta-only``, to entries r
 with casadi 3.8.2 and numpy 2.4.6 and compiled swarms (gcc): that step rewrote the file
 with every recorded array unchanged (checked with ``np.array_equal``; this environment
 reproduces every entry bit for bit).
+
+The ``_corner`` entries (50 s, past the first corner at 40 s, every backend with the
+truth estimator) were added in issue 19 from runs of the code *before* the move into
+subpackages (commit 78b779d, same versions, compiled swarms); the moved code reproduces
+them bit for bit.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.sim.loop import simulate
 
 RUNS = [("pso", 20.0), ("rhpso", 20.0), ("smc-pso", 20.0), ("ipopt", 8.0)]
+CORNER_RUNS = [("pso", 50.0), ("rhpso", 50.0), ("smc-pso", 50.0), ("ipopt", 50.0)]
+"""Runs past the first corner (40 s), truth estimator, keys ``<solver>_truth_corner``."""
 PATH = Path("tests/data/golden_paper_runs.npz")
 META = "meta"
 
@@ -91,6 +98,15 @@ def record(only: set[str]) -> dict[str, npt.NDArray[np.float64]]:
             out[key + "_states"] = r.states
             out[key + "_inputs"] = r.inputs
             out[key + "_current"] = r.current_true
+    for name, duration in CORNER_RUNS:
+        if only and name not in only:
+            continue
+        scenario = load_scenario("paper-square", duration=duration)
+        r = simulate(scenario, solver=name, estimator="truth", seed=3)
+        key = f"{name}_truth_corner"
+        out[key + "_states"] = r.states
+        out[key + "_inputs"] = r.inputs
+        out[key + "_current"] = r.current_true
     return out
 
 
