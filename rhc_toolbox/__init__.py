@@ -14,8 +14,10 @@ from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
 from rhc_toolbox.estimation.estimators import Estimator, EstimatorSetup, StepInput
 from rhc_toolbox.experiments.compare import Comparison, compare_solvers
+from rhc_toolbox.experiments.study import StudyResult, run_study
 from rhc_toolbox.scenarios import load_scenario
-from rhc_toolbox.sim.loop import SimulationResult, simulate
+from rhc_toolbox.sim.loop import simulate
+from rhc_toolbox.sim.result import SimulationResult
 from rhc_toolbox.stability.gains import GainReport, check_gains
 
 __version__ = "0.1.0"
@@ -32,9 +34,11 @@ __all__ = [
     "SimulationResult",
     "StabilityWarning",
     "StepInput",
+    "StudyResult",
     "__version__",
     "check_gains",
     "compare_solvers",
     "load_scenario",
+    "run_study",
     "simulate",
 ]
