@@ -11,7 +11,7 @@ Usage, from the repository root with the toolbox installed::
    ``distances.png`` (Fig. 10) and ``animation.gif``;
 2. ``rhc-toolbox study fig8 --runs 3 --out <tmp>/fig8`` → ``fig8.png`` (Fig. 8: mean
    e(t) over 3 runs per method, 10–90 % band);
-3. :func:`rhc_toolbox.plots.runs.plot_gain_regions` of the paper scenario →
+3. :func:`rhc_toolbox.plots.plot_gain_regions` of the paper scenario →
    ``gain_regions.png``.
 
 The run folders are temporary; only the figures are copied. PNGs are written at the
@@ -29,7 +29,7 @@ import tempfile
 from pathlib import Path
 
 from rhc_toolbox import load_scenario
-from rhc_toolbox.plots.runs import plot_gain_regions
+from rhc_toolbox.plots import plot_gain_regions
 
 TOUR = Path(__file__).resolve().parent / "tour"
 RUN = ("run", "paper-square", "--solver", "smc-pso", "--seed", "0", "--plot", "--animate")

@@ -17,7 +17,7 @@ from matplotlib.patches import Rectangle
 from rhc_toolbox import load_scenario, simulate
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.experiments.study_report import timing_figure, timing_series
-from rhc_toolbox.plots.runs import (
+from rhc_toolbox.plots import (
     admissible_gains,
     error_series,
     plot_distances,

@@ -4,11 +4,9 @@ state, never ``show()``).
 
 Of one run (this module): trajectories with formation polygons and the reference
 (Fig. 6), a time-window zoom of them (Fig. 7), e(t) of Eq. 29, pairwise distances with
-the 2ρ and d_safe lines (Fig. 10), true vs estimated currents, and the animation. Of
-many runs or a study, from plain inputs, re-exported here: mean e(t) with its spread
-over runs (Fig. 8, :func:`plot_error_bands`), solve time against the horizon with
-components (Fig. 9, :func:`plot_solve_times`), and the admissible gain region of
-Eq. 21 and Eq. 25 over (K_x, K_ψ) (:func:`plot_gain_regions`).
+the 2ρ and d_safe lines (Fig. 10), true vs estimated currents, and the animation. The
+figures of many runs are in :mod:`rhc_toolbox.plots.studies`, the gain regions in
+:mod:`rhc_toolbox.plots.gains`; :mod:`rhc_toolbox.plots` re-exports them all.
 
 Colours come from :func:`rhc_toolbox.plots.style.vehicle_colors`: distinct for up to 20
 vehicles (tab10, then tab20) and beyond; legends stay short for many vehicles.
@@ -24,32 +22,12 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.artist import Artist
 from matplotlib.figure import Figure
 
-from rhc_toolbox.plots.gains import admissible_gains, plot_gain_regions
-from rhc_toolbox.plots.studies import (
-    error_series,
-    plot_error_bands,
-    plot_solve_times,
-    solve_time_series,
-)
 from rhc_toolbox.plots.style import new_figure, vehicle_colors
 from rhc_toolbox.world.reference import PolylineReference
 
 if TYPE_CHECKING:
     from rhc_toolbox.sim.result import SimulationResult
 
-__all__ = [
-    "admissible_gains",
-    "animate",
-    "error_series",
-    "plot_distances",
-    "plot_error_bands",
-    "plot_errors",
-    "plot_gain_regions",
-    "plot_solve_times",
-    "plot_trajectories",
-    "save_figures",
-    "solve_time_series",
-]
 
 INLINE_LEGEND = 8
 """Up to this many vehicles the trajectory legend sits inside the axes; beyond, outside."""
