@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
+from rhc_toolbox.config.scenario import ControllerConfig, Scenario, VehiclesConfig
 from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
 from rhc_toolbox.world import model
 from tests.helpers import straight_params
@@ -39,6 +42,26 @@ def tiny_params(others: np.ndarray) -> ProblemParameters:
         current=np.zeros(2),
         others=others,
     )
+
+
+def test_settings_are_the_scenario_tables_fields(paper: Scenario) -> None:
+    """Every setting but n_others is one field of [controller] or [vehicles], of the same
+    type, copied by from_scenario; settings compare and hash by value."""
+    settings = ProblemSettings.from_scenario(paper)
+    tables = {ControllerConfig: paper.controller, VehiclesConfig: paper.vehicles}
+    for f in dataclasses.fields(ProblemSettings):
+        if f.name == "n_others":
+            continue
+        sources = [(t, g) for t in tables for g in dataclasses.fields(t) if g.name == f.name]
+        assert len(sources) == 1, f.name
+        table, source = sources[0]
+        assert source.type == f.type, f.name
+        assert getattr(settings, f.name) == getattr(tables[table], f.name)
+    assert settings.n_others == paper.vehicles.count - 1
+    again = ProblemSettings.from_scenario(paper)
+    assert again == settings and hash(again) == hash(settings)
+    pruned = dataclasses.replace(settings, n_others=1)
+    assert pruned != settings and dataclasses.replace(pruned, n_others=3) == settings
 
 
 def test_cost_of_hand_computable_case() -> None:

@@ -25,6 +25,7 @@ solver.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import Any
@@ -41,7 +42,20 @@ FloatArray = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ProblemSettings:
-    """Everything that fixes the structure and constants of the symbolic problem."""
+    """Everything that fixes the structure and constants of the symbolic problem.
+
+    Each field but ``n_others`` is the field of the same name and type of the scenario's
+    ``[controller]`` table (:class:`~rhc_toolbox.config.scenario.ControllerConfig`) or
+    ``[vehicles]`` table (:class:`~rhc_toolbox.config.scenario.VehiclesConfig`: the
+    input bounds of Eq. 12b–c), which validate and document it. :meth:`from_scenario`
+    copies them by name, so the problem takes one more by one declaration here (a test
+    holds the names and types to the tables'). They are declared, not generated, for
+    the type checker and the reader, and they are only what the problem uses (not
+    ``collision_slots``, the radius or the initial poses): equal settings, which
+    compare and hash by value, are interchangeable problems. ``n_others`` is the number
+    of other vehicles the collision terms hold: N − 1 from a scenario,
+    ``dataclasses.replace(settings, n_others=slots)`` for a pruned problem.
+    """
 
     horizon: int
     dt: float
@@ -60,22 +74,10 @@ class ProblemSettings:
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> ProblemSettings:
         """Per-vehicle problem settings of a scenario (n_others = N − 1)."""
-        c, v = scenario.controller, scenario.vehicles
-        return cls(
-            horizon=c.horizon,
-            dt=c.dt,
-            gamma=c.gamma,
-            Q=c.Q,
-            R=c.R,
-            collision_penalty=c.collision_penalty,
-            d_safe=c.d_safe,
-            u_min=v.u_min,
-            u_max=v.u_max,
-            omega_max=v.omega_max,
-            K_x=c.K_x,
-            K_psi=c.K_psi,
-            n_others=v.count - 1,
-        )
+        tables = (scenario.controller, scenario.vehicles)
+        values = {f.name: getattr(t, f.name) for t in tables for f in dataclasses.fields(t)}
+        taken = {f.name: values[f.name] for f in dataclasses.fields(cls) if f.name != "n_others"}
+        return cls(**taken, n_others=scenario.vehicles.count - 1)
 
 
 @dataclass(frozen=True)
