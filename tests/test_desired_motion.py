@@ -70,7 +70,6 @@ def test_corner_radius_gives_a_continuous_heading_and_the_analytic_length() -> N
     ref = PolylineReference(np.array(square), 0.5, corner_radius=3.0)
     expected = 80.0 - 3 * (2 * 3.0 * math.tan(math.pi / 4) - 3.0 * math.pi / 2)
     assert ref.length == pytest.approx(expected, abs=1e-12)
-    assert geometry.rounded_length(square, 3.0) == pytest.approx(expected, abs=1e-12)
     t = np.linspace(0, ref.length / 0.5, 20001)
     positions, headings = ref.pose(t)
     step = np.abs(np.angle(np.exp(1j * np.diff(headings))))
@@ -98,10 +97,8 @@ def test_rounded_corners_bound_the_desired_motion_without_saturation() -> None:
     formation = Formation.from_scenario(scenario)
     M, dt = scenario.controller.horizon, scenario.controller.dt
     for t in (38.0, 39.6, 40.0, 41.0):
-        believed = np.stack(
-            [formation.desired_positions(i, t + dt * np.arange(M + 2), np.zeros((4, M + 2, 2)))
-             for i in range(4)]
-        )  # fmt: skip
+        times = t + dt * np.arange(M + 2)
+        believed = formation.desired_positions_all(times, np.zeros((4, M + 2, 2)))
         desired = formation.desired_horizon(0, t, dt, M, believed)  # the reference's own child
         assert desired.u_d_peak < scenario.vehicles.u_max
         assert desired.omega_d_peak < scenario.vehicles.omega_max

@@ -34,7 +34,8 @@ def test_square_reference_corners(formation: Formation) -> None:
 
 
 def test_schedule(formation: Formation) -> None:
-    assert [formation.pattern_at(t) for t in (0.0, 79.9, 80.0, 119.9, 120.0, 160.0)] == [
+    entries = formation.entry_at([0.0, 79.9, 80.0, 119.9, 120.0, 160.0])
+    assert [formation.pattern_names[e] for e in entries] == [
         "P1",
         "P1",
         "P2",
@@ -49,9 +50,8 @@ def test_eq2_reference_only_and_with_neighbor(formation: Formation) -> None:
     positions = np.zeros((4, 1, 2))
     positions[0, 0] = [21.0, 7.0]  # vehicle 1 believed here
     # vehicle 1: μ = 1, N = {} → p_r + R(ψ_r) p_1 = (20, 5) + R(π/2)(2.5, 0) = (20, 7.5)
-    np.testing.assert_allclose(
-        formation.desired_positions(0, [t], positions), [[20.0, 7.5]], atol=1e-12
-    )
+    desired = formation.desired_positions_all([t], positions)  # (N, 1, 2)
+    np.testing.assert_allclose(desired[0], [[20.0, 7.5]], atol=1e-12)
     # vehicle 2: μ = 1, N = {1}: ((p_1 + R p_21) + (p_r + R p_2)) / 2, p_21 = (−5, 0)
     v2 = (
         np.array([21.0, 7.0])
@@ -59,7 +59,7 @@ def test_eq2_reference_only_and_with_neighbor(formation: Formation) -> None:
         + np.array([20.0, 5.0])
         + np.array([0.0, -2.5])
     ) / 2
-    np.testing.assert_allclose(formation.desired_positions(1, [t], positions), [v2], atol=1e-12)
+    np.testing.assert_allclose(desired[1], [v2], atol=1e-12)
 
 
 def test_desired_horizon_on_a_straight_side(formation: Formation) -> None:
@@ -92,6 +92,26 @@ def test_shift_trajectory_extrapolates_linearly() -> None:
     np.testing.assert_allclose(shift_trajectory(traj, 2), traj[1:3])
 
 
+def eq2_one_vehicle(
+    formation: Formation, j: int, times: np.ndarray, positions: np.ndarray
+) -> np.ndarray:
+    """Eq. 2 for vehicle j alone, (K × 2), written out as the per-vehicle sum:
+    (Σ_{i∈N_j}(p_i + R(ψ_r)(p_j − p_i)) + μ_j(p_r + R(ψ_r)p_j)) / (|N_j| + μ_j)."""
+
+    def rotate(vectors: np.ndarray, psi: np.ndarray) -> np.ndarray:
+        c, s = np.cos(psi), np.sin(psi)
+        return np.stack(
+            [c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]], axis=1
+        )
+
+    p_r, psi_r = formation.reference.pose(times)
+    offsets = formation.offsets_at(times)  # (K, N, 2)
+    total = formation.mu[j] * (p_r + rotate(offsets[:, j], psi_r))
+    for i in formation.neighbors[j]:
+        total = total + positions[i] + rotate(offsets[:, j] - offsets[:, i], psi_r)
+    return np.asarray(total / (len(formation.neighbors[j]) + formation.mu[j]))
+
+
 def test_fleet_batched_desired_motion_equals_the_per_vehicle_form_bit_for_bit() -> None:
     """Eq. 2 for all vehicles at once (16 generated vehicles, k-nearest graph, mixed μ,
     mid-transition offsets, a rounded corner) equals the per-vehicle sum exactly."""
@@ -116,9 +136,10 @@ def test_fleet_batched_desired_motion_equals_the_per_vehicle_form_bit_for_bit() 
         believed = rng.normal(0.0, 20.0, (n, M + 2, 2))
         batch = formation.desired_horizons(t, dt, M, believed)
         times = t + dt * np.arange(M + 2)
+        fleet = formation.desired_positions_all(times, believed)
         for j in range(n):
-            single = formation.desired_positions(j, times, believed)
-            assert np.array_equal(formation.desired_positions_all(times, believed)[j], single)
+            single = eq2_one_vehicle(formation, j, times, believed)
+            assert np.array_equal(fleet[j], single)
             assert np.array_equal(batch.eta_d[j, :, :2], single[:-1])
         assert batch.eta_d.shape == (n, M + 1, 3) and batch.omega_d.shape == (n, M)
         assert (batch.u_d <= 2.0).all() and (np.abs(batch.omega_d) <= 1.5).all()

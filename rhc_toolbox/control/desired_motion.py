@@ -2,7 +2,7 @@
 
 The stability conditions of Section 3.1 (Eq. 24–25) need sup(u_jd) and sup|ω_jd| over
 the run. They are computed here from the formation itself, through its public methods
-only (:meth:`Formation.desired_positions`, which reads the reference's ``pose``), with
+only (:meth:`Formation.desired_positions_all`, which reads the reference's ``pose``), with
 every vehicle on its own desired position, and finite differences at δt exactly as
 :meth:`Formation.desired_horizon` does (DESIGN.md §3). Whatever shapes the desired path
 (corner arcs, blended pattern transitions) is therefore picked up here as well.

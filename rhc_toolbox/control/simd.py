@@ -265,10 +265,9 @@ class _Emitter:
             self.define(out, f"{'fmin' if op == ca.OP_FMIN else 'fmax'}({x}, {names[1]})", False)
 
 
-def lane_source(
-    function: ca.Function, name: str, width: int | None = None, header: bool = True
-) -> str:
-    """C source of ``name``: ``function`` of (z, p, …) for ``width`` particles per call.
+def lane_source(function: ca.Function, name: str, *, header: bool = True) -> str:
+    """C source of ``name``: ``function`` of (z, p, …) for :func:`lane_width` particles
+    per call.
 
     The emitted ``int name(const double* Z, int stride, const double* arg1, …,
     double* res0, …)`` reads particle ``l``'s ``z`` at ``Z + l·stride``, the shared
@@ -290,7 +289,6 @@ def lane_source(
     for i in range(function.n_out()):
         if not function.sparsity_out(i).is_dense():
             raise ValueError(f"{function.name()}: output {i} is not dense")
-    width = lane_width() if width is None else width
     emitter = _Emitter(function)
     for k in range(function.n_instructions()):
         emitter.emit(k)
@@ -314,7 +312,7 @@ def lane_source(
                 f"  for (l = 0; l < RHC_W; ++l) res{i}[l * {sizes[i]} + {k}] = out{i}_{k}[l];"
             )
     body += ["  (void)l;", "  return 0;", "}"]
-    return "\n".join([_header(width) if header else "", *body, ""])
+    return "\n".join([_header(lane_width()) if header else "", *body, ""])
 
 
 class LaneFunction:

@@ -33,17 +33,9 @@ FloatArray = npt.NDArray[np.float64]
 _STILL = 1e-9  # below this desired speed (m/s) the heading falls back to ψ_r
 
 
-def _rotate(vectors: FloatArray, psi: FloatArray) -> FloatArray:
-    """Rotate 2-D vectors (K × 2) by angles ψ (K,): the planar part of R(ψ)."""
-    c, s = np.cos(psi), np.sin(psi)
-    return np.stack(
-        [c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]], axis=1
-    )
-
-
 def _rotate_cs(vectors: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
-    """Rotate 2-D vectors (N × K × 2) by angles ψ (K,) given as c = cos ψ, s = sin ψ, as
-    :func:`_rotate` per vehicle."""
+    """Rotate 2-D vectors (N × K × 2) by angles ψ (K,) given as c = cos ψ, s = sin ψ: the
+    planar part of R(ψ), [c·x − s·y, s·x + c·y]."""
     x, y = vectors[..., 0], vectors[..., 1]
     out = np.empty(vectors.shape)
     np.subtract(c * x, s * y, out=out[..., 0])
@@ -213,10 +205,6 @@ class Formation:
         entry = np.searchsorted(self.starts, t, side="right") - 1
         return np.minimum(np.maximum(entry, 0), len(self.starts) - 1)
 
-    def pattern_at(self, time: float) -> str:
-        """Name of the pattern active at ``time``."""
-        return self.pattern_names[int(self.entry_at(time)[0])]
-
     def offsets_at(self, times: npt.ArrayLike) -> FloatArray:
         """Offsets of every vehicle at ``times``, shape (K, N, 2), path frame.
 
@@ -245,10 +233,11 @@ class Formation:
     def desired_positions_all(self, times: npt.ArrayLike, positions: FloatArray) -> FloatArray:
         """Desired positions of every vehicle (Eq. 2, positions only), shape (N, K, 2).
 
-        The fleet-batched form of :meth:`desired_positions`: the reference pose and the
-        offsets are evaluated once for all vehicles, and the sum over N_j runs over
-        neighbour slots for all vehicles at once, with the same floating-point
-        operations in the same order as the per-vehicle form (so equal bit for bit).
+        Vehicle j's row is (Σ_{i∈N_j}(p_i + R(ψ_r)(p_j − p_i)) + μ_j(p_r + R(ψ_r)p_j)) /
+        (|N_j| + μ_j): the reference pose and the offsets are evaluated once for all
+        vehicles, and the sum over N_j runs over neighbour slots for all vehicles at
+        once, with the floating-point operations of the per-vehicle sum in its order
+        (equal to it bit for bit, as a test checks).
 
         Parameters
         ----------
@@ -307,32 +296,6 @@ class Formation:
             ((slots[:, r] >= 0)[:, None, None], np.maximum(slots[:, r], 0))
             for r in range(slots.shape[1])
         )
-
-    def desired_positions(self, j: int, times: npt.ArrayLike, positions: FloatArray) -> FloatArray:
-        """Desired positions of vehicle ``j`` (Eq. 2, positions only).
-
-        Parameters
-        ----------
-        j
-            0-based vehicle index.
-        times
-            Times t (K,) at which the desired positions are wanted.
-        positions
-            Positions every vehicle is believed to have at ``times``, shape (N, K, 2);
-            only the rows of N_j are read.
-
-        Returns
-        -------
-        numpy.ndarray
-            (K × 2): (Σ_{i∈N_j}(p_i + R(ψ_r)(p_j − p_i)) + μ_j(p_r + R(ψ_r)p_j)) / (N_j + μ_j).
-        """
-        t = np.atleast_1d(np.asarray(times, dtype=float))
-        p_r, psi_r = self.reference.pose(t)
-        offsets = self.offsets_at(t)  # (K, N, 2)
-        total = self.mu[j] * (p_r + _rotate(offsets[:, j], psi_r))
-        for i in self.neighbors[j]:
-            total = total + positions[i] + _rotate(offsets[:, j] - offsets[:, i], psi_r)
-        return np.asarray(total / (len(self.neighbors[j]) + self.mu[j]), dtype=float)
 
     def desired_horizons(
         self, t: float, dt: float, horizon: int, positions: FloatArray

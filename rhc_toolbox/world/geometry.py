@@ -51,11 +51,3 @@ def max_corner_radius(waypoints: Sequence[Point]) -> float:
         if used > 0:
             best = min(best, math.hypot(b[0] - a[0], b[1] - a[1]) / used)
     return best
-
-
-def rounded_length(waypoints: Sequence[Point], radius: float) -> float:
-    """Length of the polyline with every corner replaced by its tangent arc of ``radius``:
-    Σ segment lengths − Σ_i (2r·tan(|θ_i|/2) − r|θ_i|)."""
-    straight = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(waypoints))
-    saved = sum(2 * radius * math.tan(abs(t) / 2) - radius * abs(t) for t in turn_angles(waypoints))
-    return straight - saved
