@@ -61,34 +61,45 @@ def check_current(s: Scenario) -> None:
     c, u_max = s.current, s.vehicles.u_max
     if c.kind == "gauss-markov":
         top = current_peak_speed(s)
-        check(
-            top < u_max,
+        _check_headway(
+            top,
+            u_max,
             "current.speed",
-            f"the band's top speed speed·(1 + speed_spread) = {top:g} m/s must be below "
-            f"vehicles.u_max = {u_max:g} m/s, or the vehicles cannot make headway: "
-            f"speed must be < {u_max / (1 + c.speed_spread):.6g} m/s",
+            f"the band's top speed speed·(1 + speed_spread) = {top:g} m/s",
+            f": speed must be < {u_max / (1 + c.speed_spread):.6g} m/s",
         )
     elif c.double_gyre is not None:
         gyre = c.double_gyre
         peak = gyre.peak_speed
-        check(
-            peak < u_max,
+        _check_headway(
+            peak,
+            u_max,
             "current.double_gyre.amplitude",
             f"the gyre's peak speed bound U·√(1 + ((2(y1 − y0)/(x1 − x0))(1 + 2ε))²) = "
-            f"{peak:g} m/s must be below vehicles.u_max = {u_max:g} m/s, or the vehicles "
-            f"cannot make headway: amplitude must be < {gyre.amplitude * u_max / peak:.6g} m/s",
+            f"{peak:g} m/s",
+            f": amplitude must be < {gyre.amplitude * u_max / peak:.6g} m/s",
         )
     elif c.vortex is not None:
-        vortex = c.vortex
-        peak = vortex.peak_speed
-        check(
-            peak < u_max,
+        peak = c.vortex.peak_speed
+        _check_headway(
+            peak,
+            u_max,
             "current.vortex.circulation",
-            f"the peak speed |drift| + 0.6382·Γ/(2π r_c) = {peak:g} m/s must be below "
-            f"vehicles.u_max = {u_max:g} m/s, or the vehicles cannot make headway",
+            f"the peak speed |drift| + 0.6382·Γ/(2π r_c) = {peak:g} m/s",
         )
     elif c.grid is not None:
         _check_grid(s, c.grid)
+
+
+def _check_headway(peak: float, u_max: float, field: str, what: str, fix: str = "") -> None:
+    """The current's peak speed (``what`` names it with its value) must be below u_max,
+    or the vehicles cannot make headway; ``fix`` ends the message (the bound to meet)."""
+    check(
+        peak < u_max,
+        field,
+        f"{what} must be below vehicles.u_max = {u_max:g} m/s, or the vehicles cannot make "
+        f"headway{fix}",
+    )
 
 
 def _used_nodes(
@@ -139,11 +150,11 @@ def _check_grid(s: Scenario, grid: GridConfig) -> None:
                 f"y = {data.y[iy][j]:g} m, t = {t[k]:g} s, inside {region}",
             )
     peak = current_peak_speed(s)  # every node of the used region is finite here
-    check(
-        peak < s.vehicles.u_max,
+    _check_headway(
+        peak,
+        s.vehicles.u_max,
         field,
-        f"{grid.file}: the grid's peak speed in the used region, {peak:g} m/s, must be below "
-        f"vehicles.u_max = {s.vehicles.u_max:g} m/s, or the vehicles cannot make headway",
+        f"{grid.file}: the grid's peak speed in the used region, {peak:g} m/s,",
     )
 
 
