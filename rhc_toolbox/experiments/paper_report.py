@@ -36,6 +36,15 @@ def _row(rows: list[dict[str, Any]], **match: Any) -> dict[str, Any] | None:
     return None
 
 
+def _figure(label: str, out: Mapping[str, Any]) -> list[str]:
+    """The section's figure, if it has one, linked relative to ``report.md`` (the figure
+    lies in a subfolder of the study folder)."""
+    if not out.get("figure"):
+        return []
+    path = Path(out["figure"])
+    return [f"![{label}]({path.parent.name}/{path.name})", ""]
+
+
 def _ci(row: dict[str, Any] | None) -> str:
     if row is None:
         return "–"
@@ -84,9 +93,7 @@ def fig8_section(out: Mapping[str, Any]) -> list[str]:
     """Fig. 8: the ordering of the mean errors as measured."""
     rows = out["rows"]
     ranked = sorted(rows, key=lambda r: r["steady_error"])
-    lines = ["## Fig. 8: mean e(t) over runs at 0.4 m/s", ""]
-    if out.get("figure"):
-        lines += [f"![fig8]({Path(out['figure']).parent.name}/{Path(out['figure']).name})", ""]
+    lines = ["## Fig. 8: mean e(t) over runs at 0.4 m/s", "", *_figure("fig8", out)]
     lines.append("| cell | runs | steady_error [95 % CI] | mean_error |")
     lines.append("|---|---|---|---|")
     for r in ranked:
@@ -134,9 +141,7 @@ def ablation_section(out: Mapping[str, Any]) -> list[str]:
 
 def fig9_section(out: Mapping[str, Any]) -> list[str]:
     """Fig. 9: solve time against M."""
-    lines = ["## Fig. 9: per-vehicle solve time vs M", ""]
-    if out.get("figure"):
-        lines += [f"![fig9]({Path(out['figure']).parent.name}/{Path(out['figure']).name})", ""]
+    lines = ["## Fig. 9: per-vehicle solve time vs M", "", *_figure("fig9", out)]
     lines.append("| solver | M | median (ms) | p95 (ms) | components (ms) |")
     lines.append("|---|---|---|---|---|")
     for r in sorted(out["timing"], key=lambda r: (r["solver"], r["horizon"])):
