@@ -14,7 +14,8 @@ from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
 from rhc_toolbox.estimation.estimators import Estimator, EstimatorSetup, StepInput
 from rhc_toolbox.experiments.compare import Comparison, compare_solvers
-from rhc_toolbox.experiments.study import StudyResult, run_study
+from rhc_toolbox.experiments.runs import StudyResult
+from rhc_toolbox.experiments.study import run_study
 from rhc_toolbox.scenarios import load_scenario
 from rhc_toolbox.sim.loop import simulate
 from rhc_toolbox.sim.result import SimulationResult

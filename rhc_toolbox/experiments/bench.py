@@ -49,7 +49,8 @@ from rhc_toolbox.control.codegen import compile_library, find_compiler
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source, lane_width
 from rhc_toolbox.scenarios import load_scenario
-from rhc_toolbox.sim.loop import initial_snapshot, simulate
+from rhc_toolbox.sim.fleet import initial_snapshot
+from rhc_toolbox.sim.loop import simulate
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
 

@@ -33,7 +33,7 @@ from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimation.estimators import Estimator
 from rhc_toolbox.sim import metrics
-from rhc_toolbox.sim.fleet import ControllerFleet, SolverFactory, initial_snapshot
+from rhc_toolbox.sim.fleet import ControllerFleet, SolverFactory
 from rhc_toolbox.sim.plant import Plant
 from rhc_toolbox.sim.quantities import Snapshot, quantities
 from rhc_toolbox.sim.record import StepRecord
@@ -365,7 +365,6 @@ __all__ = [
     "SolveStatus",
     "SolverFactory",
     "StepRecord",
-    "initial_snapshot",
     "run_loop",
     "simulate",
 ]
