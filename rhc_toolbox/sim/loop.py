@@ -41,7 +41,6 @@ from rhc_toolbox.sim.result import SimulationResult
 from rhc_toolbox.sim.sensing import EstimatorFactory, Sensing
 from rhc_toolbox.solvers import Solver, SolveStatus
 from rhc_toolbox.stability.gains import GainReport, warn_if_violated
-from rhc_toolbox.world.formation import Formation
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -121,7 +120,6 @@ class ClosedLoop:
         self.seed: int | None = None
         self.k = 0
 
-    # --- the parts' state, under the names a run is described by -------------------
     @property
     def problem(self) -> RHCProblem:
         """The full per-vehicle problem (N − 1 others in its collision terms)."""
@@ -134,44 +132,14 @@ class ClosedLoop:
         return self.fleet.backend
 
     @property
-    def formation(self) -> Formation:
-        """Patterns, graph and reference of the scenario."""
-        return self.fleet.formation
-
-    @property
     def collision_slots(self) -> int:
         """Other vehicles a pruned solve holds (0: no pruning)."""
         return self.fleet.collision_slots
 
     @property
-    def snapshot_steps(self) -> frozenset[int]:
-        """The steps whose problems are recorded."""
-        return self.fleet.snapshot_steps
-
-    @property
     def estimators(self) -> list[Estimator]:
         """One estimator per vehicle (built at every :meth:`reset`)."""
         return self.sensing.estimators
-
-    @property
-    def estimator(self) -> Estimator:
-        """Vehicle 1's estimator (all vehicles run the same kind)."""
-        return self.sensing.estimators[0]
-
-    @property
-    def estimator_name(self) -> str:
-        """The estimators' name (a custom one's is known after :meth:`reset`)."""
-        return self.sensing.name
-
-    @property
-    def eta(self) -> FloatArray:
-        """True poses now, (N, 3)."""
-        return self.plant.eta
-
-    @property
-    def current_true(self) -> FloatArray:
-        """True currents at the vehicles now, (N, 2)."""
-        return self.plant.current_true
 
     @property
     def pose(self) -> FloatArray:
@@ -182,14 +150,6 @@ class ClosedLoop:
     def done(self) -> bool:
         """True when every control step of the scenario has been taken."""
         return self.seed is None or self.k >= self.steps
-
-    def problem_for(self, n_others: int) -> RHCProblem:
-        """The problem whose collision terms hold ``n_others`` other vehicles."""
-        return self.fleet.problem_for(n_others)
-
-    def backend_for(self, n_others: int) -> Solver:
-        """The backend of :meth:`problem_for` ``(n_others)``."""
-        return self.fleet.backend_for(n_others)
 
     def measure(self, eta: FloatArray) -> FloatArray:
         """The measurement model: true poses plus the scenario's Gaussian noise, (N, 3)
@@ -263,8 +223,8 @@ class Recorder:
         self.loop = loop
         self.arrays = {q.name: q.empty(K, N) for q in quantities()}
         self._samples = tuple(q.name for q in quantities() if q.sample)
-        self.arrays["states"][0] = loop.eta
-        self.arrays["current_true"][0] = loop.current_true
+        self.arrays["states"][0] = loop.plant.eta
+        self.arrays["current_true"][0] = loop.plant.current_true
         self.components: dict[str, FloatArray] = {}
         self.snapshots: list[Snapshot] = []
 
@@ -288,13 +248,13 @@ class Recorder:
         time = np.arange(loop.steps + 1, dtype=np.float64) * loop.dt
         states = self.arrays["states"]
         errors = metrics.tracking_errors(
-            loop.formation, time, states, loop.scenario.metrics.error_weights
+            loop.fleet.formation, time, states, loop.scenario.metrics.error_weights
         )
         arrays: dict[str, Any] = self.arrays
         return SimulationResult(
             scenario=loop.scenario,
             solver=loop.solver_name,
-            estimator=loop.estimator_name,
+            estimator=loop.sensing.name,
             seed=loop.seed,
             time=time,
             errors=errors,
@@ -303,7 +263,7 @@ class Recorder:
             wall_time_s=wall_time_s,
             snapshots=tuple(self.snapshots),
             solver_options=types.MappingProxyType(options_of(loop.backend)),
-            estimator_options=types.MappingProxyType(options_of(loop.estimator)),
+            estimator_options=types.MappingProxyType(options_of(loop.sensing.estimators[0])),
             **arrays,
         )
 
