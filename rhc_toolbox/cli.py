@@ -1,8 +1,9 @@
 """Command line: ``rhc-toolbox run``, ``study``, ``summarize``, ``compare-solvers``,
 ``check-gains``, ``bench`` and ``list`` (DESIGN.md §6).
 
-Bad input (an invalid scenario field, an unknown name) is reported in one line naming
-the field and what is allowed, with exit code 2 and nothing written. ``check-gains``
+Bad input (an invalid scenario field, an unknown name, an output folder that cannot be
+written) is reported in one line naming the field and what is allowed, with exit code 2
+and nothing written; it is found before any solver is built or any run starts. ``check-gains``
 exits 1 when a stability condition (Eq. 21, 24, 25) fails, naming it. Ctrl-C ends any
 command with one line and exit code 130; outputs are staged and moved into place only
 when complete, so nothing partial is left.
@@ -24,7 +25,7 @@ from rhc_toolbox.config import registry
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
 from rhc_toolbox.estimation.estimators import available_estimators
-from rhc_toolbox.files import staged_directory
+from rhc_toolbox.files import check_writable, staged_directory
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
 
 EXIT_BAD_INPUT = 2
@@ -42,8 +43,12 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return load_scenario(args.scenario, **overrides)
 
 
+RUN_FILES = ("result.npz", "summary.json")
+COMPARE_FILES = ("compare.csv", "options.json", "compare.png")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    from rhc_toolbox.plots.runs import animate, save_figures
+    from rhc_toolbox.plots.runs import FIGURE_FILES, animate, save_figures
     from rhc_toolbox.sim.loop import simulate
     from rhc_toolbox.sim.result import HEADLINE_KEYS
 
@@ -53,10 +58,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.out
         else Path("runs") / f"{scenario.name}-{scenario.solver.name}-seed{scenario.seed}"
     )
+    files = (
+        *RUN_FILES,
+        *(FIGURE_FILES if args.plot else ()),
+        *(("animation.gif",) if args.animate else ()),
+    )
+    check_writable(out, "--out", files=files, staged=True)
     result = simulate(scenario, progress=not args.quiet)
     with staged_directory(out) as staging:
         result.save(staging)
-        names = ["result.npz", "summary.json"]
+        names = list(RUN_FILES)
         if args.plot:
             names += [path.name for path in save_figures(result, staging)]
         if args.animate:
@@ -102,6 +113,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     snapshot_steps(scenario.steps, args.snapshots)  # validate before any solver is built
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-compare-{source}"
+    check_writable(out, "--out", files=COMPARE_FILES, staged=True)
     comparison = compare_solvers(
         scenario, names, args.snapshots, source, scenario.seed, progress=not args.quiet
     )
@@ -110,7 +122,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         comparison.to_csv(staging / "compare.csv")
         (staging / "options.json").write_text(options + "\n", encoding="utf-8")
         comparison.plot().savefig(staging / "compare.png", dpi=120)
-    written = [out / name for name in ("compare.csv", "options.json", "compare.png")]
+    written = [out / name for name in COMPARE_FILES]
     print(comparison.table())
     for path in written:
         print(f"wrote {path}")

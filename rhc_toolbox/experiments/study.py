@@ -54,6 +54,7 @@ from rhc_toolbox.experiments.runs import (
 )
 from rhc_toolbox.experiments.study_report import write_study_outputs
 from rhc_toolbox.experiments.studyfile import Cell, StudySpec, read_study
+from rhc_toolbox.files import check_writable
 from rhc_toolbox.scenarios import scenario_from_dict
 
 FloatArray = npt.NDArray[np.float64]
@@ -196,7 +197,8 @@ def run_study(
     spec
         A :class:`~rhc_toolbox.experiments.studyfile.StudySpec`, a bundled study name or a file.
     out
-        The study folder (runs, tables, figures, report).
+        The study folder (runs, tables, figures, report); it must be a folder that can
+        be created and written (checked before anything runs).
     runs
         Override the runs per cell.
     workers
@@ -219,7 +221,7 @@ def run_study(
         spec = read_study(spec)
     if runs is not None and runs < 1:
         raise ScenarioError("--runs", f"must be ≥ 1 (got {runs})")
-    root = Path(out)
+    root = check_writable(out, "--out", folders=("runs",))
     store = RunStore(root)
     if store.runs.exists() and any(store.runs.iterdir()) and not resume:
         raise ScenarioError(

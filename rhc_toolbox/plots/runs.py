@@ -14,6 +14,7 @@ vehicles (tab10, then tab20) and beyond; legends stay short for many vehicles.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -214,19 +215,24 @@ def plot_currents(result: SimulationResult) -> Figure:
     return fig
 
 
+FIGURE_FILES = ("trajectories.png", "errors.png", "distances.png", "currents.png")
+"""The files :func:`save_figures` writes, in order."""
+
+
 def save_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
-    """Write ``trajectories.png``, ``errors.png``, ``distances.png`` and ``currents.png``;
-    return their paths."""
+    """Write ``trajectories.png``, ``errors.png``, ``distances.png`` and ``currents.png``
+    (:data:`FIGURE_FILES`); return their paths."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, make in (
-        ("trajectories", plot_trajectories),
-        ("errors", plot_errors),
-        ("distances", plot_distances),
-        ("currents", plot_currents),
-    ):
-        path = out / f"{name}.png"
+    makers: tuple[Callable[[SimulationResult], Figure], ...] = (
+        plot_trajectories,
+        plot_errors,
+        plot_distances,
+        plot_currents,
+    )
+    for name, make in zip(FIGURE_FILES, makers, strict=True):
+        path = out / name
         make(result).savefig(path, dpi=120)
         paths.append(path)
     return paths
