@@ -41,13 +41,13 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from tqdm import tqdm
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control.codegen import compile_library, find_compiler
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source, lane_width
+from rhc_toolbox.progress import track
 from rhc_toolbox.scenarios import load_scenario
 from rhc_toolbox.sim.fleet import initial_snapshot
 from rhc_toolbox.sim.loop import simulate
@@ -411,7 +411,7 @@ def run_bench(
     reps = 20 if quick else 1000  # full: a window of seconds, like the run's
     results = [
         with_limit(bench_closed_loop(scenario, s, m), scenario, reps)
-        for s, m in tqdm(jobs, desc="bench", disable=not progress, unit="run")
+        for s, m in track(jobs, len(jobs), "bench", "run", enabled=progress)
     ]
     headline = next(
         (r for r in results if r["solver"] == "smc-pso" and r["horizon"] == 10),

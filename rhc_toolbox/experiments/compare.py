@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from tqdm import tqdm
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config import registry
@@ -42,6 +41,7 @@ from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.files import atomic_write_csv
+from rhc_toolbox.progress import track
 from rhc_toolbox.sim.loop import Snapshot, simulate
 
 DEFAULT_SOLVERS = registry.names(registry.BACKENDS)
@@ -297,7 +297,8 @@ def compare_solvers(
     reference = backends.get("ipopt")
     d_safe = problem.settings.d_safe
     rows: list[ComparisonRow] = []
-    for i, snap in enumerate(tqdm(recorded, desc="compare", disable=not progress, unit="snap")):
+    label = f"compare {scenario.name}"
+    for i, snap in enumerate(track(recorded, len(recorded), label, "snapshot", enabled=progress)):
         answers = {
             name: backend.solve(snap.params, snap.warm_start, np.random.default_rng([seed, i]))
             for name, backend in backends.items()

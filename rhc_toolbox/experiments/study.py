@@ -40,7 +40,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from tqdm import tqdm
 
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.experiments.paper_report import write_paper_report
@@ -55,6 +54,7 @@ from rhc_toolbox.experiments.runs import (
 from rhc_toolbox.experiments.study_report import write_study_outputs
 from rhc_toolbox.experiments.studyfile import Cell, StudySpec, read_study
 from rhc_toolbox.files import check_writable
+from rhc_toolbox.progress import Progress
 from rhc_toolbox.scenarios import scenario_from_dict
 
 FloatArray = npt.NDArray[np.float64]
@@ -212,7 +212,8 @@ def run_study(
     quick
         The study's ``[quick]`` mode (few runs, a shortened scenario).
     progress
-        A progress bar with ETA over runs.
+        Progress over runs with an ETA (:class:`~rhc_toolbox.progress.Progress`: a bar
+        on a terminal, plain lines otherwise).
     runner
         The function that executes one :class:`RunTask` (the default builds the loop;
         tests inject failures through it). Must be picklable for pools and dask.
@@ -245,7 +246,7 @@ def run_study(
     parallel = [t for key, t in pending.items() if key not in serial]
     alone = [pending[key] for key in pending if key in serial]
     failed = 0
-    bar = tqdm(total=len(pending), desc=f"study {spec.name}", unit="run", disable=not progress)
+    bar = Progress(len(pending), f"study {spec.name}", "run", enabled=progress)
     try:
         for batch, count in ((parallel, n_workers), (alone, 1)):
             for outcome in _outcomes(batch, count, scheduler, runner):

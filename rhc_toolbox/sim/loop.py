@@ -25,13 +25,13 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from tqdm import tqdm
 
 from rhc_toolbox.config.convert import options_of
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimation.estimators import Estimator
+from rhc_toolbox.progress import track
 from rhc_toolbox.sim import metrics
 from rhc_toolbox.sim.fleet import ControllerFleet, SolverFactory
 from rhc_toolbox.sim.plant import Plant
@@ -313,8 +313,8 @@ def run_loop(loop: ClosedLoop, seed: int | None = None, progress: bool = False) 
     start = wall_clock.perf_counter()
     loop.reset(seed)
     recorder = Recorder(loop)
-    label = f"{loop.scenario.name} [{loop.solver_name}]"
-    for _ in tqdm(range(loop.steps), desc=label, disable=not progress, unit="step"):
+    label = f"run {loop.scenario.name} [{loop.solver_name}]"
+    for _ in track(range(loop.steps), loop.steps, label, "step", enabled=progress):
         recorder.record(loop.step())
     elapsed = wall_clock.perf_counter() - start
     return dataclasses.replace(recorder.result(elapsed), loop_time_s=elapsed)
@@ -345,7 +345,8 @@ def simulate(
     seed
         Override the scenario's seed. Same seed → bit-identical run.
     progress
-        Show a progress bar over the control steps.
+        Show progress over the control steps on stderr (a bar on a terminal, plain
+        lines otherwise: :class:`~rhc_toolbox.progress.Progress`).
     snapshot_steps
         Control steps k at which every vehicle's problem is recorded in
         :attr:`SimulationResult.snapshots` (for :func:`rhc_toolbox.compare_solvers`).
