@@ -16,6 +16,7 @@ import copy
 import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
@@ -63,7 +64,8 @@ def read_scenario(name_or_path: str | Path) -> dict[str, Any]:
     Raises
     ------
     ScenarioError
-        If the name is neither bundled nor an existing file, or the TOML is malformed.
+        If the name is neither bundled nor an existing file, or the file cannot be read,
+        is not UTF-8 text or not valid TOML.
     """
     text = str(name_or_path)
     data, folder = read_named_toml(text, __name__, text.replace("-", "_"), "scenario", bundled())
@@ -79,16 +81,16 @@ def read_named_toml(
     Raises
     ------
     ScenarioError
-        Under ``kind``: neither bundled (``names`` listed) nor an existing file, or not
-        valid TOML.
+        Under ``kind``: neither bundled (``names`` listed) nor an existing file, a file
+        that cannot be read, is not UTF-8 text or not valid TOML.
     """
     root = resources.files(package)
     candidate = root / f"{stem}.toml"
     path = Path(text)
     if not text.endswith(".toml") and candidate.is_file():
-        raw, folder = candidate.read_text(encoding="utf-8"), Path(str(root))
+        raw, folder = _read_text(candidate, text, kind), Path(str(root))
     elif path.is_file():
-        raw, folder = path.read_text(encoding="utf-8"), path.resolve().parent
+        raw, folder = _read_text(path, text, kind), path.resolve().parent
     else:
         raise ScenarioError(
             kind, f"no bundled {kind} or file named {text!r}; bundled: {', '.join(names)}"
@@ -97,6 +99,23 @@ def read_named_toml(
         return tomllib.loads(raw), folder
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(kind, f"{text} is not valid TOML: {error}") from None
+
+
+def _read_text(file: Traversable | Path, text: str, kind: str) -> str:
+    """The UTF-8 text of ``file`` (named ``text`` to the user); a file that cannot be read
+    or is not UTF-8 text is a :class:`ScenarioError` under ``kind``."""
+    try:
+        data = file.read_bytes()
+    except OSError as error:
+        raise ScenarioError(kind, f"cannot read {text} ({error.strerror})") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ScenarioError(
+            kind,
+            f"{text} is not UTF-8 text (byte 0x{data[error.start]:02x} at offset "
+            f"{error.start}); a {kind} file must be UTF-8 TOML",
+        ) from None
 
 
 def resolve_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
