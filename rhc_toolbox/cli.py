@@ -22,6 +22,7 @@ from typing import TextIO
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config import registry
+from rhc_toolbox.config.convert import seed_value
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
 from rhc_toolbox.estimation.estimators import available_estimators
@@ -151,6 +152,7 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
 
     if args.samples < 0:
         raise ScenarioError("--samples", f"must be an integer ≥ 0 (got {args.samples})")
+    seed_value(args.check_seed, "--seed")
     scenario = _scenario(args)
     report = check_gains(scenario, empirical_samples=args.samples, seed=args.check_seed)
     print(json.dumps(report.to_dict(), indent=2) if args.json else report.table())

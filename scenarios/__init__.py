@@ -13,20 +13,26 @@ to the working directory).
 from __future__ import annotations
 
 import copy
+import os
 import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 from rhc_toolbox.config.parse import parse_scenario
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.world.checks import check_world
 
+ScenarioLike: TypeAlias = Scenario | str | os.PathLike[str]
+"""A validated :class:`Scenario`, a bundled scenario's name or a scenario file's path."""
+
 __all__ = [
+    "ScenarioLike",
     "apply_overrides",
+    "as_scenario",
     "bundled",
     "load_scenario",
     "parse_assignment",
@@ -179,3 +185,27 @@ def load_scenario(name_or_path: str | Path = "paper-square", **overrides: Any) -
         On any invalid field, naming it and the allowed range.
     """
     return scenario_from_dict(apply_overrides(read_scenario(name_or_path), overrides))
+
+
+def as_scenario(scenario: ScenarioLike) -> Scenario:
+    """``scenario`` itself when it is a :class:`Scenario`, else the scenario loaded from a
+    bundled name or a file path (:func:`load_scenario`, no overrides).
+
+    The public functions that take a scenario (``simulate``, ``ClosedLoop``,
+    ``check_gains``, ``compare_solvers``) accept all three through this.
+
+    Raises
+    ------
+    ScenarioError
+        Under ``scenario``: neither a Scenario, nor a string or path; or what
+        :func:`load_scenario` raises.
+    """
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str | os.PathLike):
+        return load_scenario(os.fspath(scenario))
+    raise ScenarioError(
+        "scenario",
+        "must be a Scenario, a bundled scenario name or the path of a TOML file "
+        f"(got {type(scenario).__name__})",
+    )

@@ -5,7 +5,10 @@ follows the dataclass field annotations (``float``, ``int``, ``bool``, ``str``,
 ``tuple[X, ...]``, fixed-length tuples, nested dataclasses, ``dict[str, X]`` and
 optional sub-tables ``X | None``, whose default is ``None``),
 rejects unknown keys, missing fields, wrong shapes and non-finite numbers, and prefixes
-every error with the dotted path of the offending field. Range checks live in each
+every error with the dotted path of the offending field. numpy scalars and arrays (given
+from Python, e.g. ``load_scenario(..., **{"controller.Q": np.array([...])})``) count as
+the Python numbers and lists they hold (:func:`plain_data`); bools stay refused where
+numbers are expected. Range checks live in each
 dataclass's ``__post_init__`` and raise :class:`~rhc_toolbox.errors.ScenarioError` with
 the bare field name; the converter adds the path.
 """
@@ -17,11 +20,16 @@ import math
 import types
 import typing
 from collections.abc import Mapping
-from typing import Any, TypeVar
+from typing import Any, TypeAlias, TypeVar
+
+import numpy as np
 
 from rhc_toolbox.errors import ScenarioError
 
 T = TypeVar("T")
+
+SeedLike: TypeAlias = int | np.integer[Any]
+"""What a seed may be given as (checked by :func:`seed_value`)."""
 
 
 def _describe(value: object) -> str:
@@ -29,7 +37,38 @@ def _describe(value: object) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def plain_data(value: object) -> Any:
+    """``value`` with every numpy scalar and array replaced by the Python number, bool,
+    string or (nested) list it holds, walking tables (as dicts) and arrays (as lists).
+
+    Anything else is returned as it is, for validation to accept or reject.
+    """
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return {key: plain_data(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [plain_data(item) for item in value]
+    return value
+
+
+def seed_value(value: object, field: str = "seed") -> int:
+    """``value`` as a random seed: an integer ≥ 0 (a numpy integer too; not a bool).
+
+    Raises
+    ------
+    ScenarioError
+        Under ``field``: ``must be an integer ≥ 0 (got …)``.
+    """
+    number = value.tolist() if isinstance(value, np.generic) else value
+    if isinstance(number, bool) or not isinstance(number, int) or number < 0:
+        raise ScenarioError(field, f"must be an integer ≥ 0 (got {_describe(value)})")
+    return number
+
+
 def _convert(value: object, annotation: Any, path: str) -> Any:
+    if isinstance(value, np.ndarray | np.generic):
+        value = value.tolist()
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
     if origin in (types.UnionType, typing.Union) and type(None) in args:

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from rhc_toolbox.config import layout
-from rhc_toolbox.config.convert import check, from_mapping
+from rhc_toolbox.config.convert import check, from_mapping, plain_data, seed_value
 from rhc_toolbox.config.scenario import (
     CORE_TABLES,
     TOP_LEVEL,
@@ -37,9 +37,10 @@ def parse_scenario(data: Mapping[str, Any]) -> Scenario:
         Naming the first offending field and what is allowed.
 
     Generated formations, graphs and initial poses (:mod:`rhc_toolbox.config.layout`) are
-    expanded into explicit lists first.
+    expanded into explicit lists first. numpy scalars and arrays count as the Python values
+    they hold (:func:`~rhc_toolbox.config.convert.plain_data`).
     """
-    data = layout.expand(data)
+    data = layout.expand(plain_data(data))
     unknown = sorted(set(data) - set(TOP_LEVEL))
     if unknown:
         raise ScenarioError(unknown[0], f"unknown key; allowed: {', '.join(TOP_LEVEL)}")
@@ -54,9 +55,7 @@ def parse_scenario(data: Mapping[str, Any]) -> Scenario:
         raise ScenarioError("duration", f"must be a number of seconds (got {duration!r})")
     if not math.isfinite(duration) or duration <= 0:
         raise ScenarioError("duration", f"must be a finite number > 0 s (got {duration})")
-    seed = data["seed"]
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError("seed", f"must be an integer ≥ 0 (got {seed!r})")
+    seed = seed_value(data["seed"])
     tables: dict[str, Any] = {
         key: from_mapping(cls, data[key], key) for key, cls in CORE_TABLES.items()
     }

@@ -36,12 +36,12 @@ from matplotlib.figure import Figure
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config import registry
-from rhc_toolbox.config.convert import options_of
-from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.config.convert import SeedLike, options_of, seed_value
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.files import atomic_write_csv
 from rhc_toolbox.progress import track
+from rhc_toolbox.scenarios import ScenarioLike, as_scenario
 from rhc_toolbox.sim.loop import Snapshot, simulate
 
 DEFAULT_SOLVERS = registry.names(registry.BACKENDS)
@@ -213,14 +213,18 @@ def snapshot_steps(total_steps: int, count: int) -> list[int]:
 
 
 def record_snapshots(
-    scenario: Scenario,
+    scenario: ScenarioLike,
     count: int,
     source: str = "smc-pso",
-    seed: int | None = None,
+    seed: SeedLike | None = None,
     progress: bool = False,
 ) -> list[Snapshot]:
     """Run ``scenario`` with ``source`` and keep ``count`` snapshots, cycling over the
-    vehicles (snapshot i is vehicle i mod N at the i-th of ``count`` evenly spread steps)."""
+    vehicles (snapshot i is vehicle i mod N at the i-th of ``count`` evenly spread steps).
+
+    ``scenario`` may be a bundled name or a file path
+    (:func:`~rhc_toolbox.scenarios.as_scenario`)."""
+    scenario = as_scenario(scenario)
     steps = snapshot_steps(scenario.steps, count)
     result = simulate(scenario, solver=source, seed=seed, progress=progress, snapshot_steps=steps)
     table = {(s.step, s.vehicle): s for s in result.snapshots}
@@ -246,11 +250,11 @@ def _judge(
 
 
 def compare_solvers(
-    scenario: Scenario,
-    solver_names: Sequence[str] = DEFAULT_SOLVERS,
+    scenario: ScenarioLike,
+    solver_names: str | Sequence[str] = DEFAULT_SOLVERS,
     snapshots: int = 50,
     source: str = "smc-pso",
-    seed: int | None = None,
+    seed: SeedLike | None = None,
     active_tol: float = 1e-2,
     progress: bool = False,
 ) -> Comparison:
@@ -259,17 +263,18 @@ def compare_solvers(
     Parameters
     ----------
     scenario
-        The scenario to record from; every backend gets the keys of its whole
-        ``[solver]`` table that apply to it (defaults for the others).
+        The scenario to record from (or a bundled name or a file path:
+        :func:`~rhc_toolbox.scenarios.as_scenario`); every backend gets the keys of its
+        whole ``[solver]`` table that apply to it (defaults for the others).
     solver_names
-        Registered backends to compare.
+        Registered backends to compare (one name as a string is one backend).
     snapshots
         K, the number of snapshots (spread evenly over the run, cycling vehicles).
     source
         The backend that drives the recording run.
     seed
-        Seed of the recording run (the scenario's by default); snapshot i is solved by
-        every stochastic backend with ``default_rng([seed, i])``.
+        Seed of the recording run, an integer ≥ 0 (the scenario's by default); snapshot
+        i is solved by every stochastic backend with ``default_rng([seed, i])``.
     active_tol
         Distance (m) beyond d_safe within which a collision constraint counts as active.
     progress
@@ -279,7 +284,15 @@ def compare_solvers(
     -------
     Comparison
         One row per (snapshot, backend).
+
+    Raises
+    ------
+    ScenarioError
+        Before anything is built: an unknown backend, an invalid scenario, seed or
+        snapshot count.
     """
+    if isinstance(solver_names, str):
+        solver_names = (solver_names,)
     unknown = [n for n in (*solver_names, source) if n not in solvers.available()]
     if unknown:
         raise ScenarioError(
@@ -287,7 +300,8 @@ def compare_solvers(
         )
     if not solver_names:
         raise ScenarioError("solvers", "name at least one backend")
-    seed = scenario.seed if seed is None else seed
+    scenario = as_scenario(scenario)
+    seed = scenario.seed if seed is None else seed_value(seed)
     recorded = record_snapshots(scenario, snapshots, source, seed, progress)
     problem = RHCProblem.from_scenario(scenario)
     backends = {

@@ -26,12 +26,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from rhc_toolbox.config.convert import options_of
-from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.config.convert import SeedLike, options_of, seed_value
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.estimation.estimators import Estimator
 from rhc_toolbox.progress import track
+from rhc_toolbox.scenarios import ScenarioLike, as_scenario
 from rhc_toolbox.sim import metrics
 from rhc_toolbox.sim.fleet import ControllerFleet, SolverFactory
 from rhc_toolbox.sim.plant import Plant
@@ -52,7 +52,9 @@ class ClosedLoop:
     Parameters
     ----------
     scenario
-        A validated :class:`~rhc_toolbox.config.scenario.Scenario`.
+        A validated :class:`~rhc_toolbox.config.scenario.Scenario`, or a bundled
+        scenario's name or a scenario file's path
+        (:func:`~rhc_toolbox.scenarios.as_scenario`).
     solver
         A backend name overriding the scenario's (it gets every key of the scenario's
         ``[solver]`` table that applies to it), or a callable ``problem -> Solver``
@@ -90,12 +92,13 @@ class ClosedLoop:
 
     def __init__(
         self,
-        scenario: Scenario,
+        scenario: ScenarioLike,
         solver: str | SolverFactory | None = None,
         estimator: str | EstimatorFactory | None = None,
         *,
         snapshot_steps: Collection[int] = (),
     ) -> None:
+        scenario = as_scenario(scenario)
         factory: SolverFactory | None = solver if callable(solver) else None
         if factory is None:
             named = scenario.solver.named(str(solver or scenario.solver.name))
@@ -199,7 +202,7 @@ class ClosedLoop:
         """
         return self.plant.measure(eta)
 
-    def reset(self, seed: int | None = None) -> tuple[FloatArray, FloatArray]:
+    def reset(self, seed: SeedLike | None = None) -> tuple[FloatArray, FloatArray]:
         """Start a run: initial poses, fresh currents, estimators and random streams.
 
         One ``SeedSequence(seed)`` spawns independent streams for the current, the
@@ -211,8 +214,13 @@ class ClosedLoop:
         -------
         tuple
             The initial true poses (N, 3) and true currents (N, 2).
+
+        Raises
+        ------
+        ScenarioError
+            Under ``seed``: not an integer ≥ 0.
         """
-        self.seed = self.scenario.seed if seed is None else seed
+        self.seed = self.scenario.seed if seed is None else seed_value(seed)
         streams = np.random.SeedSequence(self.seed).spawn(2 + self.n_vehicles)
         current_rng, noise_rng, *solver_rngs = (np.random.default_rng(s) for s in streams)
         self.plant.reset(current_rng, noise_rng)
@@ -308,7 +316,9 @@ class Recorder:
         )
 
 
-def run_loop(loop: ClosedLoop, seed: int | None = None, progress: bool = False) -> SimulationResult:
+def run_loop(
+    loop: ClosedLoop, seed: SeedLike | None = None, progress: bool = False
+) -> SimulationResult:
     """Reset ``loop`` with ``seed``, run it to the end and return the recorded result."""
     start = wall_clock.perf_counter()
     loop.reset(seed)
@@ -321,10 +331,10 @@ def run_loop(loop: ClosedLoop, seed: int | None = None, progress: bool = False) 
 
 
 def simulate(
-    scenario: Scenario,
+    scenario: ScenarioLike,
     solver: str | SolverFactory | None = None,
     estimator: str | EstimatorFactory | None = None,
-    seed: int | None = None,
+    seed: SeedLike | None = None,
     *,
     progress: bool = False,
     snapshot_steps: Collection[int] = (),
@@ -334,7 +344,9 @@ def simulate(
     Parameters
     ----------
     scenario
-        A validated :class:`~rhc_toolbox.config.scenario.Scenario`.
+        A validated :class:`~rhc_toolbox.config.scenario.Scenario`, or a bundled
+        scenario's name or a scenario file's path
+        (:func:`~rhc_toolbox.scenarios.as_scenario`).
     solver
         A backend name overriding the scenario's (it gets every key of the scenario's
         ``[solver]`` table that applies to it), or a callable ``problem -> Solver``
@@ -343,15 +355,22 @@ def simulate(
         Override the scenario's estimator by name, or a callable ``setup -> Estimator``
         building one vehicle's custom estimator (see :class:`ClosedLoop`).
     seed
-        Override the scenario's seed. Same seed → bit-identical run.
+        Override the scenario's seed (an integer ≥ 0). Same seed → bit-identical run.
     progress
         Show progress over the control steps on stderr (a bar on a terminal, plain
         lines otherwise: :class:`~rhc_toolbox.progress.Progress`).
     snapshot_steps
         Control steps k at which every vehicle's problem is recorded in
         :attr:`SimulationResult.snapshots` (for :func:`rhc_toolbox.compare_solvers`).
+
+    Raises
+    ------
+    ScenarioError
+        For an invalid scenario name or file, or a ``seed`` that is not an integer ≥ 0,
+        before anything is built.
     """
     start = wall_clock.perf_counter()
+    seed = None if seed is None else seed_value(seed)
     loop = ClosedLoop(scenario, solver, estimator, snapshot_steps=snapshot_steps)
     result = run_loop(loop, seed, progress)
     return dataclasses.replace(result, wall_time_s=wall_clock.perf_counter() - start)

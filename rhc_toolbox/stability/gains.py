@@ -36,9 +36,11 @@ import warnings
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from rhc_toolbox.config.convert import SeedLike, seed_value
 from rhc_toolbox.config.scenario import ControllerConfig, Scenario, VehiclesConfig
 from rhc_toolbox.control.desired_motion import MotionBounds, Transient, motion_bounds
 from rhc_toolbox.errors import StabilityWarning
+from rhc_toolbox.scenarios import ScenarioLike, as_scenario
 from rhc_toolbox.stability.lyapunov import (
     EmpiricalCheck,
     SamplingBands,
@@ -446,31 +448,39 @@ def sampling_bands(scenario: Scenario, motion: MotionBounds) -> SamplingBands:
 
 
 def check_gains(
-    scenario: Scenario,
+    scenario: ScenarioLike,
     *,
     symbolic_points: int = 1000,
     empirical_samples: int = 2000,
-    seed: int = 0,
+    seed: SeedLike = 0,
 ) -> GainReport:
     """Evaluate the stability conditions of Section 3.1 for ``scenario``.
 
     Parameters
     ----------
     scenario
-        A validated scenario.
+        A validated scenario, or a bundled scenario's name or a scenario file's path
+        (:func:`~rhc_toolbox.scenarios.as_scenario`).
     symbolic_points
         Random points of the CasADi check of Eq. 20 (0 skips it).
     empirical_samples
         Terminal states sampled in Ω for the Eq. 18 check (0 skips it).
     seed
-        Seed of both random checks.
+        Seed of both random checks (an integer ≥ 0).
 
     Returns
     -------
     GainReport
         The conditions (Eq. 21 ×2, Eq. 24, Eq. 25) with margins and admissible
         intervals, the desired-motion bounds and transients, and both checks.
+
+    Raises
+    ------
+    ScenarioError
+        For an invalid scenario name or file, or a ``seed`` that is not an integer ≥ 0.
     """
+    scenario = as_scenario(scenario)
+    seed = seed_value(seed)
     motion = motion_bounds(scenario)
     c, v = scenario.controller, scenario.vehicles
     conditions = (
