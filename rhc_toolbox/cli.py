@@ -1,5 +1,5 @@
 """Command line: ``rhc-toolbox run``, ``study``, ``summarize``, ``compare-solvers``,
-``check-gains``, ``bench`` and ``list`` (DESIGN.md §6).
+``check-gains``, ``bench``, ``list`` and ``--version`` (DESIGN.md §6).
 
 Bad input (an invalid scenario field, an unknown name, an output folder that cannot be
 written) is reported in one line naming the field and what is allowed, with exit code 2
@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
-from rhc_toolbox import solvers
+from rhc_toolbox import __version__, solvers
 from rhc_toolbox.config import registry
 from rhc_toolbox.config.convert import seed_value
 from rhc_toolbox.config.scenario import Scenario
@@ -209,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rhc-toolbox",
         description="Receding-horizon formation control of USVs in ocean currents.",
     )
+    parser.add_argument("--version", action="version", version=f"rhc-toolbox {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate one scenario and write results")
