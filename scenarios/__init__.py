@@ -13,19 +13,26 @@ to the working directory).
 from __future__ import annotations
 
 import copy
+import os
 import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 from rhc_toolbox.config.parse import parse_scenario
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.world.checks import check_world
 
+ScenarioLike: TypeAlias = Scenario | str | os.PathLike[str]
+"""A validated :class:`Scenario`, a bundled scenario's name or a scenario file's path."""
+
 __all__ = [
+    "ScenarioLike",
     "apply_overrides",
+    "as_scenario",
     "bundled",
     "load_scenario",
     "parse_assignment",
@@ -63,7 +70,8 @@ def read_scenario(name_or_path: str | Path) -> dict[str, Any]:
     Raises
     ------
     ScenarioError
-        If the name is neither bundled nor an existing file, or the TOML is malformed.
+        If the name is neither bundled nor an existing file, or the file cannot be read,
+        is not UTF-8 text or not valid TOML.
     """
     text = str(name_or_path)
     data, folder = read_named_toml(text, __name__, text.replace("-", "_"), "scenario", bundled())
@@ -79,16 +87,16 @@ def read_named_toml(
     Raises
     ------
     ScenarioError
-        Under ``kind``: neither bundled (``names`` listed) nor an existing file, or not
-        valid TOML.
+        Under ``kind``: neither bundled (``names`` listed) nor an existing file, a file
+        that cannot be read, is not UTF-8 text or not valid TOML.
     """
     root = resources.files(package)
     candidate = root / f"{stem}.toml"
     path = Path(text)
     if not text.endswith(".toml") and candidate.is_file():
-        raw, folder = candidate.read_text(encoding="utf-8"), Path(str(root))
+        raw, folder = _read_text(candidate, text, kind), Path(str(root))
     elif path.is_file():
-        raw, folder = path.read_text(encoding="utf-8"), path.resolve().parent
+        raw, folder = _read_text(path, text, kind), path.resolve().parent
     else:
         raise ScenarioError(
             kind, f"no bundled {kind} or file named {text!r}; bundled: {', '.join(names)}"
@@ -97,6 +105,23 @@ def read_named_toml(
         return tomllib.loads(raw), folder
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(kind, f"{text} is not valid TOML: {error}") from None
+
+
+def _read_text(file: Traversable | Path, text: str, kind: str) -> str:
+    """The UTF-8 text of ``file`` (named ``text`` to the user); a file that cannot be read
+    or is not UTF-8 text is a :class:`ScenarioError` under ``kind``."""
+    try:
+        data = file.read_bytes()
+    except OSError as error:
+        raise ScenarioError(kind, f"cannot read {text} ({error.strerror})") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ScenarioError(
+            kind,
+            f"{text} is not UTF-8 text (byte 0x{data[error.start]:02x} at offset "
+            f"{error.start}); a {kind} file must be UTF-8 TOML",
+        ) from None
 
 
 def resolve_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
@@ -160,3 +185,27 @@ def load_scenario(name_or_path: str | Path = "paper-square", **overrides: Any) -
         On any invalid field, naming it and the allowed range.
     """
     return scenario_from_dict(apply_overrides(read_scenario(name_or_path), overrides))
+
+
+def as_scenario(scenario: ScenarioLike) -> Scenario:
+    """``scenario`` itself when it is a :class:`Scenario`, else the scenario loaded from a
+    bundled name or a file path (:func:`load_scenario`, no overrides).
+
+    The public functions that take a scenario (``simulate``, ``ClosedLoop``,
+    ``check_gains``, ``compare_solvers``) accept all three through this.
+
+    Raises
+    ------
+    ScenarioError
+        Under ``scenario``: neither a Scenario, nor a string or path; or what
+        :func:`load_scenario` raises.
+    """
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str | os.PathLike):
+        return load_scenario(os.fspath(scenario))
+    raise ScenarioError(
+        "scenario",
+        "must be a Scenario, a bundled scenario name or the path of a TOML file "
+        f"(got {type(scenario).__name__})",
+    )

@@ -40,7 +40,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from tqdm import tqdm
 
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.experiments.paper_report import write_paper_report
@@ -54,6 +53,8 @@ from rhc_toolbox.experiments.runs import (
 )
 from rhc_toolbox.experiments.study_report import write_study_outputs
 from rhc_toolbox.experiments.studyfile import Cell, StudySpec, read_study
+from rhc_toolbox.files import check_writable
+from rhc_toolbox.progress import Progress
 from rhc_toolbox.scenarios import scenario_from_dict
 
 FloatArray = npt.NDArray[np.float64]
@@ -196,7 +197,8 @@ def run_study(
     spec
         A :class:`~rhc_toolbox.experiments.studyfile.StudySpec`, a bundled study name or a file.
     out
-        The study folder (runs, tables, figures, report).
+        The study folder (runs, tables, figures, report); it must be a folder that can
+        be created and written (checked before anything runs).
     runs
         Override the runs per cell.
     workers
@@ -210,7 +212,8 @@ def run_study(
     quick
         The study's ``[quick]`` mode (few runs, a shortened scenario).
     progress
-        A progress bar with ETA over runs.
+        Progress over runs with an ETA (:class:`~rhc_toolbox.progress.Progress`: a bar
+        on a terminal, plain lines otherwise).
     runner
         The function that executes one :class:`RunTask` (the default builds the loop;
         tests inject failures through it). Must be picklable for pools and dask.
@@ -219,7 +222,7 @@ def run_study(
         spec = read_study(spec)
     if runs is not None and runs < 1:
         raise ScenarioError("--runs", f"must be ≥ 1 (got {runs})")
-    root = Path(out)
+    root = check_writable(out, "--out", folders=("runs",))
     store = RunStore(root)
     if store.runs.exists() and any(store.runs.iterdir()) and not resume:
         raise ScenarioError(
@@ -243,7 +246,7 @@ def run_study(
     parallel = [t for key, t in pending.items() if key not in serial]
     alone = [pending[key] for key in pending if key in serial]
     failed = 0
-    bar = tqdm(total=len(pending), desc=f"study {spec.name}", unit="run", disable=not progress)
+    bar = Progress(len(pending), f"study {spec.name}", "run", enabled=progress)
     try:
         for batch, count in ((parallel, n_workers), (alone, 1)):
             for outcome in _outcomes(batch, count, scheduler, runner):
