@@ -8,9 +8,36 @@
  *                    (rhc_toolbox.control.simd.lane_source, with RHC_W) comes first;
  *                    LIMIT_LANE_OUTS is its number of outputs;
  *   LIMIT_LANE_INIT  (optional) the lane form of LIMIT_INIT.
+ *   LIMIT_D, LIMIT_NP  the particle length n_z and the parameter length n_p;
+ *   LIMIT_COST_SIZES_*, LIMIT_INIT_SIZES_*  the functions' numbers of inputs and outputs
+ *                    and their nonzeros (rhc_toolbox.solvers.swarm.function_sizes);
+ *   RHC_BAD_*        the size-mismatch statuses of rhc_toolbox.control.cbuffers.
  */
 #include <stdlib.h>
 #include <time.h>
+
+_Static_assert(sizeof(casadi_real) == sizeof(double), "casadi_real must be double (float64)");
+_Static_assert(LIMIT_COST_SIZES_N_IN == 2 && LIMIT_COST_SIZES_IN0 == LIMIT_D &&
+                   LIMIT_COST_SIZES_IN1 == LIMIT_NP,
+               "LIMIT_COST is a function of (z (LIMIT_D), p (LIMIT_NP))");
+_Static_assert(LIMIT_COST_SIZES_OUT0 == 1 && LIMIT_COST_SIZES_OUT1 <= 1,
+               "LIMIT_COST writes one value to out[0] and at most one to out[1]");
+#ifdef LIMIT_INIT
+_Static_assert(LIMIT_INIT_SIZES_N_IN == 2 && LIMIT_INIT_SIZES_IN0 == LIMIT_D &&
+                   LIMIT_INIT_SIZES_IN1 == LIMIT_NP && LIMIT_INIT_SIZES_N_OUT == 1,
+               "LIMIT_INIT is a function of (z, p) with one output");
+#define LIMIT_INIT_OUT LIMIT_INIT_SIZES_OUT0
+#else
+#define LIMIT_INIT_OUT 0
+#endif
+/* The scalar calls' outputs: the cost (and count) or one candidate's LIMIT_INIT_OUT. */
+#define LIMIT_OUT (LIMIT_INIT_OUT > 2 ? LIMIT_INIT_OUT : 2)
+#ifdef LIMIT_LANE_COST
+_Static_assert(RHC_W >= 1 && sizeof(rhc_vd) == (size_t)RHC_W * sizeof(double),
+               "the lane type holds RHC_W doubles");
+_Static_assert(LIMIT_LANE_OUTS == LIMIT_COST_SIZES_N_OUT && LIMIT_LANE_OUTS <= 2,
+               "the lane cost writes outJ and, with two outputs, outN (RHC_W each)");
+#endif
 
 static double rhc_limit_now(void) {
   struct timespec t;
@@ -35,7 +62,7 @@ static int rhc_limit_once(int lanes, int n_cost, int n_init, int n_z, int d, con
                           const double* p, const casadi_real** arg, casadi_real** res,
                           casadi_int* iw, casadi_real* work, double* acc) {
   int c, blocks = 1;
-  double out[64];
+  double out[LIMIT_OUT];
 #ifdef LIMIT_LANE_COST
   double outJ[RHC_W], outN[RHC_W];
   blocks = n_z / RHC_W;
@@ -60,7 +87,7 @@ static int rhc_limit_once(int lanes, int n_cost, int n_init, int n_z, int d, con
   }
 #ifdef LIMIT_LANE_INIT
   if (lanes) { /* n_init counts lane calls here */
-    double init_out[64 * RHC_W];
+    double init_out[LIMIT_INIT_OUT * RHC_W];
     for (c = 0; c < n_init; ++c) {
       LIMIT_LANE_INIT(Z + (size_t)(c % blocks) * RHC_W * d, d, p, init_out);
       *acc += init_out[0];
@@ -79,11 +106,12 @@ static int rhc_limit_once(int lanes, int n_cost, int n_init, int n_z, int d, con
   return 0;
 }
 
-/* `reps` repetitions of rhc_limit_once; seconds[k]: wall time of repetition k; *sink: sum
- * of the first outputs (kept so the calls cannot be dropped). `lanes` needs the lane
- * cost and at least RHC_W rows in Z. Returns 0 on success. */
+/* `reps` repetitions of rhc_limit_once on Z (n_z x d) at p (np_); seconds[k] (reps): wall
+ * time of repetition k; *sink: sum of the first outputs (kept so the calls cannot be
+ * dropped). `lanes` needs the lane cost and at least RHC_W rows in Z. Returns 0 on
+ * success, a RHC_BAD_* status when the sizes are not the compiled ones. */
 CASADI_SYMBOL_EXPORT int rhc_limit_run(int lanes, int n_cost, int n_init, int n_z, int d,
-                                       const double* Z, const double* p, int reps,
+                                       const double* Z, const double* p, int np_, int reps,
                                        double* seconds, double* sink) {
   casadi_int a, r, i, w;
   int k, status = 1;
@@ -92,10 +120,14 @@ CASADI_SYMBOL_EXPORT int rhc_limit_run(int lanes, int n_cost, int n_init, int n_
   casadi_real** res;
   casadi_int* iw;
   casadi_real* work;
+  if (d != LIMIT_D) return RHC_BAD_D;
+  if (np_ != LIMIT_NP) return RHC_BAD_NP;
+  if (n_z < 1) return RHC_BAD_N;
+  if (n_cost < 0 || n_init < 0 || reps < 0) return RHC_BAD_COUNT;
 #ifdef LIMIT_LANE_COST
-  if (lanes && n_z < RHC_W) return 1;
+  if (lanes && n_z < RHC_W) return RHC_BAD_LANES;
 #else
-  if (lanes) return 1;
+  if (lanes) return RHC_BAD_LANES;
 #endif
   rhc_limit_work(&a, &r, &i, &w);
   arg = malloc(sizeof(casadi_real*) * (size_t)(a + 1));

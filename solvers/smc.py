@@ -47,6 +47,7 @@ import numpy.typing as npt
 from filterpy.monte_carlo import systematic_resample
 
 from rhc_toolbox.config.options import PSOOptions, SMCPSOOptions
+from rhc_toolbox.control.cbuffers import c_array, c_pointer, check_status
 from rhc_toolbox.control.codegen import CompiledLibrary
 from rhc_toolbox.control.problem import BatchEvaluator, ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
@@ -288,6 +289,13 @@ class CompiledSMC:
     """ctypes front of the compiled Alg. 2 (``rhc_smc_initialise``) and of one smc-pso
     solve, Alg. 2 and the generation loop in one call (``rhc_smc_pso_run``).
 
+    :meth:`systematic_resample` and :meth:`initialise` convert their array arguments to
+    C-contiguous float64 where the dtype casts safely
+    (:func:`~rhc_toolbox.control.cbuffers.c_array`); :meth:`run`, the solve's hot path,
+    refuses anything else (:func:`~rhc_toolbox.control.cbuffers.checked`). A wrong shape
+    is a ValueError everywhere, and the sizes go to C, which refuses a mismatch with the
+    compiled ones.
+
     Parameters
     ----------
     library
@@ -302,21 +310,22 @@ class CompiledSMC:
     def __init__(
         self, library: CompiledLibrary, problem: RHCProblem, options: SMCPSOOptions
     ) -> None:
-        ptr, c_int, c_double, c_ull = (
+        ptr, c_int, c_double, c_ull, c_ll = (
             ctypes.c_void_p,
             ctypes.c_int,
             ctypes.c_double,
             ctypes.c_ulonglong,
+            ctypes.c_longlong,
         )
         self.problem = problem
         self.options = options
         init = library.cdll.rhc_smc_initialise
-        init.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr, c_ull]
-        init.argtypes += [ptr, ptr, ptr, ptr, ptr]
+        init.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr, c_int, c_ull]
+        init.argtypes += [ptr, c_ll, ptr, c_ll, ptr, c_ll, ptr, c_ll, ptr]
         init.restype = c_int
         self._init = init
         run = library.cdll.rhc_smc_pso_run
-        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr]
+        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr, c_int]
         run.argtypes += [*[c_double] * 5, c_int, c_ull, ptr, ptr, ptr, ptr, ptr]
         run.restype = c_int
         self._run = run
@@ -329,39 +338,51 @@ class CompiledSMC:
         self._seconds = np.zeros(3)
         self._X = np.zeros((options.particles, problem.n_z))  # the swarm, C's workspace
 
-    def systematic_resample(self, weights: FloatArray, u0: float) -> npt.NDArray[np.int32]:
+    def systematic_resample(self, weights: npt.ArrayLike, u0: float) -> npt.NDArray[np.int32]:
         """The driver's systematic resampling with offset ``u0`` (what filterpy's
-        ``systematic_resample`` returns when its ``random()`` gives ``u0``)."""
-        w = np.ascontiguousarray(weights, dtype=float)
+        ``systematic_resample`` returns when its ``random()`` gives ``u0``).
+
+        ``weights`` is any one-dimensional sequence of real numbers (converted to
+        float64); another shape is a ValueError.
+        """
+        w = c_array("CompiledSMC.systematic_resample", "weights", weights, (None,))
         out = np.zeros(w.size, dtype=np.int32)
         self._resample(w.size, w.ctypes.data, u0, out.ctypes.data)
         return out
 
-    def initialise(self, p: FloatArray, seed: int, randoms: SMCRandoms | None = None) -> FloatArray:
+    def initialise(
+        self, p: npt.ArrayLike, seed: int, randoms: SMCRandoms | None = None
+    ) -> FloatArray:
         """Alg. 2 in C: initial particles (particles × 2M).
 
         With ``randoms`` the C code consumes those numbers (the offsets of
         :meth:`SMCRandoms.offsets`) and gives what :class:`SMCInitialiser` gives with
-        them; otherwise xoshiro256** seeded with ``seed``.
+        them; otherwise xoshiro256** seeded with ``seed``. ``p`` (n_p,) and the arrays of
+        ``randoms`` (the shapes :meth:`SMCRandoms.draw` gives) are converted to float64
+        where that is safe; a wrong shape is a ValueError.
         """
         o, problem = self.options, self.problem
+        where, M, C, R = "CompiledSMC.initialise", problem.horizon, o.candidates, o.smc_iterations
+        q = c_array(where, "p", p, (problem.n_p,))
         X = np.zeros((o.particles, problem.n_z))
         arrays: list[FloatArray | None] = [None] * 4
         if randoms is not None:
             arrays = [
-                np.ascontiguousarray(randoms.box, dtype=float),
-                np.ascontiguousarray(randoms.offsets(), dtype=float),
-                np.ascontiguousarray(randoms.select, dtype=float),
-                np.ascontiguousarray(randoms.normals, dtype=float),
+                c_array(where, "randoms.box", randoms.box, (C, 2 * M)),
+                c_array(where, "randoms.offsets()", randoms.offsets(), (R,)),
+                c_array(where, "randoms.select", randoms.select, (C,)),
+                c_array(where, "randoms.normals", randoms.normals, (R, C, 2 * (M - 1))),
             ]
-        pointers = [None if a is None else a.ctypes.data for a in arrays]
+        buffers: list[int | None] = []
+        for a in arrays:
+            buffers += [None, 0] if a is None else [a.ctypes.data, a.size]
         status = self._init(
-            o.particles, o.candidates, problem.horizon, o.smc_iterations,
-            problem.lower.ctypes.data, problem.upper.ctypes.data, o.jitter, p.ctypes.data,
-            seed, *pointers, X.ctypes.data,
+            o.particles, C, M, R,
+            c_pointer(where, "lower", problem.lower, (problem.n_z,)),
+            c_pointer(where, "upper", problem.upper, (problem.n_z,)), o.jitter, q.ctypes.data,
+            problem.n_p, seed, *buffers, X.ctypes.data,
         )  # fmt: skip
-        if status != 0:
-            raise RuntimeError(f"rhc_smc_initialise failed with status {status}")
+        check_status("rhc_smc_initialise", status)
         return X
 
     def run(
@@ -375,21 +396,30 @@ class CompiledSMC:
         """One smc-pso solve in C: Alg. 2 (``warm``, if given, replaces particle 0), then
         L_max generations of Eq. 13 with collision repair, from one xoshiro256** stream.
 
+        ``p`` (n_p,) and ``warm`` (n_z,) must be C-contiguous float64 arrays.
+
         Returns the outcome and [collision check, repair, initialisation] seconds.
+
+        Raises
+        ------
+        ValueError
+            If ``p`` or ``warm`` is not a C-contiguous float64 array of its exact shape.
         """
         o, problem = self.options, self.problem
-        n, L = o.particles, options.generations
+        where, n, L = "CompiledSMC.run", o.particles, options.generations
+        d = problem.n_z
+        X_ptr = c_pointer(where, "X (the swarm buffer)", self._X, (n, d), writable=True)
+        warm_ptr = None if warm is None else c_pointer(where, "warm", warm, (d,))
         self._seconds[:] = 0.0
-        warm_ptr = None if warm is None else np.ascontiguousarray(warm, dtype=float)
         status = self._run(
             n, o.candidates, problem.horizon, o.smc_iterations, L,
-            problem.lower.ctypes.data, problem.upper.ctypes.data, o.jitter, p.ctypes.data,
+            c_pointer(where, "lower", problem.lower, (d,)),
+            c_pointer(where, "upper", problem.upper, (d,)), o.jitter,
+            c_pointer(where, "p", p, (problem.n_p,)), problem.n_p,
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
-            int(use_repair), seed, None if warm_ptr is None else warm_ptr.ctypes.data,
-            self._X.ctypes.data, self._best.ctypes.data, self._best_cost.ctypes.data,
-            self._seconds.ctypes.data,
+            int(use_repair), seed, warm_ptr, X_ptr, self._best.ctypes.data,
+            self._best_cost.ctypes.data, self._seconds.ctypes.data,
         )  # fmt: skip
-        if status != 0:
-            raise RuntimeError(f"rhc_smc_pso_run failed with status {status}")
+        check_status("rhc_smc_pso_run", status)
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
         return outcome, self._seconds.copy()

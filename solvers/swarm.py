@@ -16,6 +16,12 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.config.options import PSOOptions
+from rhc_toolbox.control.cbuffers import (
+    c_array,
+    c_pointer,
+    check_status,
+    status_defines,
+)
 from rhc_toolbox.control.codegen import CompiledLibrary, compile_library
 from rhc_toolbox.control.problem import (
     BatchEvaluator,
@@ -159,19 +165,27 @@ class Clock(dict[str, float]):
 
 
 class CompiledSwarm:
-    """ctypes front of ``rhc_swarm_run`` (``swarm_driver.c``) in a compiled library."""
+    """ctypes front of ``rhc_swarm_run`` and ``rhc_swarm_objective`` (``swarm_driver.c``)
+    in a compiled library for particles of ``d`` values and parameters of ``n_p``.
 
-    def __init__(self, library: CompiledLibrary, d: int) -> None:
+    Its methods pass arrays to C as they are: each must be a C-contiguous float64
+    ``ndarray`` of exactly the expected shape (:func:`~rhc_toolbox.control.cbuffers.checked`),
+    else a ValueError; the sizes go to C too, which refuses a mismatch with the compiled
+    ones.
+    """
+
+    def __init__(self, library: CompiledLibrary, d: int, n_p: int) -> None:
         run = library.cdll.rhc_swarm_run
         ptr, c_int, c_double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-        run.argtypes = [c_int, c_int, c_int, ptr, ptr, *[c_double] * 5, c_int, ptr, ptr]
-        run.argtypes += [ctypes.c_ulonglong, ptr, ptr, ptr, ptr]
+        run.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, *[c_double] * 5, c_int, ptr, ptr]
+        run.argtypes += [ctypes.c_ulonglong, ptr, ctypes.c_longlong, ptr, ptr, ptr]
         run.restype = c_int
         self._run = run
         objective = library.cdll.rhc_swarm_objective
-        objective.argtypes = [c_int, c_int, ptr, ptr, ptr, c_int]
+        objective.argtypes = [c_int, c_int, c_int, ptr, ptr, ptr, c_int]
         objective.restype = c_int
         self._objective = objective
+        self.d, self.n_p = d, n_p
         self._best = np.zeros(d)
         self._best_cost = np.zeros(1)
         self._seconds = np.zeros(2)
@@ -187,45 +201,73 @@ class CompiledSwarm:
         use_repair: bool,
         randoms: FloatArray | None = None,
     ) -> tuple[SwarmOutcome, FloatArray]:
-        """Run the generation loop in C; returns the outcome and [check, repair] seconds."""
-        n, d = X.shape
+        """Run the generation loop in C; returns the outcome and [check, repair] seconds.
+
+        ``X`` (n × d) is modified in place; ``p`` (n_p,), ``lower`` and ``upper`` (d,),
+        ``randoms`` None or (L, 2, n, d) as :func:`run_swarm` takes them.
+
+        Raises
+        ------
+        ValueError
+            If an array is not C-contiguous float64 of its exact shape.
+        """
+        where, d = "CompiledSwarm.run", self.d
         L = options.generations
+        X_ptr = c_pointer(where, "X", X, (None, d), writable=True)
+        n = X.shape[0]
+        if randoms is None:
+            r_ptr, r_size = None, 0
+        else:
+            r_ptr, r_size = c_pointer(where, "randoms", randoms, (L, 2, n, d)), randoms.size
         self._seconds[:] = 0.0
         status = self._run(
-            n, d, L, lower.ctypes.data, upper.ctypes.data,
+            n, d, self.n_p, L,
+            c_pointer(where, "lower", lower, (d,)), c_pointer(where, "upper", upper, (d,)),
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
-            int(use_repair), X.ctypes.data, p.ctypes.data, seed,
-            None if randoms is None else randoms.ctypes.data,
-            self._best.ctypes.data, self._best_cost.ctypes.data, self._seconds.ctypes.data,
+            int(use_repair), X_ptr, c_pointer(where, "p", p, (self.n_p,)), seed,
+            r_ptr, r_size, self._best.ctypes.data, self._best_cost.ctypes.data,
+            self._seconds.ctypes.data,
         )  # fmt: skip
-        if status != 0:
-            raise RuntimeError(f"rhc_swarm_run failed with status {status}")
+        check_status("rhc_swarm_run", status)
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
         return outcome, self._seconds.copy()
 
     def objective(self, X: FloatArray, p: FloatArray, use_repair: bool) -> FloatArray:
-        """One evaluation of the compiled swarm objective; ``X`` is repaired in place."""
-        X = np.ascontiguousarray(X, dtype=float)
+        """One evaluation of the compiled swarm objective of particles ``X`` (n × d, n ≥ 1),
+        repaired in place, at ``p`` (n_p,).
+
+        Raises
+        ------
+        ValueError
+            If ``X`` or ``p`` is not C-contiguous float64 of its exact shape.
+        """
+        where = "CompiledSwarm.objective"
+        X_ptr = c_pointer(where, "X", X, (None, self.d), writable=True)
+        p_ptr = c_pointer(where, "p", p, (self.n_p,))
         J = np.zeros(X.shape[0])
         status = self._objective(
-            X.shape[0], X.shape[1], X.ctypes.data, p.ctypes.data, J.ctypes.data, int(use_repair)
+            X.shape[0], self.d, self.n_p, X_ptr, p_ptr, J.ctypes.data, int(use_repair)
         )
-        if status != 0:
-            raise RuntimeError(f"rhc_swarm_objective failed with status {status}")
+        check_status("rhc_swarm_objective", status)
         return J
 
 
 class CompiledFleet:
     """ctypes front of ``rhc_fleet_run``: the solves of every vehicle of one step in one C
-    call, each exactly as its own ``rhc_swarm_run`` / ``rhc_smc_pso_run``."""
+    call, each exactly as its own ``rhc_swarm_run`` / ``rhc_smc_pso_run``.
 
-    def __init__(self, library: CompiledLibrary) -> None:
+    Like :class:`CompiledSwarm`, it refuses (ValueError) any array that is not
+    C-contiguous of its dtype and exact shape, and passes the sizes to C.
+    """
+
+    def __init__(self, library: CompiledLibrary, d: int, n_p: int) -> None:
         run = library.cdll.rhc_fleet_run
         ptr, c_int, c_double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
         run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, *[c_double] * 5, c_int]
         run.argtypes += [ptr, ptr, ptr, c_int, c_int, c_double, ptr, ptr, ptr, ptr, ptr, ptr]
         run.restype = c_int
         self._run = run
+        self.d, self.n_p = d, n_p
 
     def run(
         self,
@@ -240,28 +282,38 @@ class CompiledFleet:
         warms: FloatArray | None = None,
         has_warm: npt.NDArray[np.int32] | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Solve k vehicles: particles ``X`` (k × n × d; with SMC the swarm buffers),
-        parameters ``P`` (k × n_p), one seed each; ``smc`` = (candidates, rounds, jitter)
-        and ``warms`` (k × d) with ``has_warm`` (k,) for smc-pso.
+        """Solve k vehicles: particles ``X`` (k × n × d, float64; with SMC the swarm
+        buffers), parameters ``P`` (k × n_p), one seed each (``seeds``: k, uint64);
+        ``smc`` = (candidates, rounds, jitter) and ``warms`` (k × d, float64) with
+        ``has_warm`` (k, int32) for smc-pso.
 
         Returns (best (k × d), best costs (k,), [check, repair, initialisation] seconds
         (k × 3), wall seconds (k,)).
+
+        Raises
+        ------
+        ValueError
+            If an array is not C-contiguous of its dtype and exact shape.
         """
-        k, n, d = X.shape
+        where, d = "CompiledFleet.run", self.d
+        X_ptr = c_pointer(where, "X", X, (None, None, d), writable=True)
+        k, n, _ = X.shape
         best, best_cost = np.zeros((k, d)), np.zeros(k)
         seconds, wall = np.zeros((k, 3)), np.zeros(k)
-        warms = np.zeros((k, d)) if warms is None else np.ascontiguousarray(warms, dtype=float)
+        warms = np.zeros((k, d)) if warms is None else warms
         has_warm = np.zeros(k, dtype=np.int32) if has_warm is None else has_warm
         C, R, jitter = smc
         status = self._run(
-            k, P.shape[1], n, d, options.generations, lower.ctypes.data, upper.ctypes.data,
+            k, self.n_p, n, d, options.generations,
+            c_pointer(where, "lower", lower, (d,)), c_pointer(where, "upper", upper, (d,)),
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
-            int(use_repair), X.ctypes.data, P.ctypes.data, seeds.ctypes.data, C, R, jitter,
-            warms.ctypes.data, has_warm.ctypes.data, best.ctypes.data, best_cost.ctypes.data,
-            seconds.ctypes.data, wall.ctypes.data,
+            int(use_repair), X_ptr, c_pointer(where, "P", P, (k, self.n_p)),
+            c_pointer(where, "seeds", seeds, (k,), np.uint64), C, R, jitter,
+            c_pointer(where, "warms", warms, (k, d)),
+            c_pointer(where, "has_warm", has_warm, (k,), np.int32),
+            best.ctypes.data, best_cost.ctypes.data, seconds.ctypes.data, wall.ctypes.data,
         )  # fmt: skip
-        if status != 0:
-            raise RuntimeError(f"rhc_fleet_run failed with status {status}")
+        check_status("rhc_fleet_run", status)
         return best, best_cost, seconds, wall
 
 
@@ -280,22 +332,42 @@ def _lane_code(functions: SwarmFunctions) -> str:
         except UnsupportedOperationError:
             continue
         parts.append(f"#define {macro} {name}")
-    if parts:
-        parts.append(f"#define RHC_COST_D {functions.cost.nnz_in(0)}")
     return "\n".join(parts)
 
 
+def function_sizes(function: ca.Function, prefix: str) -> list[str]:
+    """``#define`` lines of ``function``'s numbers of inputs and outputs and their
+    nonzeros (``prefix_N_IN``, ``prefix_IN0``, …, ``prefix_N_OUT``, ``prefix_OUT0``, …),
+    for the C's static assertions on the sizes it relies on."""
+    lines = [
+        f"#define {prefix}_N_IN {function.n_in()}",
+        f"#define {prefix}_N_OUT {function.n_out()}",
+    ]
+    lines += [f"#define {prefix}_IN{i} {function.nnz_in(i)}" for i in range(function.n_in())]
+    lines += [f"#define {prefix}_OUT{i} {function.nnz_out(i)}" for i in range(function.n_out())]
+    lines += [f"#define {prefix}_IN{i} 0" for i in range(function.n_in(), 2)]
+    lines += [f"#define {prefix}_OUT{i} 0" for i in range(function.n_out(), 2)]
+    return lines
+
+
 def _driver_source(functions: SwarmFunctions) -> str:
+    cost = functions.cost
     defines = [
+        status_defines(),
         f"#define RHC_MODE {int(functions.mode)}",
-        f"#define RHC_COST {functions.cost.name()}",
+        f"#define RHC_COST {cost.name()}",
+        f"#define RHC_D {cost.nnz_in(0)}",
+        f"#define RHC_NP {cost.nnz_in(1)}",
+        *function_sizes(cost, "RHC_COST_SIZES"),
         _lane_code(functions),
     ]
     if functions.repair is not None:
         defines.append(f"#define RHC_REPAIR {functions.repair.name()}")
+        defines += function_sizes(functions.repair, "RHC_REPAIR_SIZES")
     if functions.initialise is not None:
         defines.append(f"#define RHC_SMC {functions.initialise.name()}")
         defines.append(f"#define RHC_SMC_OUT {functions.initialise.nnz_out(0)}")
+        defines += function_sizes(functions.initialise, "RHC_SMC_SIZES")
     driver = resources.files("rhc_toolbox.solvers").joinpath("swarm_driver.c").read_text("utf-8")
     return "\n".join([*defines, driver])
 
@@ -335,8 +407,9 @@ class SwarmBackend:
             if options.compiled
             else None
         )
-        self.driver = CompiledSwarm(self.library, problem.n_z) if self.library else None
-        self.fleet = CompiledFleet(self.library) if self.library else None
+        sizes = (problem.n_z, problem.n_p)
+        self.driver = CompiledSwarm(self.library, *sizes) if self.library else None
+        self.fleet = CompiledFleet(self.library, *sizes) if self.library else None
         self._fleet_costs: dict[int, BufferedFunction] = {}
         self._cost = self.evaluator(functions.cost, n)
         self._repair = self.evaluator(functions.repair, n) if functions.repair else None
@@ -396,11 +469,22 @@ class SwarmBackend:
             X[0] = warm
         return X, int(rng.integers(2**63))
 
-    def _warm(self, warm_start: FloatArray | None) -> FloatArray | None:
-        """The warm start in force: clipped, or None when ``warm_start`` is off."""
-        if warm_start is None or not self.options.warm_start:
+    def _warm(self, warm_start: npt.ArrayLike | None) -> FloatArray | None:
+        """The warm start in force: clipped, or None when ``warm_start`` is off.
+
+        Raises
+        ------
+        ValueError
+            If ``warm_start`` is given but not of shape (n_z,) (or not of real numbers).
+        """
+        if warm_start is None:
             return None
-        return self.problem.clip(np.asarray(warm_start, dtype=float))
+        warm = c_array(
+            f"{type(self).__name__}.solve", "warm_start", warm_start, (self.problem.n_z,)
+        )
+        if not self.options.warm_start:
+            return None
+        return self.problem.clip(warm)
 
     def _fleet_run(
         self, X: FloatArray, P: FloatArray, seeds: npt.NDArray[np.uint64], warms: FloatArray,
@@ -434,7 +518,15 @@ class SwarmBackend:
             return [self.solve(job.params, job.warm_start, job.rng) for job in jobs]
         start = time.perf_counter()
         problem, k, d = self.problem, len(jobs), self.problem.n_z
-        P = np.stack([problem.pack(job.params) if job.p is None else job.p for job in jobs])
+        where = f"{type(self).__name__}.solve_fleet"
+        P = np.stack(
+            [
+                problem.pack(job.params)
+                if job.p is None
+                else c_array(where, "p", job.p, (problem.n_p,))
+                for job in jobs
+            ]
+        )
         X = np.zeros((k, self.options.particles, d))
         seeds = np.zeros(k, dtype=np.uint64)
         warms, has_warm = np.zeros((k, d)), np.zeros(k, dtype=np.int32)
@@ -459,18 +551,38 @@ class SwarmBackend:
             for v in range(k)
         ]
 
-    def particle_costs(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def particle_costs(self, X: npt.ArrayLike, p: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
         """What this backend ranks particles by: (costs, the particles as ranked).
 
         Evaluates the swarm objective exactly as a generation does — in the compiled
         driver when there is one, else in the numpy/VM loop — on a copy of ``X``:
         repair may change a particle, never the objective, so ``costs`` equal the
         shared cost ``problem.cost`` of the returned (repaired) particles.
+
+        Parameters
+        ----------
+        X
+            Particles, shape (n, n_z): any n in the compiled driver, n =
+            ``options.particles`` on the CasADi virtual machine. Always copied, so any
+            array-like of a dtype that casts safely to float64 (integers, float32, a
+            strided view) is accepted.
+        p
+            Packed parameters (:meth:`RHCProblem.pack`), shape (n_p,); converted as ``X``.
+
+        Raises
+        ------
+        ValueError
+            For a wrong shape, or values that do not cast safely to float64 (complex,
+            object, strings).
         """
-        Z = np.array(X, dtype=float)
+        where, problem = f"{type(self).__name__}.particle_costs", self.problem
+        Z = c_array(where, "X", X, (None, problem.n_z), copy=True)
+        q = c_array(where, "p", p, (problem.n_p,))
+        if Z.shape[0] == 0:
+            return np.zeros(0), Z
         if self.driver is not None:
-            return self.driver.objective(Z, p, self.use_repair), Z
-        return _finite_or_inf(self.objective(Z, p, Clock())), Z
+            return self.driver.objective(Z, q, self.use_repair), Z
+        return _finite_or_inf(self.objective(Z, q, Clock())), Z
 
     def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
         """Swarm costs of particles ``X``, repaired in place as the mode says."""

@@ -13,6 +13,16 @@
  *   RHC_SMC    (optional) name of smc.penultimate_function: enables the SMC
  *              initialisation of Alg. 2 (rhc_smc_initialise, rhc_smc_pso_run);
  *              RHC_SMC_OUT is the length of its output (the weight last).
+ *   RHC_D, RHC_NP  the particle length n_z and the parameter length n_p the functions
+ *              were generated for; <F>_N_IN, <F>_N_OUT, <F>_IN<i>, <F>_OUT<i> the
+ *              numbers of inputs and outputs and their nonzeros for F = RHC_COST_SIZES,
+ *              RHC_REPAIR_SIZES, RHC_SMC_SIZES (checked below, at compile time);
+ *   RHC_BAD_*  the size-mismatch statuses of rhc_toolbox.control.cbuffers.
+ * Every entry point compares the sizes it is given (n, d, n_p, the random buffers'
+ * lengths, ...) with the compiled ones and returns a negative RHC_BAD_* status on a
+ * mismatch before it touches a buffer; the Python side has checked every array's dtype,
+ * contiguity and exact shape (rhc_toolbox.control.cbuffers) and turns the status into a
+ * ValueError.
  * Semantics match rhc_toolbox.solvers.swarm.run_swarm and smc.SMCInitialiser operation
  * for operation, so with the same random numbers both give the same swarm (compile with
  * -ffp-contract=off).
@@ -30,6 +40,36 @@
 #endif
 #define RHC_CAT2(a, b) a##b
 #define RHC_CAT(a, b) RHC_CAT2(a, b)
+
+/* The compile-time sizes the loops below rely on. */
+_Static_assert(sizeof(casadi_real) == sizeof(double), "casadi_real must be double (float64)");
+_Static_assert(RHC_COST_SIZES_N_IN == 2 && RHC_COST_SIZES_IN0 == RHC_D &&
+                   RHC_COST_SIZES_IN1 == RHC_NP,
+               "COST is a function of (z (RHC_D), p (RHC_NP))");
+_Static_assert(RHC_COST_SIZES_OUT0 == 1, "COST writes one cost per particle (J + i)");
+#if RHC_MODE > 0
+_Static_assert(RHC_COST_SIZES_N_OUT == 2 && RHC_COST_SIZES_OUT1 == 1,
+               "in modes 1 and 2 COST's second output is one count per particle");
+_Static_assert(RHC_REPAIR_SIZES_IN0 == RHC_D && RHC_REPAIR_SIZES_IN1 == RHC_NP &&
+                   RHC_REPAIR_SIZES_OUT0 == RHC_D,
+               "REPAIR maps a particle (RHC_D) to a particle: its output goes to tmp (d)");
+#endif
+#if RHC_MODE == 2
+_Static_assert(RHC_REPAIR_SIZES_N_OUT == 2 && RHC_REPAIR_SIZES_OUT1 == 1,
+               "in mode 2 REPAIR's second output is one flag");
+#endif
+#ifdef RHC_SMC
+_Static_assert(RHC_D % 2 == 0 && RHC_D >= 2, "z = [u; omega]: d = 2M");
+_Static_assert(RHC_SMC_SIZES_IN0 == RHC_D && RHC_SMC_SIZES_IN1 == RHC_NP &&
+                   RHC_SMC_SIZES_OUT0 == RHC_SMC_OUT,
+               "RHC_SMC is a function of (z, p) with RHC_SMC_OUT outputs per candidate");
+_Static_assert(RHC_SMC_OUT >= 5,
+               "Alg. 2 reads out[3], out[4] (the Eq. 19 last input) and the weight last");
+#endif
+#ifdef RHC_W
+_Static_assert(RHC_W >= 1 && sizeof(rhc_vd) == (size_t)RHC_W * sizeof(double),
+               "the lane type holds RHC_W doubles");
+#endif
 
 typedef struct {
   uint64_t s[4];
@@ -89,7 +129,7 @@ typedef struct {
   casadi_real** res;
   casadi_int* iw;
   casadi_real* w;
-  double* lane; /* RHC_LANE_COST: RHC_W rows of the widest d, then 2 RHC_W outputs */
+  double* lane; /* RHC_LANE_COST: RHC_W rows of RHC_D, then 2 RHC_W outputs */
   int* rows;    /* RHC_LANE_COST: indices of the rows gathered into `lane` */
 } rhc_work;
 
@@ -110,7 +150,7 @@ static int rhc_work_alloc(rhc_work* wk) {
   wk->iw = malloc(sizeof(casadi_int) * (size_t)(i + 1));
   wk->w = malloc(sizeof(casadi_real) * (size_t)(w + 1));
 #ifdef RHC_LANE_COST
-  wk->lane = malloc(sizeof(double) * (size_t)RHC_W * (size_t)(RHC_COST_D + 2));
+  wk->lane = malloc(sizeof(double) * (size_t)RHC_W * (size_t)(RHC_D + 2));
   wk->rows = malloc(sizeof(int) * (size_t)RHC_W);
 #else
   wk->lane = NULL;
@@ -128,19 +168,21 @@ static void rhc_work_free(rhc_work* wk) {
 }
 
 #ifdef RHC_LANE_COST
-/* COST of the `m` (1..RHC_W) rows of X listed in wk->rows, through the lane code: the
- * rows are gathered into wk->lane (unused lanes repeat the first row) and the outputs
- * scattered back to J and count. */
+/* COST of the `m` (1..RHC_W) rows of X (row length d == RHC_D) listed in wk->rows,
+ * through the lane code: the rows are gathered into wk->lane (RHC_W rows of the compiled
+ * RHC_D; unused lanes repeat the first row) and the outputs scattered back to J and
+ * count. */
 static void rhc_lane_gather(rhc_work* wk, int m, int d, const double* X, const double* p,
                             double* J, double* count) {
-  double *Z = wk->lane, *outJ = Z + (size_t)RHC_W * RHC_COST_D, *outN = outJ + RHC_W;
+  double *Z = wk->lane, *outJ = Z + (size_t)RHC_W * RHC_D, *outN = outJ + RHC_W;
   int l;
   for (l = 0; l < RHC_W; ++l)
-    memcpy(Z + (size_t)l * d, X + (size_t)wk->rows[l < m ? l : 0] * d, sizeof(double) * (size_t)d);
+    memcpy(Z + (size_t)l * RHC_D, X + (size_t)wk->rows[l < m ? l : 0] * d,
+           sizeof(double) * (size_t)RHC_D);
 #if RHC_MODE > 0
-  RHC_LANE_COST(Z, d, p, outJ, outN);
+  RHC_LANE_COST(Z, RHC_D, p, outJ, outN);
 #else
-  RHC_LANE_COST(Z, d, p, outJ);
+  RHC_LANE_COST(Z, RHC_D, p, outJ);
   (void)outN;
 #endif
   for (l = 0; l < m; ++l) {
@@ -232,6 +274,14 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
   return 0;
 }
 
+/* The sizes an entry point is given against the compiled ones: 0, or a RHC_BAD_* status. */
+static int rhc_check_sizes(int n, int d, int np_) {
+  if (d != RHC_D) return RHC_BAD_D;
+  if (np_ != RHC_NP) return RHC_BAD_NP;
+  if (n < 1) return RHC_BAD_N;
+  return 0;
+}
+
 /* L generations of Eq. 13 from particles X (n x d, row-major, modified in place), with
  * R1, R2 from `randoms` (L*2*n*d uniforms laid out as numpy's rng.random((2, n, d))
  * drawn once per generation) or, when NULL, from `rng`.
@@ -304,31 +354,42 @@ done:
   return status;
 }
 
-/* Run L generations from particles X (n x d, row-major, modified in place).
- * randoms: NULL (xoshiro256** seeded with `seed`) or L*2*n*d uniforms laid out as
- * numpy's rng.random((2, n, d)) drawn once per generation.
- * seconds[0..1]: accumulated evaluation-with-check (mode 2) and repair time.
- * Returns 0 on success. */
-CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int L, const double* lower,
+/* Run L generations from particles X (n x d, row-major, modified in place) at p (np_).
+ * randoms: NULL (xoshiro256** seeded with `seed`; n_randoms 0) or n_randoms = L*2*n*d
+ * uniforms laid out as numpy's rng.random((2, n, d)) drawn once per generation.
+ * lower, upper, best: d; seconds[0..1]: accumulated evaluation-with-check (mode 2) and
+ * repair time. Returns 0 on success, a RHC_BAD_* status when the sizes are not the
+ * compiled ones. */
+CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int np_, int L, const double* lower,
                                        const double* upper, double c1, double c2,
                                        double w_start, double w_end, double vclamp,
                                        int use_repair, double* X, const double* p,
                                        unsigned long long seed, const double* randoms,
-                                       double* best, double* best_cost, double* seconds) {
+                                       long long n_randoms, double* best, double* best_cost,
+                                       double* seconds) {
   rhc_rng rng;
+  int status = rhc_check_sizes(n, d, np_);
+  if (status) return status;
+  if (L < 0) return RHC_BAD_L;
+  if ((unsigned long long)n_randoms != (randoms ? 2ULL * L * n * d : 0ULL)) return RHC_BAD_RANDOMS;
   rhc_seed(&rng, seed);
   return rhc_swarm_loop(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair, X,
                         p, &rng, randoms, best, best_cost, seconds);
 }
 
 /* One evaluation of the swarm objective on particles X (n x d, repaired in place as the
- * mode says) into J: exactly what the generation loop ranks particles by. */
-CASADI_SYMBOL_EXPORT int rhc_swarm_objective(int n, int d, double* X, const double* p, double* J,
-                                             int use_repair) {
-  int status = 1;
+ * mode says) at p (np_) into J (n): exactly what the generation loop ranks particles by.
+ * Returns 0 on success, a RHC_BAD_* status when the sizes are not the compiled ones. */
+CASADI_SYMBOL_EXPORT int rhc_swarm_objective(int n, int d, int np_, double* X, const double* p,
+                                             double* J, int use_repair) {
+  int status = rhc_check_sizes(n, d, np_);
   double seconds[2] = {0.0, 0.0};
   rhc_work wk;
-  double *count = malloc((size_t)n * sizeof(double)), *tmp = malloc((size_t)d * sizeof(double));
+  double *count, *tmp;
+  if (status) return status;
+  status = 1;
+  count = malloc((size_t)n * sizeof(double));
+  tmp = malloc((size_t)d * sizeof(double));
   if (!rhc_work_alloc(&wk) && count && tmp)
     status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds);
   rhc_work_free(&wk);
@@ -489,16 +550,44 @@ done:
   return status;
 }
 
-/* Alg. 2 alone: n initial particles into X (n x 2M); see rhc_smc_init. */
+/* Alg. 2's sizes against the compiled ones: 0, or a RHC_BAD_* status. */
+static int rhc_check_smc_sizes(int n, int C, int M, int R, int np_) {
+  if (M != RHC_D / 2) return RHC_BAD_D;
+  if (np_ != RHC_NP) return RHC_BAD_NP;
+  if (n < 1) return RHC_BAD_N;
+  if (C < n || R < 0) return RHC_BAD_SMC;
+  return 0;
+}
+
+/* Whether a pre-drawn random buffer (NULL, or `length` numbers) has `expected` numbers. */
+static int rhc_random_length_ok(const double* buffer, long long length,
+                                unsigned long long expected) {
+  return (unsigned long long)length == (buffer ? expected : 0ULL);
+}
+
+/* Alg. 2 alone: n initial particles into X (n x 2M) at p (np_); see rhc_smc_init. Each
+ * pre-drawn array comes with its length (0 for NULL): box C*2M, offsets R, select C,
+ * normals R*C*2(M-1). Returns 0 on success, a RHC_BAD_* status when the sizes are not
+ * the compiled or the expected ones. */
 CASADI_SYMBOL_EXPORT int rhc_smc_initialise(int n, int C, int M, int R, const double* lower,
                                             const double* upper, double jitter,
-                                            const double* p, unsigned long long seed,
-                                            const double* box, const double* offsets,
-                                            const double* select, const double* normals,
+                                            const double* p, int np_, unsigned long long seed,
+                                            const double* box, long long n_box,
+                                            const double* offsets, long long n_offsets,
+                                            const double* select, long long n_select,
+                                            const double* normals, long long n_normals,
                                             double* X) {
-  int status = 1;
+  int status = rhc_check_smc_sizes(n, C, M, R, np_);
   rhc_rng rng;
   rhc_work wk;
+  if (status) return status;
+  if (!rhc_random_length_ok(box, n_box, (unsigned long long)C * (2ULL * M)) ||
+      !rhc_random_length_ok(offsets, n_offsets, (unsigned long long)R) ||
+      !rhc_random_length_ok(select, n_select, (unsigned long long)C) ||
+      !rhc_random_length_ok(normals, n_normals,
+                            (unsigned long long)R * (unsigned long long)C * (2ULL * M - 2ULL)))
+    return RHC_BAD_SMC_RANDOMS;
+  status = 1;
   rhc_seed(&rng, seed);
   if (!rhc_work_alloc(&wk))
     status = rhc_smc_init(&wk, n, C, M, R, lower, upper, jitter, p, &rng, box, offsets, select,
@@ -507,20 +596,25 @@ CASADI_SYMBOL_EXPORT int rhc_smc_initialise(int n, int C, int M, int R, const do
   return status;
 }
 
-/* One smc-pso solve: Alg. 2 into X (n x 2M, the caller's workspace), then `warm` (if not
- * NULL) as particle 0, then L generations (rhc_swarm_loop), all from one xoshiro256**
- * stream seeded with `seed`. seconds[0..2]: collision check, repair, initialisation.
- * Returns 0 on success. */
+/* One smc-pso solve at p (np_): Alg. 2 into X (n x 2M, the caller's workspace), then
+ * `warm` (2M, if not NULL) as particle 0, then L generations (rhc_swarm_loop), all from
+ * one xoshiro256** stream seeded with `seed`. seconds[0..2]: collision check, repair,
+ * initialisation. Returns 0 on success, a RHC_BAD_* status when the sizes are not the
+ * compiled ones. */
 CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, const double* lower,
                                          const double* upper, double jitter, const double* p,
-                                         double c1, double c2, double w_start, double w_end,
-                                         double vclamp, int use_repair,
+                                         int np_, double c1, double c2, double w_start,
+                                         double w_end, double vclamp, int use_repair,
                                          unsigned long long seed, const double* warm, double* X,
                                          double* best, double* best_cost, double* seconds) {
-  int d = 2 * M, status = 1;
+  int d, status = rhc_check_smc_sizes(n, C, M, R, np_);
   rhc_rng rng;
   rhc_work wk;
   double t0 = rhc_now();
+  if (status) return status;
+  if (L < 0) return RHC_BAD_L;
+  d = 2 * M;
+  status = 1;
   rhc_seed(&rng, seed);
   if (!rhc_work_alloc(&wk))
     status = rhc_smc_init(&wk, n, C, M, R, lower, upper, jitter, p, &rng, NULL, NULL, NULL,
@@ -542,7 +636,8 @@ CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, cons
  * (with RHC_SMC, X + v*n*d is its swarm buffer and warms + v*d replaces particle 0 when
  * has_warm[v]); it writes best + v*d, best_cost[v], seconds + 3v ([check, repair,
  * initialisation], zeroed by the caller) and its own wall time wall[v].
- * Returns 0, or the first failing vehicle's status (later vehicles are not solved). */
+ * Returns 0, a RHC_BAD_* status when the sizes are not the compiled ones (no vehicle is
+ * solved), or the first failing vehicle's status (later vehicles are not solved). */
 CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, const double* lower,
                                        const double* upper, double c1, double c2,
                                        double w_start, double w_end, double vclamp,
@@ -551,21 +646,27 @@ CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, cons
                                        double jitter, const double* warms, const int* has_warm,
                                        double* best, double* best_cost, double* seconds,
                                        double* wall) {
-  int v, status = 0;
+  int v, status = rhc_check_sizes(n, d, np_);
   (void)C; (void)R; (void)jitter; (void)warms; (void)has_warm;
+  if (status) return status;
+  if (k < 0) return RHC_BAD_K;
+  if (L < 0) return RHC_BAD_L;
+#ifdef RHC_SMC
+  if (C < n || R < 0) return RHC_BAD_SMC;
+#endif
   for (v = 0; v < k && !status; ++v) {
     double t0 = rhc_now();
     double* Xv = X + (size_t)v * (size_t)n * (size_t)d;
     const double* p = P + (size_t)v * (size_t)np_;
 #ifdef RHC_SMC
-    status = rhc_smc_pso_run(n, C, d / 2, R, L, lower, upper, jitter, p, c1, c2, w_start, w_end,
-                             vclamp, use_repair, seeds[v],
+    status = rhc_smc_pso_run(n, C, d / 2, R, L, lower, upper, jitter, p, np_, c1, c2, w_start,
+                             w_end, vclamp, use_repair, seeds[v],
                              has_warm[v] ? warms + (size_t)v * (size_t)d : NULL, Xv,
                              best + (size_t)v * (size_t)d, best_cost + v, seconds + 3 * v);
 #else
-    status = rhc_swarm_run(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair,
-                           Xv, p, seeds[v], NULL, best + (size_t)v * (size_t)d, best_cost + v,
-                           seconds + 3 * v);
+    status = rhc_swarm_run(n, d, np_, L, lower, upper, c1, c2, w_start, w_end, vclamp,
+                           use_repair, Xv, p, seeds[v], NULL, 0, best + (size_t)v * (size_t)d,
+                           best_cost + v, seconds + 3 * v);
 #endif
     wall[v] = rhc_now() - t0;
   }

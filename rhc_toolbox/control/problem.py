@@ -459,13 +459,17 @@ class BatchEvaluator:
     :func:`map_particles`; it may be a compiled :func:`casadi.external`), evaluated
     through a :class:`BufferedFunction`, so no per-element conversion happens on a call.
     Output ``i`` of size s_i per particle comes back as an array (n × s_i); scalar
-    outputs as (n,).
+    outputs as (n,). The particles must be (n × n_z) and ``p`` (n_p,), exactly: a
+    wrong shape is a ValueError (the values are copied into the bound buffers, so any
+    dtype numpy casts and any memory layout are fine).
     """
 
     def __init__(self, mapped: ca.Function, n: int) -> None:
         self.n = n
         self._call = BufferedFunction(mapped)
         self._z, self._p = self._call.inputs
+        self._z_shape = (n, self._z.size // n) if n > 0 else (0, 0)
+        self._name = mapped.name()
         self._shapes = [
             (n,) if mapped.nnz_out(i) == n else (n, mapped.nnz_out(i) // n)
             for i in range(mapped.n_out())
@@ -474,6 +478,11 @@ class BatchEvaluator:
 
     def evaluate(self, Z: FloatArray, p: FloatArray) -> list[FloatArray]:
         """All outputs for particles ``Z`` (n × n_z) at ``p``, as fresh arrays."""
+        if np.shape(Z) != self._z_shape or np.shape(p) != self._p.shape:
+            raise ValueError(
+                f"{self._name}: expected particles of shape {self._z_shape} and p of shape "
+                f"{self._p.shape}, got {np.shape(Z)} and {np.shape(p)}"
+            )
         np.copyto(self._z.reshape(Z.shape), Z)
         np.copyto(self._p, p)
         self._call.run()

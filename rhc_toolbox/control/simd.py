@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
+from rhc_toolbox.control.cbuffers import c_array, check_status
 from rhc_toolbox.control.codegen import compile_library
 
 __all__ = ["TRIG", "LaneFunction", "UnsupportedOperationError", "lane_source", "lane_width"]
@@ -270,9 +271,12 @@ def lane_source(function: ca.Function, name: str, *, header: bool = True) -> str
     per call.
 
     The emitted ``int name(const double* Z, int stride, const double* arg1, …,
-    double* res0, …)`` reads particle ``l``'s ``z`` at ``Z + l·stride``, the shared
-    inputs ``arg1…`` as CasADi's code does (NULL reads as zeros), and writes output
-    ``i`` of particle ``l`` (its nonzeros, dense) to ``res_i + l·nnz_i``. It returns 0.
+    double* res0, …)`` reads particle ``l``'s ``z`` (``d`` = nnz of input 0 values) at
+    ``Z + l·stride``, the shared inputs ``arg1…`` as CasADi's code does (NULL reads as
+    zeros), and writes output ``i`` of particle ``l`` (its nonzeros, dense) to
+    ``res_i + l·nnz_i``. It returns 0, or -1 (``RHC_BAD_D`` of
+    :mod:`rhc_toolbox.control.cbuffers`) without reading anything when ``stride < d``
+    (rows that overlap would read past a buffer of ``RHC_W·stride`` values).
 
     With ``header=False`` the shared declarations (vector types, the lanes' sincos) are
     left out, for a second lane function in the same file.
@@ -297,6 +301,7 @@ def lane_source(function: ca.Function, name: str, *, header: bool = True) -> str
     params += [f"const double* arg{i}" for i in range(1, n_in)]
     params += [f"double* res{i}" for i in range(n_out)]
     body = [f"int {name}({', '.join(params)}) {{", "  int l;"]
+    body.append(f"  if (stride < {d}) return -1; /* RHC_BAD_D: rows shorter than z */")
     body += [f"  rhc_vd z{j};" for j in range(d)]
     body.append("  for (l = 0; l < RHC_W; ++l) {")
     body += [f"    z{j}[l] = Z[(long)l * stride + {j}];" for j in range(d)]
@@ -321,45 +326,64 @@ class LaneFunction:
 
     Used by the tests and the bench; the swarm driver calls the lane code from C.
     Construction returns a usable object only with a working compiler: see
-    :meth:`build`.
+    :meth:`build`. Blocks are sized by the width compiled into the library (its
+    ``<name>_width()``), never by a width assumed in Python.
     """
 
     def __init__(self, function: ca.Function, library: ctypes.CDLL, name: str) -> None:
         self.function = function
-        self.width = lane_width()
+        width = getattr(library, f"{name}_width")
+        width.argtypes, width.restype = [], ctypes.c_int
+        self.width = int(width())
+        if self.width < 1:
+            raise ValueError(f"{name}: compiled lane width {self.width} < 1")
         self._call = getattr(library, name)
         self._call.restype = ctypes.c_int
         self._n_shared = function.n_in() - 1
+        self._name = name
 
     @classmethod
     def build(cls, function: ca.Function) -> LaneFunction | None:
         """Compile the lane form of ``function``; None when no compiler works."""
         name = f"{function.name()}_lanes"
-        library = compile_library([], f"rhc_lanes_{function.name()}", lane_source(function, name))
+        source = lane_source(function, name) + f"int {name}_width(void) {{ return RHC_W; }}\n"
+        library = compile_library([], f"rhc_lanes_{function.name()}", source)
         return None if library is None else cls(function, library.cdll, name)
 
     def __call__(self, Z: npt.ArrayLike, *shared: npt.ArrayLike) -> list[FloatArray]:
         """Outputs for particles ``Z`` (n × nnz of input 0): (n,) for a scalar output,
-        (n, nnz) otherwise."""
-        Z = np.ascontiguousarray(Z, dtype=float)
-        n, d = Z.shape
-        if d != self.function.nnz_in(0) or len(shared) != self._n_shared:
-            raise ValueError(
-                f"{self.function.name()}: expected particles of {self.function.nnz_in(0)} "
-                f"values and {self._n_shared} shared inputs"
-            )
-        args = [np.ascontiguousarray(a, dtype=float).ravel() for a in shared]
-        W = self.width
+        (n, nnz) otherwise.
+
+        ``Z`` and the shared inputs (input ``i`` as a flat vector of its nnz values) may
+        be any array-likes of a dtype that casts safely to float64: they are copied into
+        C-contiguous float64 buffers (:func:`~rhc_toolbox.control.cbuffers.c_array`).
+
+        Raises
+        ------
+        ValueError
+            For a wrong number of shared inputs, a wrong shape, or values that do not
+            cast safely to float64.
+        """
+        f, where = self.function, f"LaneFunction({self.function.name()})"
+        d = f.nnz_in(0)
+        if len(shared) != self._n_shared:
+            raise ValueError(f"{where}: expected {self._n_shared} shared inputs, got {len(shared)}")
+        Z = c_array(where, "Z", Z, (None, d))
+        args = [
+            c_array(where, f"shared input {i + 1}", a, (f.nnz_in(i + 1),))
+            for i, a in enumerate(shared)
+        ]
+        n, W = Z.shape[0], self.width
         blocks = -(-n // W)
         padded = np.empty((blocks * W, d))
         padded[:n] = Z
         for b in range(blocks):  # a short last block repeats its first particle
             padded[max(n, b * W) : (b + 1) * W] = Z[b * W] if b * W < n else 0.0
-        sizes = [self.function.nnz_out(i) for i in range(self.function.n_out())]
+        sizes = [f.nnz_out(i) for i in range(f.n_out())]
         outs = [np.zeros((blocks * W, size)) for size in sizes]
         for b in range(blocks):
-            pointers = [padded[b * W :].ctypes.data, ctypes.c_int(d)]
-            pointers += [a.ctypes.data for a in args]
-            pointers += [o[b * W :].ctypes.data for o in outs]
-            self._call(*[ctypes.c_void_p(p) if isinstance(p, int) else p for p in pointers])
+            pointers = [ctypes.c_void_p(padded[b * W :].ctypes.data), ctypes.c_int(d)]
+            pointers += [ctypes.c_void_p(a.ctypes.data) for a in args]
+            pointers += [ctypes.c_void_p(o[b * W :].ctypes.data) for o in outs]
+            check_status(self._name, self._call(*pointers))
         return [o[:n, 0].copy() if o.shape[1] == 1 else o[:n].copy() for o in outs]

@@ -45,6 +45,7 @@ from tqdm import tqdm
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.control.cbuffers import c_pointer, check_status, status_defines
 from rhc_toolbox.control.codegen import compile_library, find_compiler
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source, lane_width
@@ -52,7 +53,7 @@ from rhc_toolbox.scenarios import load_scenario
 from rhc_toolbox.sim.fleet import initial_snapshot
 from rhc_toolbox.sim.loop import simulate
 from rhc_toolbox.solvers.base import FloatArray
-from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
+from rhc_toolbox.solvers.swarm import SwarmBackend, function_sizes, uniform_particles
 
 DEFAULT_HORIZONS = (10, 15, 20, 25, 30)
 DEFAULT_BACKENDS = solvers.available()
@@ -92,7 +93,7 @@ class LimitLoop:
         self._Z = uniform_particles(
             particles, problem.lower, problem.upper, np.random.default_rng(seed)
         )
-        self._d = problem.n_z
+        self._d, self._n_p = problem.n_z, problem.n_p
         self._p = np.zeros(problem.n_p)
         self._sink = np.zeros(1)
 
@@ -109,13 +110,18 @@ class LimitLoop:
         init = functions.initialise
         init_calls = 0 if init is None else options.candidates * options.smc_iterations + n
         defines = [
+            status_defines(),
             f"#define LIMIT_COST {functions.cost.name()}",
             f"#define LIMIT_COST_WORK {functions.cost.name()}_work",
+            f"#define LIMIT_D {problem.n_z}",
+            f"#define LIMIT_NP {problem.n_p}",
+            *function_sizes(functions.cost, "LIMIT_COST_SIZES"),
         ]
         if init is not None:
             defines += [
                 f"#define LIMIT_INIT {init.name()}",
                 f"#define LIMIT_INIT_WORK {init.name()}_work",
+                *function_sizes(init, "LIMIT_INIT_SIZES"),
             ]
         lane_init_calls = 0
         try:  # the lane forms the driver uses (rhc_toolbox.control.simd)
@@ -148,7 +154,7 @@ class LimitLoop:
             return None
         ptr, c_int = ctypes.c_void_p, ctypes.c_int
         run = library.cdll.rhc_limit_run
-        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_int, ptr, ptr]
+        run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_int, c_int, ptr, ptr]
         run.restype = c_int
         loop = cls(run, problem, n, (L + 1) * n, init_calls, seed, bool(lanes), lane_init_calls)
         loop._p[:] = problem.pack(initial_snapshot(scenario))
@@ -160,18 +166,22 @@ class LimitLoop:
         instead of :attr:`cost_calls` scalar ones)."""
         if lanes and not self.has_lanes:
             raise ValueError("this backend's cost has no lane form")
+        if reps < 0:
+            raise ValueError(f"LimitLoop.time: reps must be ≥ 0 (got {reps})")
         seconds = np.zeros(reps)
         if lanes:
             calls, init = self.lane_calls, self.lane_initialisation_calls
         else:
             calls, init = self.cost_calls, self.initialisation_calls
+        where, d = "LimitLoop.time", self._d
         status = self._run(
-            int(lanes), calls, init, len(self._Z), self._d,
-            self._Z.ctypes.data, self._p.ctypes.data, reps, seconds.ctypes.data,
-            self._sink.ctypes.data,
+            int(lanes), calls, init, len(self._Z), d,
+            c_pointer(where, "Z", self._Z, (None, d)),
+            c_pointer(where, "p", self._p, (self._n_p,)), self._n_p, reps,
+            c_pointer(where, "seconds", seconds, (reps,), writable=True),
+            c_pointer(where, "sink", self._sink, (1,), writable=True),
         )  # fmt: skip
-        if status != 0:
-            raise RuntimeError(f"rhc_limit_run failed with status {status}")
+        check_status("rhc_limit_run", status)
         return seconds
 
 
