@@ -134,7 +134,9 @@ def checked(
         f"{format_shape(shape)}"
     )
     if not isinstance(array, np.ndarray):
-        raise ValueError(f"{where}: {name}: expected {expected}, got {type(array).__name__}")
+        raise ValueError(
+            f"{where}: {name}: expected {expected}, got: {type(array).__name__} (not an ndarray)"
+        )
     flags = array.flags
     faults = {
         "non-contiguous": not flags.c_contiguous,
@@ -144,8 +146,7 @@ def checked(
     if array.dtype != want or not _shape_matches(array.shape, shape) or any(faults.values()):
         got = " ".join([*(word for word, fault in faults.items() if fault), str(array.dtype)])
         raise ValueError(
-            f"{where}: {name}: expected {expected}, got a {got} array of shape "
-            f"{format_shape(array.shape)}"
+            f"{where}: {name}: expected {expected}, got: {got}, shape {format_shape(array.shape)}"
         )
     return array
 
