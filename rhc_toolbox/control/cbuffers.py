@@ -128,13 +128,29 @@ def checked(
         If ``array`` is not an ``ndarray`` of ``dtype``, C-contiguous, aligned,
         (writeable,) of ``shape``.
     """
-    want = np.dtype(dtype)
+    if isinstance(array, np.ndarray):  # the fast path: a few attribute reads
+        flags = array.flags
+        if (
+            array.dtype == dtype
+            and flags.c_contiguous
+            and flags.aligned
+            and (flags.writeable or not writable)
+            and _shape_matches(array.shape, shape)
+        ):
+            return array
+    raise _refusal(where, name, array, shape, np.dtype(dtype), writable)
+
+
+def _refusal(
+    where: str, name: str, array: object, shape: Shape, want: np.dtype[Any], writable: bool
+) -> ValueError:
+    """The ValueError of :func:`checked` for ``array``."""
     expected = (
         f"a C-contiguous{', writeable' if writable else ''} {want} array of shape "
         f"{format_shape(shape)}"
     )
     if not isinstance(array, np.ndarray):
-        raise ValueError(
+        return ValueError(
             f"{where}: {name}: expected {expected}, got: {type(array).__name__} (not an ndarray)"
         )
     flags = array.flags
@@ -143,12 +159,10 @@ def checked(
         "unaligned": not flags.aligned,
         "read-only": writable and not flags.writeable,
     }
-    if array.dtype != want or not _shape_matches(array.shape, shape) or any(faults.values()):
-        got = " ".join([*(word for word, fault in faults.items() if fault), str(array.dtype)])
-        raise ValueError(
-            f"{where}: {name}: expected {expected}, got: {got}, shape {format_shape(array.shape)}"
-        )
-    return array
+    got = " ".join([*(word for word, fault in faults.items() if fault), str(array.dtype)])
+    return ValueError(
+        f"{where}: {name}: expected {expected}, got: {got}, shape {format_shape(array.shape)}"
+    )
 
 
 def c_pointer(
