@@ -513,6 +513,13 @@ class SwarmBackend:
         by the shared CasADi cost (one mapped call for the fleet). Each result's
         ``wall_time_s`` is its own C time plus an equal share of the batch's Python
         work, so the wall times add up to the whole call.
+
+        Raises
+        ------
+        ValueError
+            If a job's ``p`` is not of shape (n_p,) or a warm start not of shape (n_z,)
+            (either is converted to float64 where that is safe, as by
+            :meth:`particle_costs`).
         """
         if self.fleet is None or not jobs:
             return [self.solve(job.params, job.warm_start, job.rng) for job in jobs]
@@ -607,7 +614,15 @@ class SwarmBackend:
         warm_start: FloatArray | None = None,
         rng: np.random.Generator | None = None,
     ) -> SolveResult:
-        """Initialise, run L_max generations of Eq. 13, return the global best."""
+        """Initialise, run L_max generations of Eq. 13, return the global best.
+
+        Raises
+        ------
+        ValueError
+            If ``params`` has a field of the wrong shape (:meth:`RHCProblem.pack`) or
+            ``warm_start`` is given but not of shape (n_z,) — checked even when the
+            options ignore the warm start.
+        """
         start = time.perf_counter()
         rng = rng if rng is not None else np.random.default_rng()
         problem = self.problem
