@@ -5,7 +5,8 @@ Bad input (an invalid scenario field, an unknown name) is reported in one line n
 the field and what is allowed, with exit code 2 and nothing written. ``check-gains``
 exits 1 when a stability condition (Eq. 21, 24, 25) fails, naming it. Ctrl-C ends any
 command with one line and exit code 130; outputs are staged and moved into place only
-when complete, so nothing partial is left.
+when complete, so nothing partial is left — except that ``study`` keeps every finished
+run for ``--resume`` and says how many (``interrupted: N runs kept in DIR``).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from typing import TextIO
 from rhc_toolbox import solvers
 from rhc_toolbox.config import registry
 from rhc_toolbox.config.scenario import Scenario
-from rhc_toolbox.errors import ScenarioError, StabilityWarning
+from rhc_toolbox.errors import ScenarioError, StabilityWarning, StudyInterrupted
 from rhc_toolbox.estimation.estimators import available_estimators
 from rhc_toolbox.files import staged_directory
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
@@ -314,6 +315,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ScenarioError as error:
         print(f"rhc-toolbox: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except StudyInterrupted as interrupt:  # the finished runs are kept for --resume
+        print(f"rhc-toolbox: interrupted: {interrupt}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except KeyboardInterrupt:
         print("rhc-toolbox: interrupted; nothing partial was written", file=sys.stderr)
         return EXIT_INTERRUPTED

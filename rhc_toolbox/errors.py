@@ -39,3 +39,27 @@ class StabilityWarning(UserWarning):
     Issued by :func:`rhc_toolbox.stability.gains.warn_if_violated`; the message names the
     failing conditions and their equations (Eq. 21, 24, 25).
     """
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a study: the runs finished so far are kept for ``--resume``.
+
+    Raised by :func:`rhc_toolbox.experiments.study.run_study` in place of the
+    :class:`KeyboardInterrupt` (of which it is a subclass, so code that catches that
+    still does). The CLI reports it as one line naming the count and the folder, exit 130.
+
+    Parameters
+    ----------
+    root
+        The study folder.
+    kept
+        The done runs of the study in ``root`` (earlier invocations' included), which
+        ``--resume`` skips.
+    """
+
+    def __init__(self, root: str, kept: int) -> None:
+        self.root = root
+        self.kept = kept
+        super().__init__(
+            f"{kept} run{'' if kept == 1 else 's'} kept in {root}; continue with --resume"
+        )

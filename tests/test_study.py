@@ -1,5 +1,5 @@
 """Studies: grids from TOML, seeds keyed by cell and run, serial = pool = dask, resume,
-failures, truncated files, bootstrap intervals, bad study files."""
+failures, truncated files, bootstrap intervals, bad study files, the folder's study.json."""
 
 from __future__ import annotations
 
@@ -10,12 +10,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.errors import ScenarioError, StudyInterrupted
 from rhc_toolbox.experiments.study import (
     TIMING_KEYS,
     RunOutcome,
     RunTask,
+    definition_hash,
     execute,
+    plan,
     run_seed,
     run_study,
 )
@@ -114,8 +116,10 @@ def test_resume_after_an_interrupt_recomputes_nothing_finished(
     serial: Path, tmp_path: Path
 ) -> None:
     root = tmp_path / "study"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(StudyInterrupted) as interrupted:  # a KeyboardInterrupt
         run_study(study_from_dict(TINY), root, workers=1, progress=False, runner=Interrupt(3))
+    assert isinstance(interrupted.value, KeyboardInterrupt) and interrupted.value.kept == 3
+    assert str(interrupted.value) == f"3 runs kept in {root}; continue with --resume"
     done = without_timing(root)
     assert len(done) == 3  # only complete runs are left
     assert not [p for p in (root / "runs").rglob(".*")]  # no temporary files
@@ -251,3 +255,69 @@ def test_scaling_study_quick_reports_every_swarm_size(tmp_path: Path) -> None:
         values = dict(zip(head, line.split(","), strict=True))
         assert float(values["step_wall_ms"]) > 0 and values["vehicles"] in ("4", "8", "16")
     assert (tmp_path / "s" / "scaling.png").stat().st_size > 10_000
+
+
+def test_definition_hash_is_the_cells_and_seed_not_the_run_count() -> None:
+    spec = study_from_dict(TINY)
+
+    def definition(quick_mode: bool = False, **change: Any) -> str:
+        study = study_from_dict({**TINY, **change})
+        return definition_hash({study.name: plan(study, quick_mode)}, {study.name: study.seed})
+
+    same = definition()
+    assert (
+        definition(runs=5)
+        == same
+        == definition_hash({spec.name: plan(spec, False)}, {spec.name: spec.seed})
+    )
+    assert definition(seed=8) != same
+    assert definition(axis=TINY["axis"][:1]) != same
+    assert definition(quick_mode=True) == same  # no [quick] set: the same cells, fewer runs
+    shorter = {"set": {"duration": 0.6}}
+    assert definition(quick_mode=True, quick=shorter) != same  # other scenarios
+    assert len(same) == 16
+
+
+def test_the_folder_records_its_study_and_refuses_another_before_writing(
+    serial: Path, tmp_path: Path
+) -> None:
+    marker = json.loads((serial / "study.json").read_text())
+    assert marker["name"] == "tiny" and marker["quick"] is False
+    assert marker["cells"] == [c.key for c in study_from_dict(TINY).cells()]
+    assert marker["runs_per_cell"] == {"tiny": 2}
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(serial, root)
+    before = {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    other = study_from_dict({**TINY, "name": "other"})
+    with pytest.raises(ScenarioError, match=r"holds study 'tiny'.*not 'other'"):
+        run_study(other, root, resume=True, progress=False)
+    with pytest.raises(ScenarioError, match="it ran without --quick"):  # shorter quick cells
+        run_study(
+            study_from_dict({**TINY, "quick": {"set": {"duration": 0.6}}}),
+            root,
+            resume=True,
+            quick=True,
+            progress=False,
+        )
+    assert {p: p.read_bytes() for p in root.rglob("*") if p.is_file()} == before
+
+
+def test_an_unreachable_scheduler_is_a_scenario_error_and_writes_nothing(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    import time
+
+    start = time.monotonic()
+    with pytest.raises(
+        ScenarioError, match=r"cannot reach a dask scheduler at tcp://127\.0\.0\.1:1"
+    ):
+        run_study(
+            study_from_dict(TINY),
+            tmp_path / "out",
+            scheduler="tcp://127.0.0.1:1",
+            connect_timeout=0.5,
+            progress=False,
+        )
+    assert time.monotonic() - start < 5
+    assert not (tmp_path / "out").exists()

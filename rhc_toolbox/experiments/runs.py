@@ -1,11 +1,13 @@
 """The stored runs of studies: tasks, outcomes, the run folder, and what a report reads.
 
-A study's folder holds ``runs/<cell>/<i>.npz`` (the traces) and ``runs/<cell>/<i>.json``
-(the summary that marks a run done), and ``failed/`` with the traceback of each run that
-raised. :class:`RunStore` reads and writes them, each file atomically; :class:`CellRuns`
-and :class:`StudyResult` are what the runner (:mod:`rhc_toolbox.experiments.study`)
-hands the reports (:mod:`~rhc_toolbox.experiments.study_report`,
-:mod:`~rhc_toolbox.experiments.paper_report`), so neither report imports the runner.
+A study's folder holds ``study.json`` (which study the folder holds: its name, a hash of
+its resolved definition and whether it ran ``--quick``), ``runs/<cell>/<i>.npz`` (the
+traces) and ``runs/<cell>/<i>.json`` (the summary that marks a run done), and ``failed/``
+with the traceback of each run that raised. :class:`RunStore` reads and writes them, each
+file atomically; :class:`CellRuns` and :class:`StudyResult` are what the runner
+(:mod:`rhc_toolbox.experiments.study`) hands the reports
+(:mod:`~rhc_toolbox.experiments.study_report`, :mod:`~rhc_toolbox.experiments.paper_report`),
+so neither report imports the runner.
 """
 
 from __future__ import annotations
@@ -24,6 +26,9 @@ from rhc_toolbox.experiments.studyfile import Cell, StudySpec
 from rhc_toolbox.files import atomic_write
 
 Traces = dict[str, npt.NDArray[np.floating[Any]]]
+
+MARKER = "study.json"
+"""The file in a study folder that names the study it holds (:meth:`RunStore.marker`)."""
 
 
 @dataclass(frozen=True)
@@ -47,12 +52,43 @@ class RunOutcome:
 
 
 class RunStore:
-    """The folder of a study's runs: ``runs/<cell>/<i>.{npz,json}``, ``failed/``."""
+    """The folder of a study's runs: ``study.json``, ``runs/<cell>/<i>.{npz,json}``,
+    ``failed/``."""
 
     def __init__(self, root: Path) -> None:
         self.root = root
         self.runs = root / "runs"
         self.failed = root / "failed"
+        self.marker_path = root / MARKER
+
+    def marker(self) -> dict[str, Any] | None:
+        """The ``study.json`` of the folder: which study it holds, or None when the folder
+        has none (or it is not a JSON object)."""
+        try:
+            data = json.loads(self.marker_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        return data if isinstance(data, dict) else None
+
+    def write_marker(self, marker: dict[str, Any]) -> None:
+        """Write ``study.json`` atomically (the folder is created if need be)."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(marker, indent=1, sort_keys=True) + "\n"
+        atomic_write(self.marker_path, lambda f: f.write(text.encode()))
+
+    def stored_cells(self) -> list[str]:
+        """The cell folders below ``runs/`` that hold at least one run summary."""
+        if not self.runs.is_dir():
+            return []
+        return sorted(
+            p.name
+            for p in self.runs.iterdir()
+            if p.is_dir() and not p.name.startswith(".") and any(p.glob("[0-9]*.json"))
+        )
+
+    def holds_runs(self) -> bool:
+        """Whether ``runs/`` holds anything (done runs, or a staging file of one)."""
+        return self.runs.is_dir() and any(self.runs.iterdir())
 
     def _paths(self, cell: str, index: int) -> tuple[Path, Path]:
         folder = self.runs / cell

@@ -18,7 +18,15 @@ not done yet:
   and match the cell and seed, so a truncated file is recomputed. A run that raises is
   recorded under ``failed/`` with its traceback and the others carry on (the table
   marks the cell incomplete); ``resume`` skips every done run and recomputes nothing.
-  Ctrl-C cancels what is queued and leaves only complete runs.
+  Ctrl-C cancels what is queued, leaves only complete runs and says how many
+  (:class:`~rhc_toolbox.errors.StudyInterrupted`).
+- **One study per folder.** When a study starts, ``study.json`` records its name and a
+  hash of its resolved definition (:func:`definition_hash`: the cells and seeds); a
+  folder that holds another study, or this one with other cells or seed (a ``--quick``
+  study resumed without ``--quick``, an edited study file), is refused before anything
+  is written (:func:`check_folder`). A folder with runs but no ``study.json`` (from a
+  version before it) is continued only when all its runs are runs of this study.
+- **An unreachable scheduler** is one error after ``CONNECT_TIMEOUT_S`` seconds.
 
 Runs are stored by cell, not by study, so a ``paper`` study that includes ``table1``
 and ``fig8`` computes a cell they share once. Serial, local-parallel and dask
@@ -28,12 +36,15 @@ execution give bit-identical summaries (timings aside) and tables.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import functools
+import hashlib
 import json
 import os
 import shutil
+import signal
 import traceback
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -42,9 +53,10 @@ import numpy as np
 import numpy.typing as npt
 from tqdm import tqdm
 
-from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.errors import ScenarioError, StudyInterrupted
 from rhc_toolbox.experiments.paper_report import write_paper_report
 from rhc_toolbox.experiments.runs import (
+    MARKER,
     CellRuns,
     RunOutcome,
     RunStore,
@@ -114,42 +126,178 @@ def plan(spec: StudySpec, quick: bool) -> list[tuple[Cell, list[RunTask]]]:
     return out
 
 
+def _leave_ctrl_c_to_the_driver() -> None:
+    """Pool worker initializer: ignore SIGINT. A terminal's Ctrl-C reaches every process of
+    its group, and a worker interrupted while it holds the pool's queue can hang the
+    driver's shutdown; the driver stops the workers itself (:func:`_pool_outcomes`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _pool_outcomes(tasks: list[RunTask], workers: int, runner: Runner) -> Iterator[RunOutcome]:
     if workers == 1:
         yield from map(runner, tasks)
         return
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, initializer=_leave_ctrl_c_to_the_driver
+    )
     try:
         futures = [pool.submit(runner, t) for t in tasks]
         for future in concurrent.futures.as_completed(futures):
             yield future.result()
+    except BaseException:  # Ctrl-C, here or in the caller (GeneratorExit): stop the runs now
+        processes = getattr(pool, "_processes", None) or {}
+        for process in list(processes.values()):
+            process.terminate()  # the runs in flight are lost; the finished ones are saved
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _dask_outcomes(tasks: list[RunTask], scheduler: str, runner: Runner) -> Iterator[RunOutcome]:
+CONNECT_TIMEOUT_S = 5.0
+"""How long :func:`run_study` tries to reach a dask scheduler before it gives up (s)."""
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
+    """A ``distributed.Client`` connected to the scheduler at ``address``.
+
+    Raises
+    ------
+    ScenarioError
+        ``--scheduler``: dask.distributed is not installed, the address is malformed, or
+        no scheduler answered within ``timeout`` seconds (one line, no traceback).
+    """
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise ScenarioError(
             "--scheduler", 'needs dask.distributed: pip install -e ".[distributed]"'
         ) from None
-    client = Client(scheduler)
     try:
-        futures = client.map(runner, tasks, pure=False)
-        for future in as_completed(futures):
-            outcome: RunOutcome = future.result()
-            yield outcome
-    finally:
-        client.close()
+        return Client(address, timeout=timeout)
+    except (OSError, ValueError) as error:  # refused, timed out, unknown scheme, no port
+        reason = (str(error).splitlines() or [type(error).__name__])[0]
+        raise ScenarioError(
+            "--scheduler", f"cannot reach a dask scheduler at {address}: {reason}"
+        ) from None
+
+
+def _dask_outcomes(tasks: list[RunTask], client: Any, runner: Runner) -> Iterator[RunOutcome]:
+    from distributed import as_completed
+
+    futures = client.map(runner, tasks, pure=False)
+    for future in as_completed(futures):
+        outcome: RunOutcome = future.result()
+        yield outcome
 
 
 def _outcomes(
-    tasks: list[RunTask], workers: int, scheduler: str | None, runner: Runner
-) -> Iterator[RunOutcome]:
-    if scheduler:
-        return _dask_outcomes(tasks, scheduler, runner)
-    return _pool_outcomes(tasks, workers, runner)
+    tasks: list[RunTask], workers: int, client: Any | None, runner: Runner
+) -> Generator[RunOutcome, None, None]:
+    if not tasks:
+        return
+    if client is not None:
+        yield from _dask_outcomes(tasks, client, runner)
+    else:
+        yield from _pool_outcomes(tasks, workers, runner)
+
+
+def definition_hash(
+    plans: Mapping[str, Sequence[tuple[Cell, list[RunTask]]]], seeds: Mapping[str, int]
+) -> str:
+    """What the runs of a study folder are, as 16 hex digits: per study that carries runs
+    (the included ones of a ``paper`` study), its name, root seed and the keys of its
+    cells (the quick cells in ``--quick`` mode). The run counts are left out, so
+    ``--resume --runs N`` may extend a study."""
+    data = [
+        {"name": name, "seed": seeds[name], "cells": [cell.key for cell, _ in plan]}
+        for name, plan in plans.items()
+    ]
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _describe(name: str, definition: str, quick: bool) -> str:
+    return f"{name!r} ({'quick, ' if quick else ''}definition {definition[:8]})"
+
+
+def check_folder(
+    store: RunStore,
+    name: str,
+    definition: str,
+    quick: bool,
+    seeds: Mapping[str, int],
+    resume: bool,
+) -> None:
+    """Refuse a study folder that holds runs the study must not mix with its own.
+
+    Without ``resume`` a folder that holds a study (``study.json`` or runs) is refused.
+    With it, the folder's ``study.json`` must name the same study with the same
+    definition (:func:`definition_hash`). A folder with runs but no ``study.json``
+    (written before it was recorded) is continued only when every stored cell is a cell
+    of this study (``seeds``: cell key → the root seed of its study) and every readable
+    run summary has the seed this study gives it; ``study.json`` is then written.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the folder, the study it holds and this one.
+    """
+    root, has_marker = store.root, store.marker_path.exists()
+    if not has_marker and not store.holds_runs():
+        return
+    marker = store.marker()
+    held = marker.get("name") if marker else None
+    if not resume:
+        what = f"study {held!r}" if isinstance(held, str) else "study runs"
+        raise ScenarioError("--out", f"{root} already holds {what}; pass --resume to continue it")
+    if has_marker:
+        if (
+            marker is None
+            or not isinstance(held, str)
+            or not isinstance(marker.get("definition"), str)
+        ):
+            raise ScenarioError(
+                "--resume", f"{store.marker_path} does not name a study; use another --out"
+            )
+        old_quick = bool(marker.get("quick"))
+        if held == name and marker["definition"] == definition:
+            return
+        way = "with" if old_quick else "without"
+        why = (
+            ""
+            if held != name
+            else f": it ran {way} --quick; resume it {way} --quick or"
+            if old_quick != quick
+            else ": the study's cells or seed changed;"
+        )
+        raise ScenarioError(
+            "--resume",
+            f"{root} holds study {_describe(held, marker['definition'], old_quick)}, not "
+            f"{_describe(name, definition, quick)}{why or ';'} use another --out",
+        )
+    foreign = [cell for cell in store.stored_cells() if cell not in seeds]
+    mode = " in --quick mode" if quick else ""
+    if foreign:
+        raise ScenarioError(
+            "--resume",
+            f"{root} holds runs without {MARKER} (an older version's) of {len(foreign)} "
+            f"cell{'s' if len(foreign) > 1 else ''} not in {name!r}{mode} "
+            f"(e.g. runs/{foreign[0]}); use another --out",
+        )
+    for cell in store.stored_cells():
+        for path in sorted(store.runs.glob(f"{cell}/[0-9]*.json")):
+            try:
+                seed = json.loads(path.read_text(encoding="utf-8")).get("seed")
+                index = int(path.stem)
+            except (OSError, ValueError, AttributeError):
+                continue  # unreadable: not a done run, recomputed
+            if seed != run_seed(seeds[cell], cell, index):
+                raise ScenarioError(
+                    "--resume",
+                    f"{root} holds runs without {MARKER} (an older version's) with other "
+                    f"seeds than {name!r} gives them (e.g. runs/{cell}/{path.name}); "
+                    "use another --out",
+                )
 
 
 def collect(spec: StudySpec, root: Path, quick: bool) -> tuple[CellRuns, ...]:
@@ -188,6 +336,7 @@ def run_study(
     quick: bool = False,
     progress: bool = True,
     runner: Runner = execute,
+    connect_timeout: float = CONNECT_TIMEOUT_S,
 ) -> StudyResult:
     """Execute every run of a study that is not done yet, then write its report.
 
@@ -203,10 +352,13 @@ def run_study(
         Local processes (default: the study's ``workers``, else one per core; 1 runs
         in this process).
     scheduler
-        Address of a dask.distributed scheduler to run on instead.
+        Address of a dask.distributed scheduler to run on instead (reached within
+        ``connect_timeout`` seconds, else a :class:`~rhc_toolbox.errors.ScenarioError`).
     resume
         Continue a study in ``out``: done runs are skipped, nothing is recomputed.
-        Without it, a folder that already holds runs is an error.
+        Without it, a folder that already holds a study is an error; with it, a folder
+        that holds another study (or this study with other cells or seed) is one
+        (:func:`check_folder`).
     quick
         The study's ``[quick]`` mode (few runs, a shortened scenario).
     progress
@@ -214,47 +366,104 @@ def run_study(
     runner
         The function that executes one :class:`RunTask` (the default builds the loop;
         tests inject failures through it). Must be picklable for pools and dask.
+    connect_timeout
+        Seconds to reach the ``scheduler`` before giving up (the ``distributed.Client``
+        timeout, which also bounds its reconnection attempts).
+
+    Raises
+    ------
+    ScenarioError
+        Bad arguments, a folder that holds another study, an unreachable scheduler;
+        nothing is written then.
+    StudyInterrupted
+        Ctrl-C (a :class:`KeyboardInterrupt`): the finished runs are kept for ``resume``;
+        it says how many.
     """
     if not isinstance(spec, StudySpec):
         spec = read_study(spec)
     if runs is not None and runs < 1:
         raise ScenarioError("--runs", f"must be ≥ 1 (got {runs})")
-    root = Path(out)
-    store = RunStore(root)
-    if store.runs.exists() and any(store.runs.iterdir()) and not resume:
-        raise ScenarioError(
-            "--out", f"{root} already holds study runs; pass --resume to continue it"
-        )
     if workers is not None and workers < 1:
         raise ScenarioError("--workers", f"must be ≥ 1 (got {workers})")
+    root = Path(out)
+    store = RunStore(root)
     studies = [_with_runs(s, runs, quick) if runs else s for s in _studies(spec)]
-    clean_staging(root)
+    plans = {study.name: plan(study, quick) for study in studies}
+    seeds: dict[str, int] = {}  # cell key → the root seed of the (first) study that has it
+    for study in studies:
+        for cell, _ in plans[study.name]:
+            seeds.setdefault(cell.key, study.seed)
+    definition = definition_hash(plans, {s.name: s.seed for s in studies})
+    check_folder(store, spec.name, definition, quick, seeds, resume)
+    client = connect(scheduler, connect_timeout) if scheduler else None
+    try:
+        return _run(
+            spec, studies, plans, store, definition, workers, client, quick, progress, runner
+        )
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run(
+    spec: StudySpec,
+    studies: list[StudySpec],
+    plans: Mapping[str, list[tuple[Cell, list[RunTask]]]],
+    store: RunStore,
+    definition: str,
+    workers: int | None,
+    client: Any | None,
+    quick: bool,
+    progress: bool,
+    runner: Runner,
+) -> StudyResult:
+    """Execute the pending runs of a checked study folder, then write its report."""
+    root = store.root
     n_workers = workers or spec.workers or os.cpu_count() or 1
     pending: dict[tuple[str, int], RunTask] = {}
+    planned: set[tuple[str, int]] = set()
     serial: set[tuple[str, int]] = set()  # tasks of studies that time things (workers = 1)
     for study in studies:
-        for _, tasks in plan(study, quick):
+        for _, tasks in plans[study.name]:
             for t in tasks:
                 key = (t.cell, t.index)
-                if key not in pending and store.load(t.cell, t.index, t.seed) is None:
+                if key not in planned and store.load(t.cell, t.index, t.seed) is None:
                     pending[key] = t
-                    if study.workers == 1 and workers is None and not scheduler:
-                        serial.add((t.cell, t.index))
+                    if study.workers == 1 and workers is None and client is None:
+                        serial.add(key)
+                planned.add(key)
+    clean_staging(root)
+    store.write_marker(
+        {
+            "name": spec.name,
+            "definition": definition,
+            "quick": quick,
+            "report": spec.report,
+            "runs_per_cell": {s.name: s.run_count(quick) for s in studies},
+            "cells": list(dict.fromkeys(cell.key for p in plans.values() for cell, _ in p)),
+        }
+    )
     parallel = [t for key, t in pending.items() if key not in serial]
     alone = [pending[key] for key in pending if key in serial]
-    failed = 0
+    failed = saved = 0
     bar = tqdm(total=len(pending), desc=f"study {spec.name}", unit="run", disable=not progress)
     try:
-        for batch, count in ((parallel, n_workers), (alone, 1)):
-            for outcome in _outcomes(batch, count, scheduler, runner):
-                store.save(outcome)
-                failed += outcome.summary is None
-                bar.update()
-    finally:
-        bar.close()
-    todo = list(pending.values())
-    result = StudyResult(spec, root, quick, collect_all(studies, root, quick), len(todo), failed)
-    write_report(result, studies)
+        try:
+            for batch, count in ((parallel, n_workers), (alone, 1)):
+                with contextlib.closing(_outcomes(batch, count, client, runner)) as outcomes:
+                    for outcome in outcomes:
+                        store.save(outcome)
+                        failed += outcome.summary is None
+                        saved += outcome.summary is not None
+                        bar.update()
+        finally:
+            bar.close()
+        result = StudyResult(
+            spec, root, quick, collect_all(studies, root, quick), len(pending), failed
+        )
+        write_report(result, studies)
+    except KeyboardInterrupt:  # the finished runs stay for --resume
+        raise StudyInterrupted(str(root), len(planned) - len(pending) + saved) from None
     return result
 
 
