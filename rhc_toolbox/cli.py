@@ -72,11 +72,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_summarize(args: argparse.Namespace) -> int:
-    from rhc_toolbox.experiments.report import aggregate, load_summaries, markdown_table
+    from rhc_toolbox.experiments.report import (
+        aggregate,
+        find_summaries,
+        markdown_table,
+        quick_studies,
+        read_summaries,
+    )
 
-    summaries = load_summaries(args.paths)
+    found = find_summaries(args.paths)
+    summaries, skipped = read_summaries(found)
+    for path, reason in skipped:
+        print(f"rhc-toolbox: warning: skipped {path}: {reason}", file=sys.stderr)
     if not summaries:
-        raise ScenarioError("paths", f"no summary.json found below {', '.join(args.paths)}")
+        unread = f" ({len(skipped)} skipped)" if skipped else ""
+        raise ScenarioError(
+            "paths",
+            "no run summary (summary.json, or a study's runs/<cell>/<i>.json) found below "
+            f"{', '.join(args.paths)}{unread}",
+        )
+    for root, name in quick_studies(found):
+        print(f"> {root} holds the --quick study {name}: a smoke test, not its results.\n")
     print(markdown_table(aggregate(summaries)))
     return 0
 
@@ -218,9 +234,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
 
     summ = sub.add_parser(
-        "summarize", help="aggregate summary.json files of many runs into a table per solver"
+        "summarize",
+        help="aggregate the summaries of many runs (run and study folders) into a table per cell",
     )
-    summ.add_argument("paths", nargs="+", help="run folders, parent folders or summary.json files")
+    summ.add_argument(
+        "paths", nargs="+", help="run folders, study folders, parent folders or summary files"
+    )
     summ.set_defaults(func=_cmd_summarize)
 
     comp = sub.add_parser(

@@ -63,3 +63,11 @@ class StudyInterrupted(KeyboardInterrupt):
         super().__init__(
             f"{kept} run{'' if kept == 1 else 's'} kept in {root}; continue with --resume"
         )
+
+
+class SummaryWarning(UserWarning):
+    """A file that looks like a run summary could not be read or is not one: skipped.
+
+    Issued by :func:`rhc_toolbox.experiments.report.load_summaries`, one per file; the
+    message names the file and what is wrong with it (truncated JSON, missing keys).
+    """

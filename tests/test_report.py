@@ -80,3 +80,71 @@ def test_real_runs_of_two_cells_get_two_hashes() -> None:
     assert a["config_hash"] == b["config_hash"] != c["config_hash"]
     assert a["solver_options"]["generations"] == 50 and c["solver_options"]["generations"] == 3
     assert len(aggregate([a, b, c])) == 2
+
+
+def test_summary_problem_names_what_is_missing_or_of_the_wrong_kind() -> None:
+    from rhc_toolbox.experiments.report import summary_problem
+
+    good = fake("pso", 0, [0, 0, 0], 0.1)
+    assert summary_problem(good) is None
+    assert summary_problem({**good, "min_distance": None}) is None  # one vehicle: no pairs
+    assert summary_problem([good]) == "a JSON list, not an object"
+    missing = {k: v for k, v in good.items() if k not in ("seed", "steady_error")}
+    assert summary_problem(missing) == "missing seed, steady_error"
+    wrong = {**good, "steady_error": "0.1", "solve_time_ms": {"p95": 1.0}, "seed": True}
+    assert summary_problem(wrong) == "wrong kind of seed, steady_error, solve_time_ms"
+
+
+def test_read_summaries_skips_bad_files_and_load_summaries_warns(tmp_path: Path) -> None:
+    from rhc_toolbox.errors import SummaryWarning
+    from rhc_toolbox.experiments.report import load_summaries, read_summaries
+
+    for name, text in {
+        "good": json.dumps(fake("pso", 0, [0, 1, 0], 0.1)),
+        "cut": json.dumps(fake("pso", 1, [0, 1, 0], 0.1))[:30],
+        "other": '{"name": "not a run"}',
+        "binary": "",
+    }.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(text)
+    (tmp_path / "binary" / "summary.json").write_bytes(b"\xff\xfe\x00")
+    summaries, skipped = read_summaries([tmp_path])
+    assert [s["seed"] for s in summaries] == [0]
+    reasons = {path.parent.name: reason for path, reason in skipped}
+    assert reasons["binary"] == "not readable (UnicodeDecodeError)"
+    assert reasons["cut"].startswith("not valid JSON, truncated? (")
+    assert reasons["other"].startswith("not a run summary (missing solver, seed, ")
+    with pytest.warns(SummaryWarning) as record:
+        assert len(load_summaries([tmp_path])) == 1
+    assert [str(w.message).split(":")[0] for w in record] == [
+        f"skipped {tmp_path / name / 'summary.json'}" for name in ("binary", "cut", "other")
+    ]
+
+
+def test_find_summaries_sees_study_runs_in_their_table_order(tmp_path: Path) -> None:
+    from rhc_toolbox.experiments.report import find_summaries
+
+    study = tmp_path / "study"
+    cells = ["b" * 16, "a" * 16]  # the study's table order, not the folders' name order
+    for cell in cells:
+        (study / "runs" / cell).mkdir(parents=True)
+        for i in (0, 2, 10):
+            (study / "runs" / cell / f"{i}.json").write_text("{}")
+        (study / "runs" / cell / ".0.json.tmp1234").write_text("{")  # a writer's staging
+    (study / "study.json").write_text(json.dumps({"name": "s", "cells": cells}))
+    (study / "runs" / "notacell").mkdir()
+    (study / "runs" / "notacell" / "0.json").write_text("{}")
+    (study / "options.json").write_text("{}")
+    (tmp_path / "single").mkdir()
+    (tmp_path / "single" / "summary.json").write_text("{}")
+    found = [p.relative_to(tmp_path).as_posix() for p in find_summaries([tmp_path, study])]
+    assert found == [
+        "single/summary.json",
+        *[f"study/runs/{cell}/{i}.json" for cell in cells for i in (0, 2, 10)],
+    ]
+
+
+def test_aggregate_without_distances_gives_nan() -> None:
+    rows = aggregate([{**fake("pso", 0, [0, 0, 0], 0.1), "min_distance": None}])
+    assert rows[0].min_distance != rows[0].min_distance
+    assert "| nan |" in markdown_table(rows)

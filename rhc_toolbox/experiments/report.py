@@ -1,5 +1,11 @@
 """Aggregate ``summary.json`` files of many runs into a Table 1-style comparison.
 
+The summaries are those of single runs (``summary.json``, written by ``rhc-toolbox run``)
+and those of study runs (``runs/<cell>/<i>.json`` in a study folder), found below the
+folders given, in any mix. A file that is not valid JSON (truncated) or not a run summary
+(:data:`REQUIRED_KEYS` missing or of the wrong kind) is skipped with one
+:class:`~rhc_toolbox.errors.SummaryWarning` naming it; it never aborts the table.
+
 Runs are grouped by study cell — the ``config_hash`` of their summary (the resolved
 scenario without the seed, with the backend and estimator that ran and their options
 in force) — so two cells are never merged into one row, even when they share a solver.
@@ -16,6 +22,9 @@ the median per-vehicle solve time.
 from __future__ import annotations
 
 import json
+import math
+import re
+import warnings
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -25,9 +34,26 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rhc_toolbox.errors import SummaryWarning
+from rhc_toolbox.experiments.runs import RunStore
 from rhc_toolbox.sim.metrics import success_rate
 
 FloatArray = npt.NDArray[np.float64]
+
+REQUIRED_KEYS = (
+    "solver",
+    "seed",
+    "collisions_per_window",
+    "collision_events",
+    "steady_error",
+    "mean_error",
+    "min_distance",
+    "solve_time_ms",
+)
+"""The entries of a run summary the table reads; a JSON file without them is skipped."""
+
+_STUDY_RUN = re.compile(r"[0-9]+\.json")
+_CELL = re.compile(r"[0-9a-f]{16}")
 
 
 @dataclass(frozen=True)
@@ -54,15 +80,83 @@ class SolverRow:
     median_solve_ms: float
 
 
+def is_study_run(path: Path) -> bool:
+    """Whether ``path`` is the summary of a study run: ``runs/<cell>/<i>.json``."""
+    return (
+        _STUDY_RUN.fullmatch(path.name) is not None
+        and _CELL.fullmatch(path.parent.name) is not None
+        and path.parent.parent.name == "runs"
+    )
+
+
 def find_summaries(paths: Iterable[str | Path]) -> list[Path]:
-    """``summary.json`` files given directly or found below the given folders."""
-    found: list[Path] = []
+    """Run summaries given directly or found below the given folders: ``summary.json``
+    files and study runs (``runs/<cell>/<i>.json``), each once. Below a folder, in path
+    order, a study's runs in the order of its table (the cells as its ``study.json``
+    lists them, then the run index)."""
+    found: dict[Path, None] = {}
+    ranks: dict[Path, dict[str, int]] = {}
+
+    def order(p: Path) -> tuple[str, int, int, str, int]:
+        if not is_study_run(p):
+            return (str(p.parent), 0, 0, p.name, 0)
+        root = p.parents[2]
+        if root not in ranks:
+            cells = (RunStore(root).marker() or {}).get("cells")
+            ranks[root] = {c: i for i, c in enumerate(cells)} if isinstance(cells, list) else {}
+        rank = ranks[root].get(p.parent.name, len(ranks[root]))
+        return (str(root), 1, rank, p.parent.name, int(p.stem))
+
     for path in map(Path, paths):
         if path.is_file():
-            found.append(path)
-        else:
-            found.extend(sorted(path.rglob("summary.json")))
-    return found
+            found.setdefault(path)
+            continue
+        below = [
+            p
+            for p in path.rglob("*.json")
+            if not p.name.startswith(".") and (p.name == "summary.json" or is_study_run(p))
+        ]
+        for p in sorted(below, key=order):
+            found.setdefault(p)
+    return list(found)
+
+
+def quick_studies(paths: Iterable[Path]) -> list[tuple[Path, str]]:
+    """The study folders (and study names) of the study runs among ``paths`` whose
+    ``study.json`` says they were run ``--quick``."""
+    out: dict[Path, str] = {}
+    for root in {p.parent.parent.parent for p in paths if is_study_run(p)}:
+        marker = RunStore(root).marker()
+        if marker and marker.get("quick"):
+            out[root] = str(marker.get("name", "?"))
+    return sorted(out.items())
+
+
+def summary_problem(data: object) -> str | None:
+    """What keeps parsed JSON from being a run summary the table can read, or None."""
+    if not isinstance(data, dict):
+        return f"a JSON {type(data).__name__}, not an object"
+    missing = [k for k in REQUIRED_KEYS if k not in data]
+    if missing:
+        return f"missing {', '.join(missing)}"
+
+    def number(value: object) -> bool:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+
+    checks = {
+        "solver": isinstance(data["solver"], str),
+        "seed": isinstance(data["seed"], int) and not isinstance(data["seed"], bool),
+        "collisions_per_window": isinstance(data["collisions_per_window"], list)
+        and all(isinstance(w, int | float) for w in data["collisions_per_window"]),
+        "collision_events": isinstance(data["collision_events"], list),
+        "steady_error": number(data["steady_error"]),
+        "mean_error": number(data["mean_error"]),
+        "min_distance": data["min_distance"] is None or number(data["min_distance"]),
+        "solve_time_ms": isinstance(data["solve_time_ms"], dict)
+        and number(data["solve_time_ms"].get("median")),
+    }
+    wrong = [k for k, ok in checks.items() if not ok]
+    return f"wrong kind of {', '.join(wrong)}" if wrong else None
 
 
 def _cell_settings(summary: dict[str, Any]) -> dict[str, Any]:
@@ -122,7 +216,7 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
                 steady_error=float(np.mean([run["steady_error"] for run in runs])),
                 current_rmse=_mean_current_rmse(runs),
                 mean_error=float(np.mean([run["mean_error"] for run in runs])),
-                min_distance=float(min(run["min_distance"] for run in runs)),
+                min_distance=_min_distance(runs),
                 collision_events=sum(len(run["collision_events"]) for run in runs),
                 median_solve_ms=float(np.median([run["solve_time_ms"]["median"] for run in runs])),
             )
@@ -138,6 +232,12 @@ def corner_collisions(summaries: Sequence[dict[str, Any]]) -> tuple[FloatArray, 
     return per_run, sum(len(w) for w in windows)
 
 
+def _min_distance(runs: Sequence[dict[str, Any]]) -> float:
+    """The smallest distance of any run (NaN when no run has one, e.g. one vehicle)."""
+    values = [run["min_distance"] for run in runs if run["min_distance"] is not None]
+    return float(min(values)) if values else math.nan
+
+
 def _mean_current_rmse(runs: Sequence[dict[str, Any]]) -> float | None:
     """Mean over runs of each run's mean current RMSE; ``None`` when a run lacks it."""
     values = [run.get("current_rmse", {}).get("mean") for run in runs]
@@ -146,9 +246,38 @@ def _mean_current_rmse(runs: Sequence[dict[str, Any]]) -> float | None:
     return float(np.mean(values))
 
 
+def read_summaries(
+    paths: Iterable[str | Path],
+) -> tuple[list[dict[str, Any]], list[tuple[Path, str]]]:
+    """Every run summary below ``paths`` (:func:`find_summaries`), and the files skipped
+    with the reason: not readable, not valid JSON (e.g. truncated), not a run summary
+    (:func:`summary_problem`)."""
+    summaries: list[dict[str, Any]] = []
+    skipped: list[tuple[Path, str]] = []
+    for path in find_summaries(paths):
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError) as error:
+            skipped.append((path, f"not readable ({error.__class__.__name__})"))
+            continue
+        except json.JSONDecodeError as error:
+            skipped.append((path, f"not valid JSON, truncated? ({error})"))
+            continue
+        problem = summary_problem(data)
+        if problem:
+            skipped.append((path, f"not a run summary ({problem})"))
+        else:
+            summaries.append(data)
+    return summaries, skipped
+
+
 def load_summaries(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
-    """Read every ``summary.json`` below ``paths``."""
-    return [json.loads(p.read_text(encoding="utf-8")) for p in find_summaries(paths)]
+    """Every run summary below ``paths``; each file skipped (:func:`read_summaries`) is
+    named in a :class:`~rhc_toolbox.errors.SummaryWarning`."""
+    summaries, skipped = read_summaries(paths)
+    for path, reason in skipped:
+        warnings.warn(f"skipped {path}: {reason}", SummaryWarning, stacklevel=2)
+    return summaries
 
 
 def markdown_table(rows: Sequence[SolverRow]) -> str:
