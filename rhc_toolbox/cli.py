@@ -181,7 +181,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     )
     incomplete = [c for c in result.cells if not c.complete]
     print(
-        f"study {result.spec.name}: {len(result.cells)} cells, "
+        f"study {result.spec.name}{' (quick)' if result.quick else ''}: {len(result.cells)} cells, "
         f"{result.computed} runs computed, {result.failed} failed, "
         f"{len(incomplete)} cells incomplete"
     )

@@ -1,5 +1,6 @@
 """Studies: grids from TOML, seeds keyed by cell and run, serial = pool = dask, resume,
-failures, truncated files, bootstrap intervals, bad study files, the folder's study.json."""
+failures, truncated files, bootstrap intervals, bad study files, the folder's study.json,
+quick mode in the outputs."""
 
 from __future__ import annotations
 
@@ -230,12 +231,19 @@ def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path)
     report = (tmp_path / "report.md").read_text()
     for heading in ("Table 1", "Fig. 8", "Ablation", "Fig. 9", "Figs. 6, 7 and 10"):
         assert heading in report
+    # quick mode says so: title, a line under it, every section; each study's table too
+    assert report.startswith("# paper (quick): a smoke test of the report, not the paper's")
+    assert "\n**Quick mode** (`--quick`): every included study ran its `[quick]`" in report
+    headings = [line for line in report.splitlines() if line.startswith("## ")]
+    assert len(headings) == 5 and all(h.endswith(" (quick)") for h in headings)
+    for name in ("table1", "fig8", "ablation", "fig9"):
+        assert (tmp_path / name / "table.md").read_text().startswith(f"# {name} (quick)\n")
     for figure in ("fig8/fig8.png", "fig9/fig9.png", "fig6_smc_pso.png", "fig10_pso.png"):
         assert (tmp_path / figure).stat().st_size > 1000
     assert "re-simulated bit for bit" in report
     # table1 and fig8 share the smc-pso cell at 0.4 m/s: computed once, labelled by each
     fig8 = (tmp_path / "fig8" / "table.md").read_text()
-    assert "solver.generations" in fig8.splitlines()[2]
+    assert "solver.generations" in next(line for line in fig8.splitlines() if line[:1] == "|")
     assert fig8.count("| smc-pso | 50 |") == 1
     assert "current.speed" in (tmp_path / "table1" / "table.md").read_text()
 
@@ -321,3 +329,22 @@ def test_an_unreachable_scheduler_is_a_scenario_error_and_writes_nothing(tmp_pat
         )
     assert time.monotonic() - start < 5
     assert not (tmp_path / "out").exists()
+
+
+def test_quick_figures_say_quick(serial: Path, tmp_path: Path) -> None:
+    from rhc_toolbox.experiments.study_report import error_band_figure
+    from rhc_toolbox.plots.style import mark_titles, new_figure
+
+    quick = run_study(study_from_dict(TINY), tmp_path / "q", quick=True, workers=1, progress=False)
+    assert error_band_figure(quick, quick.cells).axes[0].get_title() == (
+        "tiny: mean formation error over runs (quick)"
+    )
+    full = run_study(study_from_dict(TINY), serial, resume=True, workers=1, progress=False)
+    assert error_band_figure(full, full.cells).axes[0].get_title().endswith("over runs")
+    fig = new_figure()
+    fig.add_subplot().set_title("distances")
+    fig.add_subplot()
+    assert [ax.get_title() for ax in mark_titles(fig, " (quick)").axes] == [
+        "distances (quick)",
+        "(quick)",
+    ]

@@ -7,7 +7,8 @@ intervals, beside the paper's), Fig. 8 (mean e(t) over runs; the ordering as mea
 the ablation of SMC-PSO's parts, Fig. 9 (solve time vs M), and Figs. 6, 7 and 10 from
 the best run (lowest steady error) of each method at 0.4 m/s — re-simulated from its
 stored seed, which reproduces it bit for bit — and a list of which of the paper's
-claims we reproduce and which we do not.
+claims we reproduce and which we do not. A ``--quick`` study says so in the title, in a
+line under it, in every section heading and in the figures' titles.
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ from typing import Any
 import numpy as np
 
 from rhc_toolbox.experiments.runs import CellRuns, StudyResult
+from rhc_toolbox.experiments.study_report import QUICK
 from rhc_toolbox.experiments.tables import PAPER_TABLE1, format_value, interval
 from rhc_toolbox.files import atomic_write
 from rhc_toolbox.plots.runs import plot_distances, plot_trajectories
-from rhc_toolbox.plots.style import save_png
+from rhc_toolbox.plots.style import mark_titles, save_png
 from rhc_toolbox.sim.loop import simulate
 
 METHODS = ("pso", "rhpso", "smc-pso")
@@ -194,7 +196,7 @@ def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> 
             f"fig10_{stem}.png": plot_distances(run),
         }
         for name, fig in figures.items():
-            save_png(fig, root / name, dpi=120)
+            save_png(mark_titles(fig, QUICK) if result.quick else fig, root / name, dpi=120)
         same = math.isclose(run.summary()["steady_error"], best["steady_error"], rel_tol=1e-12)
         lines.append(
             f"**{method}**, seed {best['seed']} (steady_error {best['steady_error']:.3f}, "
@@ -208,9 +210,20 @@ def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> 
 def write_paper_report(result: StudyResult, outputs: Mapping[str, Mapping[str, Any]]) -> None:
     """``report.md`` in the study folder."""
     root = result.root
-    lines = [
-        f"# {result.spec.name}: the paper's results reproduced with rhc_toolbox",
-        "",
+    title = (
+        f"# {result.spec.name}{QUICK}: a smoke test of the report, not the paper's results"
+        if result.quick
+        else f"# {result.spec.name}: the paper's results reproduced with rhc_toolbox"
+    )
+    lines = [title, ""]
+    if result.quick:
+        lines += [
+            "**Quick mode** (`--quick`): every included study ran its `[quick]` settings "
+            "(few runs of a shortened scenario); the numbers and verdicts below show that "
+            "the pipeline works, not what the paper's methods achieve.",
+            "",
+        ]
+    lines += [
         f"{sum(len(c.summaries) for c in result.cells)} runs in "
         f"{len(result.cells)} cells{' (quick mode)' if result.quick else ''}; "
         f"{result.computed} computed by this invocation, {result.failed} failed. "
@@ -232,5 +245,7 @@ def write_paper_report(result: StudyResult, outputs: Mapping[str, Mapping[str, A
         lines += best_run_figures(result, list(outputs["table1"]["cells"]), root)
     mean = np.mean([len(c.summaries) for c in result.cells]) if result.cells else 0
     lines += ["", f"_Mean runs per cell: {mean:.1f}._", ""]
+    if result.quick:
+        lines = [f"{line}{QUICK}" if line.startswith("## ") else line for line in lines]
     text = "\n".join(lines)
     atomic_write(root / "report.md", lambda f: f.write(text.encode()))

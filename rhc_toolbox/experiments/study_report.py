@@ -7,7 +7,9 @@ with a percentile-bootstrap 95 % interval over runs, the mean steady error with 
 interval, the mean error, the smallest distance, the collision events and, with an
 estimator other than truth, the current RMSE. Timings (which differ between
 executions) go to ``timing.csv`` only, so ``table.csv`` is identical whichever way the
-runs were executed.
+runs were executed. Every table has a ``mode`` column (``quick`` or ``full``); in
+``--quick`` mode the Markdown tables' titles, a line under them (:func:`quick_note`) and
+the figures' titles say so too.
 
 Reports by kind: ``table`` (Table 1, ablations, estimators), ``timeseries`` (Fig. 8:
 mean e(t) with a 10–90 % band over runs), ``timing`` (Fig. 9: per-vehicle solve time
@@ -34,10 +36,29 @@ from rhc_toolbox.experiments.studyfile import StudySpec
 from rhc_toolbox.experiments.tables import bootstrap_interval, format_value, interval
 from rhc_toolbox.files import atomic_write, atomic_write_csv
 from rhc_toolbox.plots.studies import plot_error_bands, plot_scaling, plot_solve_times
-from rhc_toolbox.plots.style import save_png
+from rhc_toolbox.plots.style import mark_titles, save_png
 from rhc_toolbox.sim.metrics import success_rate
 
 FloatArray = npt.NDArray[np.float64]
+
+QUICK = " (quick)"
+"""What the titles of a ``--quick`` study's tables and figures end with."""
+
+
+def quick_note(study: StudySpec) -> str:
+    """The line under the title of a ``--quick`` study's tables: what quick mode ran."""
+    runs = study.run_count(True)
+    settings = ", ".join(f"{k} = {v}" for k, v in study.quick_set.items())
+    return (
+        f"**Quick mode** (`--quick`): {runs} run{'' if runs == 1 else 's'} per cell"
+        + (f", {settings}" if settings else "")
+        + ". A smoke test of the study, not its results."
+    )
+
+
+def _heading(study: StudySpec, quick: bool) -> str:
+    """A Markdown table's title (and, in quick mode, the note under it)."""
+    return f"# {study.name}{QUICK}\n\n{quick_note(study)}" if quick else f"# {study.name}"
 
 
 def cell_row(cell_runs: CellRuns) -> dict[str, Any]:
@@ -138,7 +159,8 @@ def error_band_figure(
         traces = [result.store.traces(cell_runs.cell.key, i) for i in cell_runs.indices]
         series[cell_runs.cell.title] = (traces[0]["time"], np.stack([t["errors"] for t in traces]))
     name = title or result.spec.name
-    return plot_error_bands(series, title=f"{name}: mean formation error over runs")
+    quick = QUICK if result.quick else ""
+    return plot_error_bands(series, title=f"{name}: mean formation error over runs{quick}")
 
 
 def timing_series(rows: Sequence[dict[str, Any]]) -> dict[str, dict[int, dict[str, float]]]:
@@ -154,10 +176,11 @@ def timing_series(rows: Sequence[dict[str, Any]]) -> dict[str, dict[int, dict[st
     return out
 
 
-def timing_figure(rows: Sequence[dict[str, Any]]) -> Figure:
+def timing_figure(rows: Sequence[dict[str, Any]], title: str | None = None) -> Figure:
     """Fig. 9: per-vehicle solve time vs horizon per backend, components dashed
-    (:func:`rhc_toolbox.plots.studies.plot_solve_times` on the timing rows)."""
-    return plot_solve_times(timing_series(rows))
+    (:func:`rhc_toolbox.plots.studies.plot_solve_times` on the timing rows; ``title``
+    as it takes it)."""
+    return plot_solve_times(timing_series(rows), title=title)
 
 
 def axes_of(study: StudySpec) -> list[str]:
@@ -166,7 +189,8 @@ def axes_of(study: StudySpec) -> list[str]:
 
 
 def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> dict[str, Any]:
-    """``table.csv``, ``table.md``, ``timing.csv`` and the study's figure into ``folder``."""
+    """``table.csv``, ``table.md``, ``timing.csv`` and the study's figure into ``folder``
+    (each marked quick for a ``--quick`` study)."""
     folder.mkdir(parents=True, exist_ok=True)
     stored = {c.cell.key: c for c in result.cells}
     # a cell shared with another study keeps this study's own label (its axes)
@@ -175,11 +199,13 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
         for own in study.cells(result.quick)
         if own.key in stored
     ]
-    rows = [cell_row(c) for c in cells]
-    timing = [timing_row(c) for c in cells]
+    mode = {"mode": "quick" if result.quick else "full"}
+    rows = [{**cell_row(c), **mode} for c in cells]
+    timing = [{**timing_row(c), **mode} for c in cells]
     _csv(rows, folder / "table.csv")
     _csv(timing, folder / "timing.csv")
-    text = f"# {study.name}\n\n{markdown(rows, axes_of(study))}\n"
+    heading = _heading(study, result.quick)
+    text = f"{heading}\n\n{markdown(rows, axes_of(study))}\n"
     atomic_write(folder / "table.md", lambda f: f.write(text.encode()))
     out: dict[str, Any] = {"rows": rows, "timing": timing, "cells": cells, "figure": None}
     if study.report == "timeseries":
@@ -187,15 +213,15 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
         save_png(error_band_figure(result, cells, study.name), out["figure"], dpi=120)
     elif study.report == "timing":
         out["figure"] = folder / f"{study.name}.png"
-        save_png(timing_figure(timing), out["figure"], dpi=120)
+        fig = timing_figure(timing)
+        save_png(mark_titles(fig, QUICK) if result.quick else fig, out["figure"], dpi=120)
     elif study.report == "scaling":
         out["figure"] = folder / f"{study.name}.png"
         scaling = scaling_markdown(rows, timing)
-        atomic_write(
-            folder / "scaling.md", lambda f: f.write(f"# {study.name}\n\n{scaling}\n".encode())
-        )
+        atomic_write(folder / "scaling.md", lambda f: f.write(f"{heading}\n\n{scaling}\n".encode()))
         n = [t["vehicles"] for t in timing]
-        fig = plot_scaling(n, [t["step_wall_ms"] for t in timing], title=f"{study.name}: smc-pso")
+        name = f"{study.name}: smc-pso{QUICK if result.quick else ''}"
+        fig = plot_scaling(n, [t["step_wall_ms"] for t in timing], title=name)
         save_png(fig, out["figure"], dpi=120)
     return out
 

@@ -75,3 +75,11 @@ def mark_times(ax: Axes, times: Iterable[float] = CORNERS) -> None:
     """Dotted vertical lines at ``times`` (the corners by default)."""
     for t in times:
         ax.axvline(t, color="0.7", lw=0.8, ls=":")
+
+
+def mark_titles(fig: Figure, suffix: str) -> Figure:
+    """Append ``suffix`` to the title of every axes of ``fig`` (it becomes the title of
+    an axes without one), e.g. ``" (quick)"`` on the figures of a ``--quick`` study."""
+    for ax in fig.axes:
+        ax.set_title(f"{ax.get_title()}{suffix}" if ax.get_title() else suffix.strip())
+    return fig
