@@ -1,10 +1,12 @@
 """Studies: grids from TOML, seeds keyed by cell and run, serial = pool = dask, resume,
 failures, truncated files, bootstrap intervals, bad study files, the folder's study.json,
-quick mode in the outputs."""
+quick mode in the outputs, the paper report's p95 sentence."""
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -238,6 +240,11 @@ def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path)
     assert len(headings) == 5 and all(h.endswith(" (quick)") for h in headings)
     for name in ("table1", "fig8", "ablation", "fig9"):
         assert (tmp_path / name / "table.md").read_text().startswith(f"# {name} (quick)\n")
+    # the p95 sentence follows what was measured (20 timing cells)
+    with (tmp_path / "fig9" / "timing.csv").open() as handle:
+        p95 = [float(row["solve_p95_ms"]) for row in csv.DictReader(handle)]
+    expected = "Every p95 is below δt = 200 ms" if max(p95) < 200 else "cells is not below δt"
+    assert len(p95) == 20 and expected in report
     for figure in ("fig8/fig8.png", "fig9/fig9.png", "fig6_smc_pso.png", "fig10_pso.png"):
         assert (tmp_path / figure).stat().st_size > 1000
     assert "re-simulated bit for bit" in report
@@ -329,6 +336,28 @@ def test_an_unreachable_scheduler_is_a_scenario_error_and_writes_nothing(tmp_pat
         )
     assert time.monotonic() - start < 5
     assert not (tmp_path / "out").exists()
+
+
+def test_p95_sentence_says_below_dt_only_when_every_p95_is() -> None:
+    from rhc_toolbox.experiments.paper_report import p95_sentence
+
+    def row(cell: str, solver: str, horizon: int, p95: float) -> dict[str, Any]:
+        return {"cell": cell, "solver": solver, "horizon": horizon, "solve_p95_ms": p95}
+
+    dt = {"a": 200.0, "b": 200.0, "c": 200.0}
+    below = [row("a", "pso", 10, 12.5), row("b", "ipopt", 30, 199.0), row("c", "pso", 30, math.nan)]
+    assert p95_sentence(below, dt) == (
+        "Every p95 is below δt = 200 ms (largest 199.00 ms, ipopt at M = 30), as the paper says."
+    )
+    over = [row("a", "pso", 10, 12.5), row("b", "ipopt", 30, 250.0), row("c", "smc-pso", 30, 201.5)]
+    assert p95_sentence(over, dt) == (
+        "The p95 of 2 of 3 cells is not below δt = 200 ms, unlike what the paper says: "
+        "ipopt at M = 30 by 50.00 ms (250.00 ms); smc-pso at M = 30 by 1.50 ms (201.50 ms)."
+    )
+    mixed = p95_sentence([row("a", "pso", 10, 150.0)], {"a": 100.0})
+    assert mixed is not None and mixed.startswith("The p95 of 1 of 1 cells is not below δt = 100")
+    assert p95_sentence([row("c", "pso", 30, math.nan)], dt) is None
+    assert p95_sentence([], dt) is None
 
 
 def test_quick_figures_say_quick(serial: Path, tmp_path: Path) -> None:

@@ -4,7 +4,8 @@ This report **re-runs simulations**: one per method (see :func:`best_run_figures
 
 Sections: Table 1 (N_co and p_ca per method and current speed, with bootstrap 95 %
 intervals, beside the paper's), Fig. 8 (mean e(t) over runs; the ordering as measured),
-the ablation of SMC-PSO's parts, Fig. 9 (solve time vs M), and Figs. 6, 7 and 10 from
+the ablation of SMC-PSO's parts, Fig. 9 (solve time vs M; whether every p95 is below δt
+as measured), and Figs. 6, 7 and 10 from
 the best run (lowest steady error) of each method at 0.4 m/s — re-simulated from its
 stored seed, which reproduces it bit for bit — and a list of which of the paper's
 claims we reproduce and which we do not. A ``--quick`` study says so in the title, in a
@@ -14,7 +15,7 @@ line under it, in every section heading and in the figures' titles.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -156,14 +157,55 @@ def fig9_section(out: Mapping[str, Any]) -> list[str]:
             f"| {r['solver']} | {r['horizon']} | {format_value(r['solve_median_ms'], 2)} "
             f"| {format_value(r['solve_p95_ms'], 2)} | {comps} |"
         )
-    steps = [r for r in out["timing"] if r["solve_median_ms"] == r["solve_median_ms"]]
-    if steps:
-        worst = max(r["solve_p95_ms"] for r in steps)
-        lines += [
-            "",
-            f"Every p95 is below δt = 200 ms (largest {worst:.2f} ms), as the paper says.",
-        ]
+    dt_ms = {c.cell.key: 1e3 * c.cell.scenario.controller.dt for c in out["cells"]}
+    sentence = p95_sentence(out["timing"], dt_ms)
+    if sentence:
+        lines += ["", sentence]
     return lines
+
+
+def p95_sentence(timing: Sequence[Mapping[str, Any]], dt_ms: Mapping[str, float]) -> str | None:
+    """Whether every cell's p95 solve time is below its control step δt, as measured.
+
+    Parameters
+    ----------
+    timing
+        Timing rows (``cell``, ``solver``, ``horizon``, ``solve_p95_ms``: the median over
+        the cell's runs of each run's 95th percentile).
+    dt_ms
+        δt of each cell (ms), by cell key.
+
+    Returns
+    -------
+    str or None
+        "Every p95 is below δt …, as the paper says" only when every measured p95 is;
+        otherwise which cells reach or exceed δt and by how much. None when no cell
+        has a measured p95.
+    """
+    measured = [r for r in timing if not math.isnan(r["solve_p95_ms"])]
+    if not measured:
+        return None
+    steps = sorted({dt_ms[r["cell"]] for r in measured})
+    step = f"δt = {steps[0]:g} ms" if len(steps) == 1 else "its cell's δt"
+
+    def excess(r: Mapping[str, Any]) -> float:
+        return float(r["solve_p95_ms"] - dt_ms[r["cell"]])
+
+    over = sorted((r for r in measured if excess(r) >= 0), key=excess, reverse=True)
+    if not over:
+        worst = max(measured, key=lambda r: r["solve_p95_ms"])
+        return (
+            f"Every p95 is below {step} (largest {worst['solve_p95_ms']:.2f} ms, "
+            f"{worst['solver']} at M = {worst['horizon']}), as the paper says."
+        )
+    cells = "; ".join(
+        f"{r['solver']} at M = {r['horizon']} by {excess(r):.2f} ms ({r['solve_p95_ms']:.2f} ms)"
+        for r in over
+    )
+    return (
+        f"The p95 of {len(over)} of {len(measured)} cells is not below {step}, unlike what "
+        f"the paper says: {cells}."
+    )
 
 
 def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> list[str]:
