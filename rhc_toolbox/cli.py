@@ -6,7 +6,8 @@ written) is reported in one line naming the field and what is allowed, with exit
 and nothing written; it is found before any solver is built or any run starts. ``check-gains``
 exits 1 when a stability condition (Eq. 21, 24, 25) fails, naming it. Ctrl-C ends any
 command with one line and exit code 130; outputs are staged and moved into place only
-when complete, so nothing partial is left.
+when complete, so nothing partial is left — except that ``study`` keeps every finished
+run for ``--resume`` and says how many (``interrupted: N runs kept in DIR``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from rhc_toolbox import __version__, solvers
 from rhc_toolbox.config import registry
 from rhc_toolbox.config.convert import seed_value
 from rhc_toolbox.config.scenario import Scenario
-from rhc_toolbox.errors import ScenarioError, StabilityWarning
+from rhc_toolbox.errors import ScenarioError, StabilityWarning, StudyInterrupted
 from rhc_toolbox.estimation.estimators import available_estimators
 from rhc_toolbox.files import check_writable, staged_directory
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
@@ -83,11 +84,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_summarize(args: argparse.Namespace) -> int:
-    from rhc_toolbox.experiments.report import aggregate, load_summaries, markdown_table
+    from rhc_toolbox.experiments.report import (
+        aggregate,
+        find_summaries,
+        markdown_table,
+        quick_studies,
+        read_summaries,
+    )
 
-    summaries = load_summaries(args.paths)
+    found = find_summaries(args.paths)
+    summaries, skipped = read_summaries(found)
+    for path, reason in skipped:
+        print(f"rhc-toolbox: warning: skipped {path}: {reason}", file=sys.stderr)
     if not summaries:
-        raise ScenarioError("paths", f"no summary.json found below {', '.join(args.paths)}")
+        unread = f" ({len(skipped)} skipped)" if skipped else ""
+        raise ScenarioError(
+            "paths",
+            "no run summary (summary.json, or a study's runs/<cell>/<i>.json) found below "
+            f"{', '.join(args.paths)}{unread}",
+        )
+    for root, name in quick_studies(found):
+        print(f"> {root} holds the --quick study {name}: a smoke test, not its results.\n")
     print(markdown_table(aggregate(summaries)))
     return 0
 
@@ -178,7 +195,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     )
     incomplete = [c for c in result.cells if not c.complete]
     print(
-        f"study {result.spec.name}: {len(result.cells)} cells, "
+        f"study {result.spec.name}{' (quick)' if result.quick else ''}: {len(result.cells)} cells, "
         f"{result.computed} runs computed, {result.failed} failed, "
         f"{len(incomplete)} cells incomplete"
     )
@@ -232,9 +249,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
 
     summ = sub.add_parser(
-        "summarize", help="aggregate summary.json files of many runs into a table per solver"
+        "summarize",
+        help="aggregate the summaries of many runs (run and study folders) into a table per cell",
     )
-    summ.add_argument("paths", nargs="+", help="run folders, parent folders or summary.json files")
+    summ.add_argument(
+        "paths", nargs="+", help="run folders, study folders, parent folders or summary files"
+    )
     summ.set_defaults(func=_cmd_summarize)
 
     comp = sub.add_parser(
@@ -329,6 +349,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ScenarioError as error:
         print(f"rhc-toolbox: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except StudyInterrupted as interrupt:  # the finished runs are kept for --resume
+        print(f"rhc-toolbox: interrupted: {interrupt}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except KeyboardInterrupt:
         print("rhc-toolbox: interrupted; nothing partial was written", file=sys.stderr)
         return EXIT_INTERRUPTED

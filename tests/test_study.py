@@ -1,21 +1,26 @@
 """Studies: grids from TOML, seeds keyed by cell and run, serial = pool = dask, resume,
-failures, truncated files, bootstrap intervals, bad study files."""
+failures, truncated files, bootstrap intervals, bad study files, the folder's study.json,
+quick mode in the outputs, the paper report's p95 sentence."""
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.errors import ScenarioError, StudyInterrupted
 from rhc_toolbox.experiments.study import (
     TIMING_KEYS,
     RunOutcome,
     RunTask,
+    definition_hash,
     execute,
+    plan,
     run_seed,
     run_study,
 )
@@ -114,8 +119,10 @@ def test_resume_after_an_interrupt_recomputes_nothing_finished(
     serial: Path, tmp_path: Path
 ) -> None:
     root = tmp_path / "study"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(StudyInterrupted) as interrupted:  # a KeyboardInterrupt
         run_study(study_from_dict(TINY), root, workers=1, progress=False, runner=Interrupt(3))
+    assert isinstance(interrupted.value, KeyboardInterrupt) and interrupted.value.kept == 3
+    assert str(interrupted.value) == f"3 runs kept in {root}; continue with --resume"
     done = without_timing(root)
     assert len(done) == 3  # only complete runs are left
     assert not [p for p in (root / "runs").rglob(".*")]  # no temporary files
@@ -226,12 +233,24 @@ def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path)
     report = (tmp_path / "report.md").read_text()
     for heading in ("Table 1", "Fig. 8", "Ablation", "Fig. 9", "Figs. 6, 7 and 10"):
         assert heading in report
+    # quick mode says so: title, a line under it, every section; each study's table too
+    assert report.startswith("# paper (quick): a smoke test of the report, not the paper's")
+    assert "\n**Quick mode** (`--quick`): every included study ran its `[quick]`" in report
+    headings = [line for line in report.splitlines() if line.startswith("## ")]
+    assert len(headings) == 5 and all(h.endswith(" (quick)") for h in headings)
+    for name in ("table1", "fig8", "ablation", "fig9"):
+        assert (tmp_path / name / "table.md").read_text().startswith(f"# {name} (quick)\n")
+    # the p95 sentence follows what was measured (20 timing cells)
+    with (tmp_path / "fig9" / "timing.csv").open() as handle:
+        p95 = [float(row["solve_p95_ms"]) for row in csv.DictReader(handle)]
+    expected = "Every p95 is below δt = 200 ms" if max(p95) < 200 else "cells is not below δt"
+    assert len(p95) == 20 and expected in report
     for figure in ("fig8/fig8.png", "fig9/fig9.png", "fig6_smc_pso.png", "fig10_pso.png"):
         assert (tmp_path / figure).stat().st_size > 1000
     assert "re-simulated bit for bit" in report
     # table1 and fig8 share the smc-pso cell at 0.4 m/s: computed once, labelled by each
     fig8 = (tmp_path / "fig8" / "table.md").read_text()
-    assert "solver.generations" in fig8.splitlines()[2]
+    assert "solver.generations" in next(line for line in fig8.splitlines() if line[:1] == "|")
     assert fig8.count("| smc-pso | 50 |") == 1
     assert "current.speed" in (tmp_path / "table1" / "table.md").read_text()
 
@@ -251,3 +270,110 @@ def test_scaling_study_quick_reports_every_swarm_size(tmp_path: Path) -> None:
         values = dict(zip(head, line.split(","), strict=True))
         assert float(values["step_wall_ms"]) > 0 and values["vehicles"] in ("4", "8", "16")
     assert (tmp_path / "s" / "scaling.png").stat().st_size > 10_000
+
+
+def test_definition_hash_is_the_cells_and_seed_not_the_run_count() -> None:
+    spec = study_from_dict(TINY)
+
+    def definition(quick_mode: bool = False, **change: Any) -> str:
+        study = study_from_dict({**TINY, **change})
+        return definition_hash({study.name: plan(study, quick_mode)}, {study.name: study.seed})
+
+    same = definition()
+    assert (
+        definition(runs=5)
+        == same
+        == definition_hash({spec.name: plan(spec, False)}, {spec.name: spec.seed})
+    )
+    assert definition(seed=8) != same
+    assert definition(axis=TINY["axis"][:1]) != same
+    assert definition(quick_mode=True) == same  # no [quick] set: the same cells, fewer runs
+    shorter = {"set": {"duration": 0.6}}
+    assert definition(quick_mode=True, quick=shorter) != same  # other scenarios
+    assert len(same) == 16
+
+
+def test_the_folder_records_its_study_and_refuses_another_before_writing(
+    serial: Path, tmp_path: Path
+) -> None:
+    marker = json.loads((serial / "study.json").read_text())
+    assert marker["name"] == "tiny" and marker["quick"] is False
+    assert marker["cells"] == [c.key for c in study_from_dict(TINY).cells()]
+    assert marker["runs_per_cell"] == {"tiny": 2}
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(serial, root)
+    before = {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    other = study_from_dict({**TINY, "name": "other"})
+    with pytest.raises(ScenarioError, match=r"holds study 'tiny'.*not 'other'"):
+        run_study(other, root, resume=True, progress=False)
+    with pytest.raises(ScenarioError, match="it ran without --quick"):  # shorter quick cells
+        run_study(
+            study_from_dict({**TINY, "quick": {"set": {"duration": 0.6}}}),
+            root,
+            resume=True,
+            quick=True,
+            progress=False,
+        )
+    assert {p: p.read_bytes() for p in root.rglob("*") if p.is_file()} == before
+
+
+def test_an_unreachable_scheduler_is_a_scenario_error_and_writes_nothing(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    import time
+
+    start = time.monotonic()
+    with pytest.raises(
+        ScenarioError, match=r"cannot reach a dask scheduler at tcp://127\.0\.0\.1:1"
+    ):
+        run_study(
+            study_from_dict(TINY),
+            tmp_path / "out",
+            scheduler="tcp://127.0.0.1:1",
+            connect_timeout=0.5,
+            progress=False,
+        )
+    assert time.monotonic() - start < 5
+    assert not (tmp_path / "out").exists()
+
+
+def test_p95_sentence_says_below_dt_only_when_every_p95_is() -> None:
+    from rhc_toolbox.experiments.paper_report import p95_sentence
+
+    def row(cell: str, solver: str, horizon: int, p95: float) -> dict[str, Any]:
+        return {"cell": cell, "solver": solver, "horizon": horizon, "solve_p95_ms": p95}
+
+    dt = {"a": 200.0, "b": 200.0, "c": 200.0}
+    below = [row("a", "pso", 10, 12.5), row("b", "ipopt", 30, 199.0), row("c", "pso", 30, math.nan)]
+    assert p95_sentence(below, dt) == (
+        "Every p95 is below δt = 200 ms (largest 199.00 ms, ipopt at M = 30), as the paper says."
+    )
+    over = [row("a", "pso", 10, 12.5), row("b", "ipopt", 30, 250.0), row("c", "smc-pso", 30, 201.5)]
+    assert p95_sentence(over, dt) == (
+        "The p95 of 2 of 3 cells is not below δt = 200 ms, unlike what the paper says: "
+        "ipopt at M = 30 by 50.00 ms (250.00 ms); smc-pso at M = 30 by 1.50 ms (201.50 ms)."
+    )
+    mixed = p95_sentence([row("a", "pso", 10, 150.0)], {"a": 100.0})
+    assert mixed is not None and mixed.startswith("The p95 of 1 of 1 cells is not below δt = 100")
+    assert p95_sentence([row("c", "pso", 30, math.nan)], dt) is None
+    assert p95_sentence([], dt) is None
+
+
+def test_quick_figures_say_quick(serial: Path, tmp_path: Path) -> None:
+    from rhc_toolbox.experiments.study_report import error_band_figure
+    from rhc_toolbox.plots.style import mark_titles, new_figure
+
+    quick = run_study(study_from_dict(TINY), tmp_path / "q", quick=True, workers=1, progress=False)
+    assert error_band_figure(quick, quick.cells).axes[0].get_title() == (
+        "tiny: mean formation error over runs (quick)"
+    )
+    full = run_study(study_from_dict(TINY), serial, resume=True, workers=1, progress=False)
+    assert error_band_figure(full, full.cells).axes[0].get_title().endswith("over runs")
+    fig = new_figure()
+    fig.add_subplot().set_title("distances")
+    fig.add_subplot()
+    assert [ax.get_title() for ax in mark_titles(fig, " (quick)").axes] == [
+        "distances (quick)",
+        "(quick)",
+    ]

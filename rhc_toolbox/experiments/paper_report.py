@@ -4,26 +4,29 @@ This report **re-runs simulations**: one per method (see :func:`best_run_figures
 
 Sections: Table 1 (N_co and p_ca per method and current speed, with bootstrap 95 %
 intervals, beside the paper's), Fig. 8 (mean e(t) over runs; the ordering as measured),
-the ablation of SMC-PSO's parts, Fig. 9 (solve time vs M), and Figs. 6, 7 and 10 from
+the ablation of SMC-PSO's parts, Fig. 9 (solve time vs M; whether every p95 is below δt
+as measured), and Figs. 6, 7 and 10 from
 the best run (lowest steady error) of each method at 0.4 m/s — re-simulated from its
 stored seed, which reproduces it bit for bit — and a list of which of the paper's
-claims we reproduce and which we do not.
+claims we reproduce and which we do not. A ``--quick`` study says so in the title, in a
+line under it, in every section heading and in the figures' titles.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rhc_toolbox.experiments.runs import CellRuns, StudyResult
+from rhc_toolbox.experiments.study_report import QUICK
 from rhc_toolbox.experiments.tables import PAPER_TABLE1, format_value, interval
 from rhc_toolbox.files import atomic_write
 from rhc_toolbox.plots.runs import plot_distances, plot_trajectories
-from rhc_toolbox.plots.style import save_png
+from rhc_toolbox.plots.style import mark_titles, save_png
 from rhc_toolbox.sim.loop import simulate
 
 METHODS = ("pso", "rhpso", "smc-pso")
@@ -154,14 +157,55 @@ def fig9_section(out: Mapping[str, Any]) -> list[str]:
             f"| {r['solver']} | {r['horizon']} | {format_value(r['solve_median_ms'], 2)} "
             f"| {format_value(r['solve_p95_ms'], 2)} | {comps} |"
         )
-    steps = [r for r in out["timing"] if r["solve_median_ms"] == r["solve_median_ms"]]
-    if steps:
-        worst = max(r["solve_p95_ms"] for r in steps)
-        lines += [
-            "",
-            f"Every p95 is below δt = 200 ms (largest {worst:.2f} ms), as the paper says.",
-        ]
+    dt_ms = {c.cell.key: 1e3 * c.cell.scenario.controller.dt for c in out["cells"]}
+    sentence = p95_sentence(out["timing"], dt_ms)
+    if sentence:
+        lines += ["", sentence]
     return lines
+
+
+def p95_sentence(timing: Sequence[Mapping[str, Any]], dt_ms: Mapping[str, float]) -> str | None:
+    """Whether every cell's p95 solve time is below its control step δt, as measured.
+
+    Parameters
+    ----------
+    timing
+        Timing rows (``cell``, ``solver``, ``horizon``, ``solve_p95_ms``: the median over
+        the cell's runs of each run's 95th percentile).
+    dt_ms
+        δt of each cell (ms), by cell key.
+
+    Returns
+    -------
+    str or None
+        "Every p95 is below δt …, as the paper says" only when every measured p95 is;
+        otherwise which cells reach or exceed δt and by how much. None when no cell
+        has a measured p95.
+    """
+    measured = [r for r in timing if not math.isnan(r["solve_p95_ms"])]
+    if not measured:
+        return None
+    steps = sorted({dt_ms[r["cell"]] for r in measured})
+    step = f"δt = {steps[0]:g} ms" if len(steps) == 1 else "its cell's δt"
+
+    def excess(r: Mapping[str, Any]) -> float:
+        return float(r["solve_p95_ms"] - dt_ms[r["cell"]])
+
+    over = sorted((r for r in measured if excess(r) >= 0), key=excess, reverse=True)
+    if not over:
+        worst = max(measured, key=lambda r: r["solve_p95_ms"])
+        return (
+            f"Every p95 is below {step} (largest {worst['solve_p95_ms']:.2f} ms, "
+            f"{worst['solver']} at M = {worst['horizon']}), as the paper says."
+        )
+    cells = "; ".join(
+        f"{r['solver']} at M = {r['horizon']} by {excess(r):.2f} ms ({r['solve_p95_ms']:.2f} ms)"
+        for r in over
+    )
+    return (
+        f"The p95 of {len(over)} of {len(measured)} cells is not below {step}, unlike what "
+        f"the paper says: {cells}."
+    )
 
 
 def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> list[str]:
@@ -194,7 +238,7 @@ def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> 
             f"fig10_{stem}.png": plot_distances(run),
         }
         for name, fig in figures.items():
-            save_png(fig, root / name, dpi=120)
+            save_png(mark_titles(fig, QUICK) if result.quick else fig, root / name, dpi=120)
         same = math.isclose(run.summary()["steady_error"], best["steady_error"], rel_tol=1e-12)
         lines.append(
             f"**{method}**, seed {best['seed']} (steady_error {best['steady_error']:.3f}, "
@@ -208,9 +252,20 @@ def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> 
 def write_paper_report(result: StudyResult, outputs: Mapping[str, Mapping[str, Any]]) -> None:
     """``report.md`` in the study folder."""
     root = result.root
-    lines = [
-        f"# {result.spec.name}: the paper's results reproduced with rhc_toolbox",
-        "",
+    title = (
+        f"# {result.spec.name}{QUICK}: a smoke test of the report, not the paper's results"
+        if result.quick
+        else f"# {result.spec.name}: the paper's results reproduced with rhc_toolbox"
+    )
+    lines = [title, ""]
+    if result.quick:
+        lines += [
+            "**Quick mode** (`--quick`): every included study ran its `[quick]` settings "
+            "(few runs of a shortened scenario); the numbers and verdicts below show that "
+            "the pipeline works, not what the paper's methods achieve.",
+            "",
+        ]
+    lines += [
         f"{sum(len(c.summaries) for c in result.cells)} runs in "
         f"{len(result.cells)} cells{' (quick mode)' if result.quick else ''}; "
         f"{result.computed} computed by this invocation, {result.failed} failed. "
@@ -232,5 +287,7 @@ def write_paper_report(result: StudyResult, outputs: Mapping[str, Mapping[str, A
         lines += best_run_figures(result, list(outputs["table1"]["cells"]), root)
     mean = np.mean([len(c.summaries) for c in result.cells]) if result.cells else 0
     lines += ["", f"_Mean runs per cell: {mean:.1f}._", ""]
+    if result.quick:
+        lines = [f"{line}{QUICK}" if line.startswith("## ") else line for line in lines]
     text = "\n".join(lines)
     atomic_write(root / "report.md", lambda f: f.write(text.encode()))
