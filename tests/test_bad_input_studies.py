@@ -335,7 +335,8 @@ def interrupt_study(tmp_path: Path, workers: int, group: bool) -> tuple[int, str
         if not chunk:
             break
         seen += chunk
-        done = [int(n) for n in re.findall(rb"\| *(\d+)/400", seen)]
+        # a tqdm bar ("| 2/400") or, stderr being a pipe, a plain line ("40/400 runs")
+        done = [int(n) for n in re.findall(rb"(?:\| *|: )(\d+)/400", seen)]
         if done and max(done) >= 2:
             break
     if group:
