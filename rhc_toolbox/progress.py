@@ -125,7 +125,9 @@ class Progress:
         return text
 
     def _write_line(self, now: float) -> None:
-        print(self.line(now), file=self.stream, flush=True)
+        # one write: a Ctrl-C between a line and its newline would glue the next line on
+        self.stream.write(self.line(now) + "\n")
+        self.stream.flush()
         self._last_line = now
         self._next = self._step_of_next_line(self.done)
 
