@@ -331,6 +331,8 @@ class SwarmBackend:
                 [*own, *(map_particles(f, k) for f, k in batches)],
                 f"rhc_{self.name.replace('-', '_')}",
                 _driver_source(functions),
+                what=f"the {self.name} solver (horizon {problem.horizon}, "
+                f"{problem.settings.n_others} other vehicles, {n} particles)",
             )
             if options.compiled
             else None

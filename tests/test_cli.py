@@ -186,6 +186,7 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path: Path) -> No
     assert proc.returncode == 130, text[-500:]
     assert "Traceback" not in text
     lines = [line for line in text.replace("\r", "\n").splitlines() if "rhc-toolbox:" in line]
+    lines = [line for line in lines if not line.startswith("rhc-toolbox: compiling ")]  # cold cache
     assert lines == ["rhc-toolbox: interrupted; nothing partial was written"]
     assert not out.exists() and not list(tmp_path.iterdir())
 

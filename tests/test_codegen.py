@@ -4,14 +4,22 @@ and the fallback when no compiler exists."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
 import warnings
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config.options import PSOOptions, RHPSOOptions, SMCPSOOptions
+from rhc_toolbox.control import codegen
 from rhc_toolbox.control.codegen import CompilerMissingWarning, compile_library
 from rhc_toolbox.control.problem import BatchEvaluator, RHCProblem, map_particles
 from rhc_toolbox.solvers.collision import collision_repair_function
@@ -102,3 +110,122 @@ def test_compiled_can_be_switched_off(problem: RHCProblem) -> None:
     solver = solvers.make("smc-pso", problem, particles=8, generations=3, compiled=False)
     assert not solver.compiled  # type: ignore[attr-defined]
     assert solver.solve(straight_params(problem), None, np.random.default_rng(0)).status.ok
+
+
+def twice() -> ca.Function:
+    x = ca.SX.sym("x")
+    return ca.Function("twice", [x], [2 * x])
+
+
+def fake_compiler(folder: Path, body: str) -> Path:
+    """A ``$CC`` that runs the shell ``body`` (called with the toolbox's flags, the
+    source, ``-o`` and the library)."""
+    script = folder / "fake-cc"
+    script.write_text(f"#!/bin/sh\n{body}\n", encoding="utf-8")
+    script.chmod(0o755)
+    return script
+
+
+def test_the_estimate_follows_the_documented_fit() -> None:
+    estimate = codegen.estimated_compile_seconds
+    assert estimate(0) == 0.0
+    assert estimate(1_000_000) == pytest.approx(codegen.COMPILE_SECONDS_PER_MB)
+    sizes = [82_081, 189_276, 539_326, 1_110_063, 1_619_376, 2_181_634]  # sources of the fit
+    measured = [0.86, 3.17, 10.17, 27.87, 49.39, 132.99]  # s, their gcc wall times
+    for size, seconds in zip(sizes, measured, strict=True):
+        assert seconds / 1.5 < estimate(size) < seconds * 1.5, size
+    assert all(estimate(a) < estimate(b) for a, b in itertools.pairwise(sizes))
+
+
+def test_a_long_compile_is_announced_on_a_cache_miss_only(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("RHC_TOOLBOX_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(codegen, "NOTICE_SECONDS", 0.0)
+    assert compile_library([twice()], "announced", what="the doubling function") is not None
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1
+    assert err[0].startswith(
+        "rhc-toolbox: compiling the doubling function (first use of this problem size, about "
+    )
+    assert compile_library([twice()], "announced") is not None  # cached: silent
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(codegen, "NOTICE_SECONDS", 3.0)
+    assert compile_library([twice()], "quick") is not None  # a miss, but estimated < 3 s
+    assert capsys.readouterr().err == ""
+
+
+def test_a_failed_compile_leaves_nothing_in_the_cache(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("RHC_TOOLBOX_CACHE", str(cache))
+    monkeypatch.setenv("CC", str(fake_compiler(tmp_path, "echo broken >&2; exit 1")))
+    with pytest.warns(CompilerMissingWarning, match="broken"):
+        assert compile_library([twice()], "failing") is None
+    assert [p for p in cache.rglob("*") if p.is_file()] == []
+
+
+COMPILE = (
+    "import casadi as ca; from rhc_toolbox.control.codegen import compile_library; "
+    "x = ca.SX.sym('x'); compile_library([ca.Function('twice', [x], [2 * x])], 'killed')"
+)
+
+
+def interrupted_compile(tmp_path: Path, sig: signal.Signals) -> Path:
+    """Start a compile with a compiler that sleeps, send ``sig`` once its temporaries are
+    in the cache and return the cache folder."""
+    cache = tmp_path / "cache"
+    env = {
+        **os.environ,
+        "CC": str(fake_compiler(tmp_path, "exec sleep 120")),
+        "RHC_TOOLBOX_CACHE": str(cache),
+    }
+    proc = subprocess.Popen(
+        [sys.executable, "-c", COMPILE],
+        env=env,
+        stderr=subprocess.PIPE,
+        start_new_session=True,  # its own process group: the sleeping compiler goes too
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.monotonic() + 60
+    while len(list(cache.glob("*/.tmp-*"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert len(list(cache.glob("*/.tmp-*"))) == 2, "the compile never started"
+    if sig == signal.SIGKILL:  # the process and the compiler at once, as a crash would
+        os.killpg(proc.pid, sig)
+    else:  # Ctrl-C reaches Python, which stops the compiler itself
+        proc.send_signal(sig)
+    proc.communicate(timeout=60)
+    assert proc.returncode == -sig
+    return cache
+
+
+def test_ctrl_c_during_a_compile_leaves_no_file(tmp_path: Path) -> None:
+    cache = interrupted_compile(tmp_path, signal.SIGINT)
+    assert [p for p in cache.rglob("*") if p.is_file()] == []
+
+
+def test_a_killed_compile_leaves_only_temporaries_which_are_swept_later(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    cache = interrupted_compile(tmp_path, signal.SIGKILL)
+    left = sorted(p for p in cache.rglob("*") if p.is_file())
+    assert len(left) == 2 and all(p.name.startswith(".tmp-") for p in left), left
+    assert not list(cache.glob("*/libkilled.so")) and not list(cache.glob("*/killed.c"))
+    assert (
+        max(p.stat().st_size for p in left if p.suffix == ".so") == 0
+    )  # the library never written
+    folder = left[0].parent
+    legacy = [folder / ".libkilled.abcdefgh.so", folder / "killed.c"]  # earlier versions'
+    for path in legacy:
+        path.write_text("partial", encoding="utf-8")
+    fresh = folder / ".tmp-fresh.c"  # a compile running now in another process
+    fresh.write_text("int x;", encoding="utf-8")
+    hours_ago = time.time() - 2 * 3600
+    for path in [*left, *legacy]:
+        os.utime(path, (hours_ago, hours_ago))
+    monkeypatch.setenv("RHC_TOOLBOX_CACHE", str(cache))
+    assert compile_library([twice()], "next") is not None  # a miss: sweeps the cache
+    remaining = {p.name for p in cache.rglob("*") if p.is_file()}
+    assert remaining == {".tmp-fresh.c", "next.c", "libnext.so"}
