@@ -21,7 +21,7 @@ from typing import TextIO
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config import registry
-from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.config.scenario import MAX_HORIZON, Scenario
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
 from rhc_toolbox.estimation.estimators import available_estimators
 from rhc_toolbox.files import staged_directory
@@ -126,8 +126,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise ScenarioError(
             "--horizons", f"expected integers like 10,15,20 (got {args.horizons!r})"
         ) from None
-    if any(h < 1 for h in horizons):
-        raise ScenarioError("--horizons", f"every horizon must be ≥ 1 (got {args.horizons})")
+    if any(not 1 <= h <= MAX_HORIZON for h in horizons):
+        raise ScenarioError(
+            "--horizons", f"every horizon must be in 1..{MAX_HORIZON} (got {args.horizons})"
+        )
     backends = _solver_list(args.solvers, "--solvers")
     report = run_bench(horizons, backends, quick=args.quick, progress=not args.json)
     print(json.dumps(report, indent=2) if args.json else format_table(report))

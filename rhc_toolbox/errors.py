@@ -12,17 +12,23 @@ class ScenarioError(ValueError):
         Dotted path of the offending field, e.g. ``"controller.horizon"``.
     message
         What is wrong and what is allowed.
+    related
+        The other fields (names in the same table) that a failed check across fields
+        involves, e.g. ``("particles",)`` for ``candidates ≥ particles``; empty for a
+        check of ``field``'s value alone. The loader uses it to tell another backend's
+        constraint on keys the chosen one does not read from an invalid value.
     """
 
-    def __init__(self, field: str, message: str) -> None:
+    def __init__(self, field: str, message: str, related: tuple[str, ...] = ()) -> None:
         self.field = field
         self.message = message
+        self.related = related
         super().__init__(f"{field}: {message}" if field else message)
 
     def within(self, prefix: str) -> ScenarioError:
         """Return the same error with ``prefix`` prepended to the field path."""
         field = f"{prefix}.{self.field}" if self.field else prefix
-        return ScenarioError(field, self.message)
+        return ScenarioError(field, self.message, self.related)
 
 
 class FieldExtentError(ScenarioError):

@@ -76,7 +76,8 @@ def test_limit_loop_runs_and_counts(paper: Scenario) -> None:
     ("args", "words"),
     [
         (["--horizons", "10,x"], "--horizons"),
-        (["--horizons", "0"], "≥ 1"),
+        (["--horizons", "0"], "in 1..100"),
+        (["--horizons", "10,101"], "in 1..100"),
         (["--solvers", "nope"], "nope"),
     ],
 )

@@ -73,7 +73,7 @@ def test_swarms_start_from_random_particles_by_default(name: str, problem: RHCPr
     params = straight_params(problem)
     M = problem.horizon
     warm = problem.join(np.column_stack([np.full(M, 0.9), np.zeros(M)]))
-    backend = solvers.make(name, problem, particles=4, generations=0)
+    backend = solvers.make(name, problem, particles=4, generations=1)
     assert backend.options.warm_start is False  # type: ignore[attr-defined]
     cold = backend.solve(params, None, np.random.default_rng(0))
     given = backend.solve(params, warm, np.random.default_rng(0))

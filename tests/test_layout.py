@@ -134,7 +134,7 @@ def test_a_generated_scenario_loads_with_explicit_lists() -> None:
         ({"formation.graph.k": 0}, "formation.graph.k", "≥ 1"),
         ({"formation.graph.pattern": "P9"}, "formation.graph.pattern", "unknown pattern"),
         ({"formation.graph.reference": "some"}, "formation.graph.reference", "'root' or 'all'"),
-        ({"vehicles.count": 0}, "vehicles.count", "≥ 1"),
+        ({"vehicles.count": 0}, "vehicles.count", "in 1..64"),
         ({"vehicles.initial.pattern": "P7"}, "vehicles.initial.pattern", "unknown pattern"),
         ({"vehicles.initial.ahead": 1.0}, "vehicles.initial.ahead", "unknown key"),
     ],

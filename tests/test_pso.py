@@ -71,7 +71,7 @@ def test_pso_warm_start_is_never_worse(problem: RHCProblem) -> None:
     params = straight_params(problem)
     p = problem.pack(params)
     good = problem.join(np.column_stack([np.full(problem.horizon, 0.8), np.zeros(problem.horizon)]))
-    solver = solvers.make("pso", problem, particles=4, generations=0, warm_start=True)
+    solver = solvers.make("pso", problem, particles=4, generations=1, warm_start=True)
     result = solver.solve(params, good, np.random.default_rng(0))
     assert (
         float(problem.tracking_cost(result.z, p)) <= float(problem.tracking_cost(good, p)) + 1e-12

@@ -120,5 +120,5 @@ def test_make_and_lookup_read_the_registry() -> None:
 def test_a_typo_in_the_solver_table_is_an_error() -> None:
     with pytest.raises(ScenarioError, match=r"solver\.generationz: unknown key"):
         load_scenario("paper-square", **{"solver.generationz": 3})
-    with pytest.raises(ScenarioError, match=r"solver\.max_iter: must be ≥ 1"):
+    with pytest.raises(ScenarioError, match=r"solver\.max_iter: must be an integer in 1\.\.10000"):
         load_scenario("paper-square", **{"solver.max_iter": 0})  # checked though unnamed

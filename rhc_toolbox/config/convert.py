@@ -95,10 +95,30 @@ def from_mapping(cls: type[T], data: object, path: str = "") -> T:
         On an unknown key, a missing field, a wrong type or shape, a non-finite number
         or a range violation; the message names the field and what is allowed.
     """
+    kwargs = field_values(cls, data, path)
+    try:
+        return cls(**kwargs)
+    except ScenarioError as error:
+        raise error.within(path) if path else error from None
+
+
+def field_values(cls: type[Any], data: object, path: str = "") -> dict[str, Any]:
+    """The fields of ``data`` converted to the types of dataclass ``cls``, unchecked.
+
+    What :func:`from_mapping` passes to ``cls``: the given fields only (absent ones
+    keep their defaults), each converted and type-checked, without the range checks
+    of ``cls.__post_init__``.
+
+    Raises
+    ------
+    ScenarioError
+        On an unknown key, a missing required field, a wrong type or shape or a
+        non-finite number.
+    """
     if not isinstance(data, Mapping):
         raise ScenarioError(path, f"must be a table (got {_describe(data)})")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = f"{path}.{unknown[0]}" if path else unknown[0]
@@ -115,10 +135,7 @@ def from_mapping(cls: type[T], data: object, path: str = "") -> T:
                 raise ScenarioError(sub, "missing required field")
             continue
         kwargs[name] = _convert(data[name], hints[name], sub)
-    try:
-        return cls(**kwargs)
-    except ScenarioError as error:
-        raise error.within(path) if path else error from None
+    return kwargs
 
 
 def to_plain(obj: object) -> Any:
@@ -132,10 +149,15 @@ def to_plain(obj: object) -> Any:
     return obj
 
 
-def check(condition: bool, field: str, message: str) -> None:
-    """Raise :class:`ScenarioError` for ``field`` unless ``condition`` holds."""
+def check(condition: bool, field: str, message: str, related: tuple[str, ...] = ()) -> None:
+    """Raise :class:`ScenarioError` for ``field`` unless ``condition`` holds.
+
+    ``related`` names the other fields of the same table that a check across fields
+    involves (see :attr:`ScenarioError.related`); a ``__post_init__`` runs its checks of
+    single values first and those across fields last.
+    """
     if not condition:
-        raise ScenarioError(field, message)
+        raise ScenarioError(field, message, related)
 
 
 def options_of(component: object) -> dict[str, Any]:

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rhc_toolbox.config.scenario import MAX_VEHICLES
 from rhc_toolbox.errors import ScenarioError
 
 FloatArray = npt.NDArray[np.float64]
@@ -260,8 +261,12 @@ def expand(data: Mapping[str, Any]) -> dict[str, Any]:
         return out  # the validator reports the missing tables
     initial = vehicles.get("initial")
     count = vehicles.pop("count", None)
-    if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
-        raise ScenarioError("vehicles.count", f"must be an integer ≥ 1 (got {count!r})")
+    if count is not None and (
+        isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_VEHICLES
+    ):
+        raise ScenarioError(
+            "vehicles.count", f"must be an integer in 1..{MAX_VEHICLES} (got {count!r})"
+        )
     if isinstance(initial, list):
         if count is not None and count != len(initial):
             raise ScenarioError(

@@ -4,6 +4,12 @@ Options are plain frozen dataclasses on the lowest floor, so the scenario loader
 validate a ``[solver]`` or ``[estimator]`` table at load time, before any solver is
 built, and the backends (a floor above) consume the same objects. Each class is
 registered once, with its factory, in :mod:`rhc_toolbox.config.registry`.
+
+Every count (particles, candidates, generations, SMC rounds, IPOPT iterations) is at
+least 1 (a swarm at least 2 particles; ``smc_iterations = 0`` switches the SMC rounds off)
+and at most a named limit below, whose docstring gives the measurement behind it. Each
+``__post_init__`` checks single values first and relations across fields last, marked
+with ``related`` (see :func:`rhc_toolbox.config.scenario.parse_named_table`).
 """
 
 from __future__ import annotations
@@ -13,6 +19,48 @@ from dataclasses import dataclass
 import numpy as np
 
 from rhc_toolbox.config.convert import check
+
+MAX_PARTICLES = 10_000
+"""The largest swarm (``particles``; the paper's is 50).
+
+A swarm's memory is ≈ 64 B per particle, vehicle and decision variable (2M): measured
+peaks of 95, 146 and 601 MB at 50, 10,000 and 100,000 particles (pso, M = 10, 4
+vehicles, ``/usr/bin/time rhc-toolbox run --set solver.particles=...``), so 10⁶ would
+need ≈ 5 GB there and far more with more vehicles. At 10,000 (200 times the paper's) the
+largest problem the size limit admits (2M·N ≤ 1300,
+:data:`rhc_toolbox.config.parse.PROBLEM_SIZE_LIMIT`) needs ≈ 0.8 GB.
+"""
+
+MAX_CANDIDATES = 10_000
+"""The most SMC candidates (``candidates``; the paper's 100), at least ``particles``.
+
+Measured like :data:`MAX_PARTICLES`: smc-pso peaks at 155, 206 and 689 MB with 100,
+10,000 and 100,000 candidates (M = 10, 4 vehicles), ≈ 67 B per candidate, vehicle and
+decision variable; 10,000 keeps the worst admitted problem under 1 GB.
+"""
+
+MAX_GENERATIONS = 10_000
+"""The most PSO generations L_max (``generations``; the paper's 50 and 100).
+
+Generations cost time, not memory (measured: the same 94 MB peak at 5 and at 5,000),
+and the compiled driver counts them in a C ``int``. 10,000 is 100 times the paper's
+largest, ≈ 200 times the work of a paper solve: a 160 s paper run would take ≈ 10 min.
+"""
+
+MAX_SMC_ITERATIONS = 1_000
+"""The most SMC rounds (``smc_iterations``; the paper's 3).
+
+Like generations, rounds cost time, not memory (measured: 155 MB at 3 and at 1,000) and
+are a C ``int``; each round rolls out every candidate, so 1,000 rounds of 100 candidates
+are ≈ 40 times the work of a paper solve.
+"""
+
+MAX_IPOPT_ITERATIONS = 10_000
+"""The largest ``max_iter`` of IPOPT (its own default is 3000, the toolbox's 100).
+
+IPOPT reads it as a C ``int`` (``max_iter = 3e9`` fails when the solver is built) and a
+solve is limited by ``max_cpu_time`` anyway.
+"""
 
 
 @dataclass(frozen=True)
@@ -24,7 +72,7 @@ class PSOOptions:
     particles
         Swarm size (paper: 50).
     generations
-        Number of generations L_max (paper: 50 and 100).
+        Number of generations L_max (paper: 50 and 100), at least 1.
     c1, c2
         Cognitive and social acceleration coefficients (paper: 2.0, 2.0).
     w_start, w_end
@@ -54,8 +102,16 @@ class PSOOptions:
     compiled: bool = True
 
     def __post_init__(self) -> None:
-        check(self.particles >= 2, "particles", f"must be ≥ 2 (got {self.particles})")
-        check(self.generations >= 0, "generations", f"must be ≥ 0 (got {self.generations})")
+        check(
+            2 <= self.particles <= MAX_PARTICLES,
+            "particles",
+            f"must be an integer in 2..{MAX_PARTICLES} (got {self.particles})",
+        )
+        check(
+            1 <= self.generations <= MAX_GENERATIONS,
+            "generations",
+            f"must be an integer in 1..{MAX_GENERATIONS} (got {self.generations})",
+        )
         check(self.c1 >= 0, "c1", f"must be ≥ 0 (got {self.c1})")
         check(self.c2 >= 0, "c2", f"must be ≥ 0 (got {self.c2})")
         for name in ("w_start", "w_end"):
@@ -92,7 +148,8 @@ class SMCPSOOptions(PSOOptions):
         resampling draws the swarm (``particles``) from them. Must be ≥ particles.
     smc_iterations
         Weight–resample–jitter rounds of the SMC initialisation (Alg. 2); 0 gives
-        uniform initial particles (with the Eq. 19 last input).
+        uniform initial particles (with the Eq. 19 last input): the ablation study's
+        "SMC off", so 0 is allowed here while every other count is at least 1.
     kernel_sigma
         Standard deviation σ (m) of the Gaussian kernel of Eq. 26.
     jitter
@@ -118,12 +175,15 @@ class SMCPSOOptions(PSOOptions):
     def __post_init__(self) -> None:
         super().__post_init__()
         check(
-            self.candidates >= self.particles,
+            2 <= self.candidates <= MAX_CANDIDATES,
             "candidates",
-            f"must be ≥ particles = {self.particles} (got {self.candidates})",
+            f"must be an integer in 2..{MAX_CANDIDATES} (got {self.candidates})",
         )
         check(
-            self.smc_iterations >= 0, "smc_iterations", f"must be ≥ 0 (got {self.smc_iterations})"
+            0 <= self.smc_iterations <= MAX_SMC_ITERATIONS,
+            "smc_iterations",
+            f"must be an integer in 0..{MAX_SMC_ITERATIONS} (0: no SMC rounds) "
+            f"(got {self.smc_iterations})",
         )
         check(self.kernel_sigma > 0, "kernel_sigma", f"must be > 0 m (got {self.kernel_sigma})")
         check(0 <= self.jitter <= 1, "jitter", f"must be in [0, 1] (got {self.jitter})")
@@ -136,6 +196,12 @@ class SMCPSOOptions(PSOOptions):
             0 <= self.repair_margin < 1,
             "repair_margin",
             f"must be in [0, 1) m (got {self.repair_margin})",
+        )
+        check(  # across fields: last (see rhc_toolbox.config.scenario.parse_named_table)
+            self.candidates >= self.particles,
+            "candidates",
+            f"must be ≥ particles = {self.particles} (got {self.candidates})",
+            related=("particles",),
         )
 
 
@@ -184,7 +250,11 @@ class IpoptOptions:
     warm_start_duals: bool = True
 
     def __post_init__(self) -> None:
-        check(self.max_iter >= 1, "max_iter", f"must be ≥ 1 (got {self.max_iter})")
+        check(
+            1 <= self.max_iter <= MAX_IPOPT_ITERATIONS,
+            "max_iter",
+            f"must be an integer in 1..{MAX_IPOPT_ITERATIONS} (got {self.max_iter})",
+        )
         check(self.tol > 0, "tol", f"must be > 0 (got {self.tol})")
         check(self.max_cpu_time > 0, "max_cpu_time", f"must be > 0 s (got {self.max_cpu_time})")
         check(
@@ -260,11 +330,12 @@ class ObserverOptions:
         check(self.K_c > 0, "K_c", f"must be > 0 (got {self.K_c})")
         a, b = self.lambda_c * (self.K_c - 1.0), (1.0 - self.lambda_c) * self.K_c
         roots = np.roots([1.0, a, b])  # characteristic polynomial of Eq. 16 (2nd order)
-        check(
+        check(  # across fields: last (see rhc_toolbox.config.scenario.parse_named_table)
             bool(np.all(np.abs(roots) < 1.0)),
             "K_c",
             f"with lambda_c = {self.lambda_c} the observer is unstable: the roots of "
             f"z² + λ(K_c − 1)z + (1 − λ)K_c lie outside the unit circle (got K_c = {self.K_c})",
+            related=("lambda_c",),
         )
 
 

@@ -2,7 +2,8 @@
 
 Each table's dataclass checks its own fields; this module adds what spans tables: one
 size per vehicle everywhere, a neighbor graph that ties every vehicle to the reference
-(Eq. 2), a duration of at least one step. Checks that need the world's maths live in
+(Eq. 2), a duration of at least one step, and the size limits that span tables (the
+generated problem's size, the run's record). Checks that need the world's maths live in
 :mod:`rhc_toolbox.world.checks`; the loader (:mod:`rhc_toolbox.scenarios`) runs both.
 """
 
@@ -22,6 +23,56 @@ from rhc_toolbox.config.scenario import (
     SolverConfig,
 )
 from rhc_toolbox.errors import ScenarioError
+
+MAX_DURATION = 86_400.0
+"""s: the longest ``duration`` (24 h of simulated time).
+
+A day is far beyond any mission this toolbox models (the paper's run is 160 s), and a
+run's cost grows with it: the paper scenario takes ≈ 4 ms of wall time per control step
+(3.4 s for 800 steps), so 24 h at δt = 0.2 s (432,000 steps) is ≈ 30 min of work.
+Measured at the limit (``/usr/bin/time rhc-toolbox run paper-square --solver pso --set
+duration=86400 --set solver.particles=4 --set solver.generations=1``): 169 s, a peak of
+0.89 GB, 349 MB of result arrays, a 176 MB ``result.npz``. ``duration = 1e7`` (116 days)
+would be 5·10⁷ steps. The record's size is limited too, across tables
+(:data:`MAX_RECORD_BYTES`), since it grows with the steps (duration / δt) and the vehicles.
+"""
+
+PROBLEM_SIZE_LIMIT = 650
+"""The largest ``controller.horizon × (vehicles + 1)``: the size of the generated problem.
+
+The generated C of a backend grows in proportion to M·(N + 1) (the rollout, M steps,
+and its collision terms, M steps for each of the N − 1 others): smc-pso's, the largest,
+is 3.3–3.8 kB per unit (measured: 0.19 MB at M = 10, N = 4; 1.62 MB at M = 100, N = 4;
+2.18 MB at M = 10, N = 64), and gcc's time and memory grow faster than the size
+(:func:`rhc_toolbox.control.codegen.estimated_compile_seconds`): 3.2 s at 50, 49 s and
+1.5 GB at 500, 133 s and 3.1 GB at 650 on a 2-core machine. 650 admits the paper's
+horizon (10) with the most vehicles (64, :data:`~rhc_toolbox.config.scenario.MAX_VEHICLES`)
+and the longest horizon (100, :data:`~rhc_toolbox.config.scenario.MAX_HORIZON`) with up
+to 5 vehicles; the two together (M = 100, N = 64: 6500, ≈ 22 MB of C) would compile for
+≈ 40 min by that fit and need tens of GB.
+"""
+
+RECORD_BYTES_PER_VEHICLE_STEP = 218
+"""Bytes a run records per vehicle and control step: the quantities declared in
+:mod:`rhc_toolbox.sim.quantities` (186 B) and up to four per-component solve times
+(32 B); a test holds it to the declaration and to a result's arrays."""
+
+MAX_RECORD_BYTES = 1 << 30
+"""The largest record of one run (1 GiB): steps × (218·N + 8·N(N − 1)/2 + 16) bytes
+(:func:`record_bytes`).
+
+The record lives in memory for the whole run and is copied when the result is built and
+saved: measured at :data:`MAX_DURATION` with 4 vehicles (a 0.38 GiB record), the peak
+was 0.89 GB, ≈ 2.3 times the record, so a 1 GiB record peaks near 2.5 GB. At δt = 0.2 s
+the limit admits 24 h with up to 9 vehicles, 13 h with 16 and 2 h with 64.
+"""
+
+
+def record_bytes(steps: int, n_vehicles: int) -> int:
+    """Bytes of a run's record: its per-vehicle quantities, the pairwise distances and
+    the time and error series, for ``steps`` control steps of ``n_vehicles`` vehicles."""
+    pairs = n_vehicles * (n_vehicles - 1) // 2
+    return steps * (RECORD_BYTES_PER_VEHICLE_STEP * n_vehicles + 8 * pairs + 16)
 
 
 def parse_scenario(data: Mapping[str, Any]) -> Scenario:
@@ -52,8 +103,12 @@ def parse_scenario(data: Mapping[str, Any]) -> Scenario:
     duration = data["duration"]
     if isinstance(duration, bool) or not isinstance(duration, int | float):
         raise ScenarioError("duration", f"must be a number of seconds (got {duration!r})")
-    if not math.isfinite(duration) or duration <= 0:
-        raise ScenarioError("duration", f"must be a finite number > 0 s (got {duration})")
+    if not math.isfinite(duration) or not 0 < duration <= MAX_DURATION:
+        raise ScenarioError(
+            "duration",
+            f"must be a number in (0, {MAX_DURATION:g}] s, at most 24 h of simulated time "
+            f"(got {duration:g})",
+        )
     seed = data["seed"]
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError("seed", f"must be an integer ≥ 0 (got {seed!r})")
@@ -138,4 +193,27 @@ def _check_consistency(s: Scenario) -> None:
         s.duration >= dt,
         "duration",
         f"must be at least one step, controller.dt = {dt} s (got {s.duration})",
+    )
+    _check_sizes(s)
+
+
+def _check_sizes(s: Scenario) -> None:
+    """The limits across tables: the generated problem's size and the run's record."""
+    M, N = s.controller.horizon, s.vehicles.count
+    size = M * (N + 1)
+    check(
+        size <= PROBLEM_SIZE_LIMIT,
+        "controller.horizon",
+        f"horizon × (vehicles + 1) must be ≤ {PROBLEM_SIZE_LIMIT}, the generated C grows with "
+        f"it and compiles for minutes beyond: with {N} vehicles, horizon must be in "
+        f"1..{PROBLEM_SIZE_LIMIT // (N + 1)} (got {M}, size {size})",
+    )
+    record = record_bytes(s.steps, N)
+    longest = (MAX_RECORD_BYTES // record_bytes(1, N)) * s.controller.dt
+    check(
+        record <= MAX_RECORD_BYTES,
+        "duration",
+        f"with controller.dt = {s.controller.dt:g} s and {N} vehicles the run would record "
+        f"{record / 2**30:.1f} GiB (limit {MAX_RECORD_BYTES / 2**30:g} GiB): duration must be "
+        f"in (0, {longest:.10g}] s (got {s.duration:g})",
     )

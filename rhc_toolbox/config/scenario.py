@@ -19,12 +19,39 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Self
 
 from rhc_toolbox.config import registry
-from rhc_toolbox.config.convert import check, to_plain
+from rhc_toolbox.config.convert import check, field_values, to_plain
 from rhc_toolbox.config.registry import Spec
 from rhc_toolbox.errors import ScenarioError
 
 Vec2 = tuple[float, float]
 Pose = tuple[float, float, float]
+
+MAX_VEHICLES = 64
+"""The most vehicles a scenario may have (``vehicles.initial``, ``vehicles.count``).
+
+Every vehicle solves a problem whose collision terms hold the N − 1 others, so the
+generated C grows with N and a step's work with N² (N solves of N − 1 collision terms;
+the record's pairwise distances). Measured for smc-pso at M = 10 (gcc 12, 2 shared
+cores): 0.19 MB of C and 3.2 s of gcc at N = 4, 0.60 MB and 14 s at 16, 1.12 MB and 34 s
+at 32, 2.18 MB, 133 s and 3.1 GB of compiler memory at 64. 64 is 16 times the paper's
+fleet and 4 times the largest bundled one (``swarm16-gyre``); 200 vehicles would be
+≈ 7 MB of C, ≈ 8 min by the fit of
+:func:`rhc_toolbox.control.codegen.estimated_compile_seconds` (which underestimates the
+many-vehicle sources by up to 1.5 times). The horizon is limited jointly with it
+(:data:`rhc_toolbox.config.parse.PROBLEM_SIZE_LIMIT`).
+"""
+
+MAX_HORIZON = 100
+"""The longest prediction horizon M (``controller.horizon``; the paper's is 10).
+
+At δt = 0.2 s, 100 steps predict 20 s ahead, 10 m of the paper's 0.5 m/s path, and give
+2M = 200 decision variables, far more than a swarm of tens of particles can search. The
+generated C grows linearly with M (smc-pso, 4 vehicles: 0.19 MB at M = 10, 0.83 MB at
+50, 1.62 MB at 100; gcc 3.2 s, 22 s and 49 s, 1.5 GB of compiler memory at 100);
+``horizon = 500`` is 8.7 MB, ≈ 11 min by the fit of
+:func:`rhc_toolbox.control.codegen.estimated_compile_seconds`. Limited jointly with the
+vehicle count too (:data:`rhc_toolbox.config.parse.PROBLEM_SIZE_LIMIT`).
+"""
 
 
 @dataclass(frozen=True)
@@ -46,7 +73,11 @@ class VehiclesConfig:
             f"must be > u_min = {self.u_min} m/s (got {self.u_max})",
         )
         check(self.omega_max > 0, "omega_max", f"must be > 0 rad/s (got {self.omega_max})")
-        check(len(self.initial) >= 1, "initial", "must list at least one vehicle pose")
+        check(
+            1 <= len(self.initial) <= MAX_VEHICLES,
+            "initial",
+            f"must list 1..{MAX_VEHICLES} vehicle poses, one per vehicle (got {len(self.initial)})",
+        )
 
     @property
     def count(self) -> int:
@@ -355,7 +386,11 @@ class ControllerConfig:
     collision_slots: int = 0
 
     def __post_init__(self) -> None:
-        check(self.horizon >= 1, "horizon", f"must be an integer ≥ 1 (got {self.horizon})")
+        check(
+            1 <= self.horizon <= MAX_HORIZON,
+            "horizon",
+            f"must be an integer in 1..{MAX_HORIZON} (got {self.horizon})",
+        )
         check(self.dt > 0, "dt", f"must be > 0 s (got {self.dt})")
         check(self.gamma > 0, "gamma", f"must be > 0 (got {self.gamma})")
         check(all(q >= 0 for q in self.Q), "Q", f"entries must be ≥ 0 (got {list(self.Q)})")
@@ -462,8 +497,16 @@ def parse_named_table(
     """Validate a ``{name = ..., <options>}`` table against registered specs.
 
     Every key must belong to at least one registered options class (so a typo is an
-    error, while keys meant for another entry may stay in the file); every key is type-
-    and range-checked by each class that declares it.
+    error, while keys meant for another entry may stay in the file). The chosen entry's
+    options are checked first, with all their checks, so its errors name its own keys.
+    Then every key is type- and range-checked by each other class that declares it: an
+    invalid value is an error under any choice. Another class's check *across* fields
+    (:attr:`~rhc_toolbox.errors.ScenarioError.related`, e.g. smc-pso's ``candidates ≥
+    particles``) is not an error for a chosen entry that does not read one of the keys
+    involved (``--solver pso`` with ``particles = 1000``); that entry is refused when it is
+    chosen (:meth:`NamedConfig.options_for`). Checks of single values come before
+    checks across fields in every ``__post_init__``, so a class that fails such a check
+    has passed all its checks of single values.
 
     Returns
     -------
@@ -482,13 +525,19 @@ def parse_named_table(
             f"{path}.{unknown[0]}",
             f"unknown key; allowed keys here: name, {', '.join(sorted(known))}",
         )
+    chosen = spec.options_from(rest, path)
+    read = set(spec.option_names)
     validated: dict[str, Any] = {}
-    chosen = None
     for s in specs:
-        options = s.options_from(rest, path)
-        validated.update({k: v for k, v in to_plain(options).items() if k in rest})
-        if s is spec:
-            chosen = options
+        own = {k: v for k, v in rest.items() if k in s.option_names}
+        if s is not spec:
+            try:
+                s.options_from(own, path)
+            except ScenarioError as error:
+                involved = {error.field.removeprefix(f"{path}."), *error.related}
+                if not error.related or involved <= read:
+                    raise
+        validated.update(to_plain(field_values(s.options, own, path)))
     validated.update(to_plain(chosen))  # the chosen entry's defaults are in force too
     return spec.name, chosen, types.MappingProxyType(validated)
 

@@ -287,6 +287,8 @@ def compare_solvers(
         )
     if not solver_names:
         raise ScenarioError("solvers", "name at least one backend")
+    for name in (source, *solver_names):  # every backend's options, before any is built
+        scenario.solver.options_for(name)
     seed = scenario.seed if seed is None else seed
     recorded = record_snapshots(scenario, snapshots, source, seed, progress)
     problem = RHCProblem.from_scenario(scenario)
