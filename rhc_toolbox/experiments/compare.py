@@ -301,6 +301,8 @@ def compare_solvers(
     if not solver_names:
         raise ScenarioError("solvers", "name at least one backend")
     scenario = as_scenario(scenario)
+    for name in (source, *solver_names):  # every backend's options, before any is built
+        scenario.solver.options_for(name)
     seed = scenario.seed if seed is None else seed_value(seed)
     recorded = record_snapshots(scenario, snapshots, source, seed, progress)
     problem = RHCProblem.from_scenario(scenario)
