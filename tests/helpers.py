@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import pwd
+import shutil
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -37,6 +42,47 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
         text=True,
         check=False,
     )
+
+
+def unprivileged_prefix() -> tuple[list[str] | None, str]:
+    """A command prefix that drops root's privileges (root ignores permission bits), and
+    why there is none: ``[]`` when not root; ``setpriv`` to the user nobody when root and
+    nobody can import this checkout's rhc_toolbox; else ``None`` and the reason."""
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        return [], ""
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        return None, "running as root, and no setpriv to drop privileges"
+    try:
+        nobody = pwd.getpwnam("nobody")
+    except KeyError:
+        return None, "running as root, and no user nobody to drop privileges to"
+    prefix = [setpriv, f"--reuid={nobody.pw_uid}", f"--regid={nobody.pw_gid}", "--clear-groups"]
+    probe = subprocess.run(
+        [*prefix, "--", sys.executable, "-c", "import rhc_toolbox"],
+        capture_output=True,
+        env={**os.environ, "HOME": tempfile.gettempdir(), "MPLCONFIGDIR": tempfile.gettempdir()},
+        check=False,
+    )
+    if probe.returncode != 0:
+        return None, "running as root, and the user nobody cannot read this checkout"
+    return [*prefix, "--"], ""
+
+
+def shared_tmp_dir() -> Path:
+    """A fresh temporary folder every user can enter (pytest's tmp_path is root's only),
+    with a ``home`` inside that every user can write (see :func:`unprivileged_env`)."""
+    folder = Path(tempfile.mkdtemp(prefix="rhc-toolbox-test-"))
+    folder.chmod(0o755)
+    (folder / "home").mkdir()
+    (folder / "home").chmod(0o777)
+    return folder
+
+
+def unprivileged_env(folder: Path) -> dict[str, str]:
+    """This environment with ``HOME`` and matplotlib's config in ``folder/home``."""
+    home = folder / "home"
+    return {**os.environ, "HOME": str(home), "MPLCONFIGDIR": str(home / "mpl")}
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess[str]) -> str:

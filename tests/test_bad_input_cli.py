@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import stat
 import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,7 +21,13 @@ import rhc_toolbox
 from rhc_toolbox import ScenarioError, load_scenario
 from rhc_toolbox.cli import main
 from rhc_toolbox.config.scenario import Scenario
-from tests.helpers import assert_one_line_error, run_cli
+from tests.helpers import (
+    assert_one_line_error,
+    run_cli,
+    shared_tmp_dir,
+    unprivileged_env,
+    unprivileged_prefix,
+)
 
 WRITABLE = "must be a folder that can be created and written"
 SHORT = ("--set", "duration=0.4", "--set", "solver.particles=4", "--set", "solver.generations=1")
@@ -110,20 +118,31 @@ def test_out_below_proc(command: str) -> None:
     assert not os.path.lexists("/proc/x")
 
 
-@pytest.mark.skipif(
-    not hasattr(os, "geteuid") or os.geteuid() == 0,
-    reason="root ignores permission bits: a chmod'ed folder stays writable",
-)
-def test_out_in_a_read_only_folder(tmp_path: Path) -> None:
-    locked = tmp_path / "locked"
+def test_out_in_a_read_only_folder() -> None:
+    """Run as an unprivileged user (root ignores permission bits: as root, the CLI runs
+    as nobody through setpriv)."""
+    prefix, why_not = unprivileged_prefix()
+    if prefix is None:
+        pytest.skip(f"needs an unprivileged user: {why_not}")
+    folder = shared_tmp_dir()
+    locked = folder / "locked"
     locked.mkdir()
     locked.chmod(0o555)
     try:
-        line = assert_one_line_error(run_cli("run", "--out", str(locked / "out")))
+        command = [*prefix, sys.executable, "-m", "rhc_toolbox.cli", "run"]
+        proc = subprocess.run(
+            [*command, "--out", str(locked / "out")],
+            capture_output=True,
+            text=True,
+            check=False,
+            env=unprivileged_env(folder),
+        )
+        line = assert_one_line_error(proc)
         assert f"cannot create files in {locked}: Permission denied" in line
         assert list(locked.iterdir()) == []
     finally:
         locked.chmod(0o755)
+        shutil.rmtree(folder)
 
 
 def test_an_output_file_that_is_a_folder(tmp_path: Path) -> None:

@@ -4,7 +4,10 @@ writability check made before any work."""
 from __future__ import annotations
 
 import os
+import shutil
 import stat
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,6 +15,7 @@ import pytest
 
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.files import atomic_write, atomic_write_csv, check_writable, staged_directory
+from tests.helpers import shared_tmp_dir, unprivileged_env, unprivileged_prefix
 
 
 def _mode(path: Path) -> int:
@@ -113,19 +117,44 @@ def test_below_proc() -> None:
         check_writable("/proc/rhc-toolbox-out", "--out")
 
 
-@pytest.mark.skipif(
-    not hasattr(os, "geteuid") or os.geteuid() == 0,
-    reason="root ignores permission bits: a chmod'ed folder stays writable",
-)
-def test_read_only_folders(tmp_path: Path) -> None:
-    locked = tmp_path / "locked"
+READ_ONLY_CHECKS = """
+import sys
+from pathlib import Path
+from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.files import check_writable
+locked = Path(sys.argv[1])
+for target, staged in ((locked / "new", False), (locked / "out", False), (locked / "out", True)):
+    try:
+        check_writable(target, "--out", staged=staged)
+        print("ok")
+    except ScenarioError as error:
+        print(error)
+"""
+
+
+def test_read_only_folders() -> None:
+    """As an unprivileged user (root, who ignores permission bits, runs the checks as
+    nobody through setpriv)."""
+    prefix, why_not = unprivileged_prefix()
+    if prefix is None:
+        pytest.skip(f"needs an unprivileged user: {why_not}")
+    folder = shared_tmp_dir()
+    locked = folder / "locked"
     (locked / "out").mkdir(parents=True)
+    (locked / "out").chmod(0o777)
     locked.chmod(0o555)
     try:
-        with pytest.raises(ScenarioError, match="Permission denied"):
-            check_writable(locked / "new", "--out")
-        check_writable(locked / "out", "--out")  # the folder itself is writable...
-        with pytest.raises(ScenarioError, match=f"cannot create files in {locked}"):
-            check_writable(locked / "out", "--out", staged=True)  # ...but not beside it
+        proc = subprocess.run(
+            [*prefix, sys.executable, "-c", READ_ONLY_CHECKS, str(locked)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env=unprivileged_env(folder),
+        )
+        new, itself, beside = proc.stdout.splitlines()
+        assert "Permission denied" in new
+        assert itself == "ok"  # the folder itself is writable...
+        assert f"cannot create files in {locked}" in beside  # ...but not beside it
     finally:
         locked.chmod(0o755)
+        shutil.rmtree(folder)
