@@ -44,6 +44,39 @@ def test_collision_windows_and_events() -> None:
     assert events[0].to_dict()["pair"] == [1, 3]
 
 
+WINDOWS = ((40.0, 80.0), (80.0, 120.0), (120.0, 160.0))
+
+
+def windowed(*intervals: tuple[int, float, float]) -> tuple[int, ...]:
+    """collisions_per_window of a 160 s run (δt = 0.2) with pair ``column`` below 2ρ = 1 m
+    on each closed interval [start, end] (s)."""
+    time = np.round(np.arange(0, 801) * 0.2, 10)
+    distances = np.full((len(time), 3), 5.0)
+    for column, start, end in intervals:
+        distances[(time >= start - 1e-9) & (time <= end + 1e-9), column] = 0.5
+    return metrics.collisions_per_window(time, distances, 1.0, WINDOWS)
+
+
+def test_an_event_across_a_window_edge_counts_once_where_it_starts() -> None:
+    assert windowed((0, 79.8, 80.4)) == (1, 0, 0)  # was (1, 1, 0): counted twice
+    assert windowed((0, 80.0, 80.4)) == (0, 1, 0)  # starts at the edge: the later window
+    assert windowed((0, 119.8, 125.0)) == (0, 1, 0)
+    assert windowed((0, 60.0, 130.0)) == (1, 0, 0)  # spans a whole window: still once
+
+
+def test_two_events_count_in_their_own_windows_and_pairs_separately() -> None:
+    # pair 0 across 80 s, pair 1 starting inside [80, 120): two events, two windows
+    assert windowed((0, 79.8, 80.4), (1, 80.2, 81.0)) == (1, 1, 0)
+    # the same pair leaves and re-enters: a second event, counted where it starts
+    assert windowed((0, 79.8, 80.2), (0, 81.0, 81.4)) == (1, 1, 0)
+
+
+def test_an_event_before_every_window_counts_in_the_first_it_reaches() -> None:
+    assert windowed((2, 10.0, 20.0)) == (0, 0, 0)  # meets no window
+    assert windowed((2, 39.6, 40.2)) == (1, 0, 0)  # starts before 40 s, reaches [40, 80)
+    assert windowed((2, 159.8, 160.0)) == (0, 0, 1)  # the last window is closed
+
+
 def test_success_rate_matches_paper_table1() -> None:
     assert metrics.success_rate(15, 90) == pytest.approx(83.333, abs=1e-3)
     assert metrics.success_rate(2, 90) == pytest.approx(97.8, abs=0.05)

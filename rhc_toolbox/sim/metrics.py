@@ -115,14 +115,27 @@ def collisions_per_window(
     threshold: float,
     windows: Sequence[tuple[float, float]],
 ) -> tuple[int, ...]:
-    """One 0/1 observation per window [a, b) (the last window is closed, [a, b])."""
-    below = np.zeros(len(time), dtype=bool)
-    if distances.size:
-        below = np.asarray((distances < threshold).any(axis=1), dtype=bool)
-    flags = []
+    """One 0/1 observation per window [a, b) (the last window is closed, [a, b]).
+
+    Each collision event (a maximal interval of one pair below ``threshold``) counts
+    once, in the first window that holds any of its samples (DESIGN.md §3): the window
+    in which it starts, or the first window it reaches when it starts before every
+    window. An event from 79.8 s to 80.4 s is one observation in [40, 80), not one in
+    [40, 80) and one in [80, 120). An event that meets no window is not counted.
+    """
+    inside = np.zeros((len(windows), len(time)), dtype=bool)
     for n, (lo, hi) in enumerate(windows):
         upper = time <= hi if n == len(windows) - 1 else time < hi
-        flags.append(int(below[(time >= lo) & upper].any()))
+        inside[n] = (time >= lo) & upper
+    flags = [0] * len(windows)
+    if distances.size == 0:
+        return tuple(flags)
+    for column in np.asarray(distances < threshold, dtype=bool).T:
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], column.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            met = np.flatnonzero(inside[:, a:b].any(axis=1))
+            if met.size:
+                flags[int(met[0])] = 1
     return tuple(flags)
 
 
