@@ -46,7 +46,7 @@ def _scenario(args: argparse.Namespace) -> Scenario:
 
 
 RUN_FILES = ("result.npz", "summary.json")
-COMPARE_FILES = ("compare.csv", "options.json", "compare.png")
+COMPARE_FILES = ("compare.csv", "options.json", "compare.png", "convergence.png")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -66,7 +66,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         *(("animation.gif",) if args.animate else ()),
     )
     check_writable(out, "--out", files=files, staged=True)
-    result = simulate(scenario, progress=not args.quiet)
+    result = simulate(scenario, progress=not args.quiet, diagnostics=args.diagnostics)
     with staged_directory(out) as staging:
         result.save(staging)
         names = list(RUN_FILES)
@@ -140,6 +140,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         comparison.to_csv(staging / "compare.csv")
         (staging / "options.json").write_text(options + "\n", encoding="utf-8")
         comparison.plot().savefig(staging / "compare.png", dpi=120)
+        comparison.plot_convergence(0).savefig(staging / "convergence.png", dpi=120)
     written = [out / name for name in COMPARE_FILES]
     print(comparison.table())
     for path in written:
@@ -248,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plot", action="store_true", help="write PNG figures")
     run.add_argument("--animate", action="store_true", help="write animation.gif")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--diagnostics",
+        action="store_true",
+        help="record the solvers' diagnostics (close steps, slack, convergence histories)",
+    )
     run.set_defaults(func=_cmd_run)
 
     summ = sub.add_parser(

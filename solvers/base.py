@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import math
 import types
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -34,6 +35,58 @@ class SolveStatus(enum.Enum):
 
 
 @dataclass(frozen=True)
+class SolveDiagnostics:
+    """What one solve did, beyond its result (DESIGN.md §5: uniform diagnostics).
+
+    Recorded only when asked for (``solve(..., diagnostics=True)``); a result carries
+    ``None`` otherwise, and asking never changes the solve (no random numbers, the same
+    arithmetic).
+
+    Attributes
+    ----------
+    history
+        Convergence history: for the swarms the best-so-far swarm objective after the
+        initial evaluation and after each generation (L + 1 values, non-increasing; the
+        last is the best cost found); for IPOPT the objective it minimises (the smooth
+        tracking cost, collisions being constraints) at iterations 0..n (n + 1 values).
+    close_steps
+        Number of predicted steps m = 1..M of the chosen plan closer than d_safe to some
+        other vehicle's broadcast position (from ``problem.collision_margins``).
+    slack
+        Smallest predicted distance of the chosen plan to another vehicle's broadcast,
+        minus d_safe (negative: inside d_safe); +inf without other vehicles.
+    """
+
+    history: FloatArray
+    close_steps: int
+    slack: float
+
+    @classmethod
+    def of_plan(cls, problem: RHCProblem, z: FloatArray, p: FloatArray, history: FloatArray
+                ) -> SolveDiagnostics:  # fmt: skip
+        """The diagnostics of plan ``z`` (2M,) at ``p`` with the convergence ``history``."""
+        close_steps, slack = plan_clearance(problem, z, p)
+        return cls(np.asarray(history, dtype=np.float64), close_steps, slack)
+
+
+def plan_clearance(problem: RHCProblem, z: FloatArray, p: FloatArray) -> tuple[int, float]:
+    """(close steps, slack) of plan ``z`` at ``p``: see :class:`SolveDiagnostics`.
+
+    ``problem.collision_margins`` gives |p^m − o_i^m|² − d_safe² for m = 1..M and each
+    other vehicle i (m-major); a step is close when any margin is negative.
+    """
+    settings = problem.settings
+    n_o, M = settings.n_others, problem.horizon
+    if n_o == 0:
+        return 0, math.inf
+    margins = np.asarray(problem.collision_margins(z, p), dtype=np.float64).reshape(M, n_o)
+    close = int((margins < 0).any(axis=1).sum())
+    d_safe = float(settings.d_safe)
+    distance = math.sqrt(max(float(margins.min()) + d_safe**2, 0.0))
+    return close, distance - d_safe
+
+
+@dataclass(frozen=True)
 class SolveResult:
     """What every backend returns.
 
@@ -54,6 +107,8 @@ class SolveResult:
         Wall time of the solve.
     components_ms
         Optional per-component wall times (ms), e.g. initialisation, repair.
+    diagnostics
+        :class:`SolveDiagnostics` when the solve was asked for them, else ``None``.
     """
 
     inputs: FloatArray
@@ -63,6 +118,7 @@ class SolveResult:
     evaluations: int
     wall_time_s: float
     components_ms: Mapping[str, float] = field(default_factory=lambda: types.MappingProxyType({}))
+    diagnostics: SolveDiagnostics | None = None
 
     @property
     def z(self) -> FloatArray:
@@ -81,6 +137,8 @@ class Solver(Protocol):
         params: ProblemParameters,
         warm_start: FloatArray | None = None,
         rng: np.random.Generator | None = None,
+        *,
+        diagnostics: bool = False,
     ) -> SolveResult:
         """Solve one vehicle's RHC problem at one step.
 
@@ -92,6 +150,9 @@ class Solver(Protocol):
             Optional decision vector (2M,), typically the shifted previous plan.
         rng
             Random generator for stochastic backends (deterministic given its state).
+        diagnostics
+            Record :class:`SolveDiagnostics` in the result (never changes the solve). A
+            custom backend may leave this keyword out: it is only passed when true.
         """
         ...
 
@@ -106,6 +167,8 @@ class FleetJob:
     rng: np.random.Generator
     p: FloatArray | None = None
     """``params`` packed (:meth:`RHCProblem.pack`), when the caller has it already."""
+    diagnostics: bool = False
+    """Whether the result should carry :class:`SolveDiagnostics`."""
 
 
 def solve_fleet(solver: Solver, jobs: Sequence[FleetJob]) -> list[SolveResult]:
@@ -119,4 +182,9 @@ def solve_fleet(solver: Solver, jobs: Sequence[FleetJob]) -> list[SolveResult]:
     if callable(batched):
         results: list[SolveResult] = batched(jobs)
         return results
-    return [solver.solve(job.params, job.warm_start, job.rng) for job in jobs]
+    return [
+        solver.solve(job.params, job.warm_start, job.rng, diagnostics=True)
+        if job.diagnostics
+        else solver.solve(job.params, job.warm_start, job.rng)
+        for job in jobs
+    ]

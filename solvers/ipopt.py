@@ -34,7 +34,7 @@ import numpy as np
 
 from rhc_toolbox.config.options import IpoptOptions
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.solvers.base import FloatArray, SolveResult, SolveStatus
+from rhc_toolbox.solvers.base import FloatArray, SolveDiagnostics, SolveResult, SolveStatus
 
 STATUS: Mapping[str, SolveStatus] = {
     "Solve_Succeeded": SolveStatus.SUCCESS,
@@ -62,6 +62,7 @@ class IpoptSolver:
         self.problem = problem
         self.options = options or IpoptOptions()
         self.builds = 0
+        self._last_history: FloatArray = np.zeros(0)
         self.dual_warm_starts = 0
         self._duals: OrderedDict[bytes, tuple[FloatArray, FloatArray]] = OrderedDict()
         self._build()
@@ -108,11 +109,15 @@ class IpoptSolver:
 
     def _run(self, args: dict[str, ca.DM]) -> tuple[SolveStatus, int, int, FloatArray]:
         """Call IPOPT: (status, iterations, objective evaluations, primal solution)."""
+        self._last_history = np.zeros(0)
         try:
             out = self._solver(**args)
         except RuntimeError:
             return SolveStatus.FAILED, 0, 0, np.asarray(args["x0"], dtype=float).ravel()
         stats = self._solver.stats()
+        self._last_history = np.asarray(
+            stats.get("iterations", {}).get("obj", []), dtype=np.float64
+        )
         status = STATUS.get(str(stats.get("return_status")), SolveStatus.FAILED)
         iterations = int(stats.get("iter_count", 0))
         evaluations = int(stats.get("n_call_nlp_f", iterations + 1))
@@ -138,8 +143,17 @@ class IpoptSolver:
         params: ProblemParameters,
         warm_start: FloatArray | None = None,
         rng: np.random.Generator | None = None,
+        *,
+        diagnostics: bool = False,
     ) -> SolveResult:
-        """One IPOPT solve from the warm start (``rng`` is unused: IPOPT is deterministic)."""
+        """One IPOPT solve from the warm start (``rng`` is unused: IPOPT is deterministic).
+
+        With ``diagnostics`` the result carries
+        :class:`~rhc_toolbox.solvers.base.SolveDiagnostics`: IPOPT's objective (the
+        smooth tracking cost it minimises) at iterations 0..n from the solver's stats
+        (``iterations`` → ``obj``; empty when IPOPT was not called) and the clearance of
+        the returned plan.
+        """
         start = time.perf_counter()
         problem = self.problem
         p = problem.pack(params)
@@ -158,6 +172,7 @@ class IpoptSolver:
         if self.options.warm_start_duals and duals is not None:
             args.update({"lam_x0": ca.DM(duals[0]), "lam_g0": ca.DM(duals[1])})
             self.dual_warm_starts += 1
+        self._last_history = np.zeros(0)
         if np.isfinite(p).all():
             status, iterations, evaluations, z = self._run(args)
         else:  # IPOPT would only report NaNs from deep inside; say it here, do not call it
@@ -169,11 +184,15 @@ class IpoptSolver:
         cost = problem.evaluate_cost(z, p)
         if status.ok and not np.isfinite(cost):
             status = SolveStatus.NUMERICAL_ERROR
+        wall = time.perf_counter() - start
         return SolveResult(
             inputs=problem.split(z),
             cost=cost,
             status=status,
             iterations=iterations,
             evaluations=evaluations,
-            wall_time_s=time.perf_counter() - start,
+            wall_time_s=wall,
+            diagnostics=(
+                SolveDiagnostics.of_plan(problem, z, p, self._last_history) if diagnostics else None
+            ),
         )

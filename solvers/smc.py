@@ -326,7 +326,7 @@ class CompiledSMC:
         self._init = init
         run = library.cdll.rhc_smc_pso_run
         run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, c_double, ptr, c_int]
-        run.argtypes += [*[c_double] * 5, c_int, c_ull, ptr, ptr, ptr, ptr, ptr]
+        run.argtypes += [*[c_double] * 5, c_int, c_ull, ptr, ptr, ptr, ptr, ptr, ptr, c_ll]
         run.restype = c_int
         self._run = run
         resample = library.cdll.rhc_systematic_resample
@@ -392,11 +392,13 @@ class CompiledSMC:
         options: PSOOptions,
         seed: int,
         use_repair: bool,
+        history: FloatArray | None = None,
     ) -> tuple[SwarmOutcome, FloatArray]:
         """One smc-pso solve in C: Alg. 2 (``warm``, if given, replaces particle 0), then
         L_max generations of Eq. 13 with collision repair, from one xoshiro256** stream.
 
-        ``p`` (n_p,) and ``warm`` (n_z,) must be C-contiguous float64 arrays.
+        ``p`` (n_p,) and ``warm`` (n_z,) must be C-contiguous float64 arrays; ``history``
+        None or (L + 1,), written with the best cost per generation.
 
         Returns the outcome and [collision check, repair, initialisation] seconds.
 
@@ -410,6 +412,11 @@ class CompiledSMC:
         d = problem.n_z
         X_ptr = c_pointer(where, "X (the swarm buffer)", self._X, (n, d), writable=True)
         warm_ptr = None if warm is None else c_pointer(where, "warm", warm, (d,))
+        h_ptr = (
+            None
+            if history is None
+            else c_pointer(where, "history", history, (L + 1,), writable=True)
+        )
         self._seconds[:] = 0.0
         status = self._run(
             n, o.candidates, problem.horizon, o.smc_iterations, L,
@@ -418,7 +425,8 @@ class CompiledSMC:
             c_pointer(where, "p", p, (problem.n_p,)), problem.n_p,
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
             int(use_repair), seed, warm_ptr, X_ptr, self._best.ctypes.data,
-            self._best_cost.ctypes.data, self._seconds.ctypes.data,
+            self._best_cost.ctypes.data, self._seconds.ctypes.data, h_ptr,
+            0 if history is None else L + 1,
         )  # fmt: skip
         check_status("rhc_smc_pso_run", status)
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)

@@ -78,11 +78,13 @@ class SMCPSOSolver(SwarmBackend):
         warm: FloatArray | None,
         rng: np.random.Generator,
         clock: Clock,
+        history: FloatArray | None = None,
     ) -> tuple[SwarmOutcome, FloatArray]:
-        """Alg. 2 and the generations in one C call, seeded from ``rng``."""
+        """Alg. 2 and the generations in one C call, seeded from ``rng`` (``history``, if
+        given, receives the best cost per generation)."""
         assert self.compiled_smc is not None
         _, seed = self.compiled_start(params, p, warm, rng, clock)
-        return self.compiled_smc.run(p, warm, self.options, seed, self.use_repair)
+        return self.compiled_smc.run(p, warm, self.options, seed, self.use_repair, history)
 
     def compiled_start(
         self,
@@ -97,14 +99,14 @@ class SMCPSOSolver(SwarmBackend):
 
     def _fleet_run(
         self, X: FloatArray, P: FloatArray, seeds: npt.NDArray[np.uint64], warms: FloatArray,
-        has_warm: npt.NDArray[np.int32],
+        has_warm: npt.NDArray[np.int32], history: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
         """The fleet call with Alg. 2 in C (candidates, rounds, jitter of the options)."""
         assert self.fleet is not None
         o, problem = self.smc_options, self.problem
         return self.fleet.run(
             X, P, seeds, problem.lower, problem.upper, self.options, self.use_repair,
-            (o.candidates, o.smc_iterations, o.jitter), warms, has_warm,
+            (o.candidates, o.smc_iterations, o.jitter), warms, has_warm, history,
         )  # fmt: skip
 
     def repair(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -31,7 +31,7 @@ from rhc_toolbox.control.problem import (
     map_particles,
 )
 from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source
-from rhc_toolbox.solvers.base import FleetJob, SolveResult, SolveStatus
+from rhc_toolbox.solvers.base import FleetJob, SolveDiagnostics, SolveResult, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
 Objective = Callable[[FloatArray], FloatArray]
@@ -68,6 +68,7 @@ def run_swarm(
     options: PSOOptions,
     rng: np.random.Generator,
     randoms: FloatArray | None = None,
+    history: FloatArray | None = None,
 ) -> SwarmOutcome:
     """Global-best PSO (Eq. 13) from initial particles ``X``.
 
@@ -95,6 +96,9 @@ def run_swarm(
     randoms
         Optional pre-drawn R1, R2 for all generations, shape (L, 2, n, d), instead of
         ``rng`` (used to check the compiled driver against this loop).
+    history
+        Optional output (L + 1,): the best cost after the initial evaluation and after
+        each generation (only written).
     """
     n, d = X.shape
     L = options.generations
@@ -104,6 +108,8 @@ def run_swarm(
     Y = X.copy()
     y_cost = cost.copy()
     g = int(np.argmin(y_cost))
+    if history is not None:
+        history[0] = y_cost[g]
     for gen in range(L):
         w = options.w_start - (options.w_start - options.w_end) * gen / L
         r = rng.random((2, n, d)) if randoms is None else randoms[gen]
@@ -120,6 +126,8 @@ def run_swarm(
         Y[better] = X[better]
         y_cost[better] = cost[better]
         g = int(np.argmin(y_cost))
+        if history is not None:
+            history[gen + 1] = y_cost[g]
     return SwarmOutcome(Y[g].copy(), float(y_cost[g]), L, (L + 1) * n)
 
 
@@ -178,7 +186,8 @@ class CompiledSwarm:
         run = library.cdll.rhc_swarm_run
         ptr, c_int, c_double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
         run.argtypes = [c_int, c_int, c_int, c_int, ptr, ptr, *[c_double] * 5, c_int, ptr, ptr]
-        run.argtypes += [ctypes.c_ulonglong, ptr, ctypes.c_longlong, ptr, ptr, ptr]
+        run.argtypes += [ctypes.c_ulonglong, ptr, ctypes.c_longlong, ptr, ptr, ptr, ptr]
+        run.argtypes += [ctypes.c_longlong]
         run.restype = c_int
         self._run = run
         objective = library.cdll.rhc_swarm_objective
@@ -200,11 +209,13 @@ class CompiledSwarm:
         seed: int,
         use_repair: bool,
         randoms: FloatArray | None = None,
+        history: FloatArray | None = None,
     ) -> tuple[SwarmOutcome, FloatArray]:
         """Run the generation loop in C; returns the outcome and [check, repair] seconds.
 
         ``X`` (n × d) is modified in place; ``p`` (n_p,), ``lower`` and ``upper`` (d,),
-        ``randoms`` None or (L, 2, n, d) as :func:`run_swarm` takes them.
+        ``randoms`` None or (L, 2, n, d) as :func:`run_swarm` takes them; ``history``
+        None or (L + 1,), written with the best cost per generation.
 
         Raises
         ------
@@ -219,6 +230,11 @@ class CompiledSwarm:
             r_ptr, r_size = None, 0
         else:
             r_ptr, r_size = c_pointer(where, "randoms", randoms, (L, 2, n, d)), randoms.size
+        h_ptr = (
+            None
+            if history is None
+            else c_pointer(where, "history", history, (L + 1,), writable=True)
+        )
         self._seconds[:] = 0.0
         status = self._run(
             n, d, self.n_p, L,
@@ -226,7 +242,7 @@ class CompiledSwarm:
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
             int(use_repair), X_ptr, c_pointer(where, "p", p, (self.n_p,)), seed,
             r_ptr, r_size, self._best.ctypes.data, self._best_cost.ctypes.data,
-            self._seconds.ctypes.data,
+            self._seconds.ctypes.data, h_ptr, 0 if history is None else L + 1,
         )  # fmt: skip
         check_status("rhc_swarm_run", status)
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
@@ -265,6 +281,7 @@ class CompiledFleet:
         ptr, c_int, c_double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
         run.argtypes = [c_int, c_int, c_int, c_int, c_int, ptr, ptr, *[c_double] * 5, c_int]
         run.argtypes += [ptr, ptr, ptr, c_int, c_int, c_double, ptr, ptr, ptr, ptr, ptr, ptr]
+        run.argtypes += [ptr, ctypes.c_longlong]
         run.restype = c_int
         self._run = run
         self.d, self.n_p = d, n_p
@@ -281,11 +298,13 @@ class CompiledFleet:
         smc: tuple[int, int, float] = (0, 0, 0.0),
         warms: FloatArray | None = None,
         has_warm: npt.NDArray[np.int32] | None = None,
+        history: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Solve k vehicles: particles ``X`` (k × n × d, float64; with SMC the swarm
         buffers), parameters ``P`` (k × n_p), one seed each (``seeds``: k, uint64);
         ``smc`` = (candidates, rounds, jitter) and ``warms`` (k × d, float64) with
-        ``has_warm`` (k, int32) for smc-pso.
+        ``has_warm`` (k, int32) for smc-pso; ``history`` None or (k × (L + 1), float64),
+        written with each vehicle's best cost per generation.
 
         Returns (best (k × d), best costs (k,), [check, repair, initialisation] seconds
         (k × 3), wall seconds (k,)).
@@ -303,6 +322,12 @@ class CompiledFleet:
         warms = np.zeros((k, d)) if warms is None else warms
         has_warm = np.zeros(k, dtype=np.int32) if has_warm is None else has_warm
         C, R, jitter = smc
+        L = options.generations
+        h_ptr = (
+            None
+            if history is None
+            else c_pointer(where, "history", history, (k, L + 1), writable=True)
+        )
         status = self._run(
             k, self.n_p, n, d, options.generations,
             c_pointer(where, "lower", lower, (d,)), c_pointer(where, "upper", upper, (d,)),
@@ -312,6 +337,7 @@ class CompiledFleet:
             c_pointer(where, "warms", warms, (k, d)),
             c_pointer(where, "has_warm", has_warm, (k,), np.int32),
             best.ctypes.data, best_cost.ctypes.data, seconds.ctypes.data, wall.ctypes.data,
+            h_ptr, 0 if history is None else k * (L + 1),
         )  # fmt: skip
         check_status("rhc_fleet_run", status)
         return best, best_cost, seconds, wall
@@ -442,19 +468,22 @@ class SwarmBackend:
         warm: FloatArray | None,
         rng: np.random.Generator,
         clock: Clock,
+        history: FloatArray | None = None,
     ) -> tuple[SwarmOutcome, FloatArray]:
         """One solve in the compiled driver: (outcome, [check, repair, …] seconds).
 
         Initial particles from :meth:`initial_particles` (``warm``, if given, as
-        particle 0), then the generation loop seeded from ``rng``.
+        particle 0), then the generation loop seeded from ``rng``; ``history`` (L + 1,),
+        if given, receives the best cost per generation.
         """
         assert self.driver is not None
         problem = self.problem
         X, seed = self.compiled_start(params, p, warm, rng, clock)
         assert X is not None
         return self.driver.run(
-            X, p, problem.lower, problem.upper, self.options, seed, self.use_repair
-        )
+            X, p, problem.lower, problem.upper, self.options, seed, self.use_repair,
+            history=history,
+        )  # fmt: skip
 
     def compiled_start(
         self,
@@ -490,14 +519,16 @@ class SwarmBackend:
 
     def _fleet_run(
         self, X: FloatArray, P: FloatArray, seeds: npt.NDArray[np.uint64], warms: FloatArray,
-        has_warm: npt.NDArray[np.int32],
+        has_warm: npt.NDArray[np.int32], history: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
-        """The C fleet call for this backend's driver (smc-pso overrides it)."""
+        """The C fleet call for this backend's driver (smc-pso overrides it); ``history``
+        (k × (L + 1)), if given, receives each vehicle's best cost per generation."""
         assert self.fleet is not None
         problem = self.problem
         return self.fleet.run(
-            X, P, seeds, problem.lower, problem.upper, self.options, self.use_repair
-        )
+            X, P, seeds, problem.lower, problem.upper, self.options, self.use_repair,
+            history=history,
+        )  # fmt: skip
 
     def _add_driver_times(self, clock: Clock, seconds: FloatArray) -> None:
         """Add the driver's [check, repair(, initialisation)] seconds to ``clock``."""
@@ -514,7 +545,9 @@ class SwarmBackend:
         generator in the same order, the same C, and its cost re-evaluated on its inputs
         by the shared CasADi cost (one mapped call for the fleet). Each result's
         ``wall_time_s`` is its own C time plus an equal share of the batch's Python
-        work, so the wall times add up to the whole call.
+        work, so the wall times add up to the whole call. Jobs asking for diagnostics
+        get :class:`~rhc_toolbox.solvers.base.SolveDiagnostics` (the C call then fills
+        a history buffer for the fleet; nothing else changes).
 
         Raises
         ------
@@ -546,7 +579,10 @@ class SwarmBackend:
                 X[v] = x
             if warm is not None:
                 warms[v], has_warm[v] = warm, 1
-        best, _, seconds, wall = self._fleet_run(X, P, seeds, warms, has_warm)
+        wanted = [job.diagnostics for job in jobs]
+        L = self.options.generations
+        history = np.zeros((k, L + 1)) if any(wanted) else None
+        best, _, seconds, wall = self._fleet_run(X, P, seeds, warms, has_warm, history)
         if k not in self._fleet_costs:
             self._fleet_costs[k] = BufferedFunction(problem.cost.map(k))
         costs = self._fleet_costs[k](best.T, P.T)[0].ravel()
@@ -555,8 +591,16 @@ class SwarmBackend:
         for clock, driver_seconds in zip(clocks, seconds, strict=True):
             self._add_driver_times(clock, driver_seconds)
         share = (time.perf_counter() - start - wall.sum()) / k
+        diagnostics = [
+            SolveDiagnostics.of_plan(problem, best[v], P[v], history[v])
+            if history is not None and wanted[v]
+            else None
+            for v in range(k)
+        ]
         return [
-            self._result(inputs[v], float(costs[v]), float(wall[v]) + share, clocks[v])
+            self._result(
+                inputs[v], float(costs[v]), float(wall[v]) + share, clocks[v], diagnostics[v]
+            )
             for v in range(k)
         ]
 
@@ -615,8 +659,14 @@ class SwarmBackend:
         params: ProblemParameters,
         warm_start: FloatArray | None = None,
         rng: np.random.Generator | None = None,
+        *,
+        diagnostics: bool = False,
     ) -> SolveResult:
         """Initialise, run L_max generations of Eq. 13, return the global best.
+
+        With ``diagnostics`` the result carries
+        :class:`~rhc_toolbox.solvers.base.SolveDiagnostics`: the best cost after each
+        generation (filled by the driver or the numpy loop) and the plan's clearance.
 
         Raises
         ------
@@ -631,8 +681,9 @@ class SwarmBackend:
         p = problem.pack(params)
         clock = Clock()
         warm = self._warm(warm_start)
+        history = np.zeros(self.options.generations + 1) if diagnostics else None
         if self.driver is not None:
-            outcome, seconds = self.run_compiled(params, p, warm, rng, clock)
+            outcome, seconds = self.run_compiled(params, p, warm, rng, clock, history)
             self._add_driver_times(clock, seconds)
         else:
             X = self.initial_particles(params, p, rng, clock)
@@ -640,15 +691,27 @@ class SwarmBackend:
                 X[0] = warm
             outcome = run_swarm(
                 lambda Z: self.objective(Z, p, clock), X, problem.lower, problem.upper,
-                self.options, rng,
+                self.options, rng, history=history,
             )  # fmt: skip
         cost = problem.evaluate_cost(outcome.best, p)
         inputs = problem.split(outcome.best)
-        return self._result(inputs, cost, time.perf_counter() - start, clock)
+        wall = time.perf_counter() - start
+        found = (
+            None if history is None else SolveDiagnostics.of_plan(problem, outcome.best, p, history)
+        )
+        return self._result(inputs, cost, wall, clock, found)
 
-    def _result(self, inputs: FloatArray, cost: float, wall: float, clock: Clock) -> SolveResult:
+    def _result(
+        self,
+        inputs: FloatArray,
+        cost: float,
+        wall: float,
+        clock: Clock,
+        diagnostics: SolveDiagnostics | None = None,
+    ) -> SolveResult:
         """The result of one solve: ``inputs`` (M × 2) with their shared ``cost``, the
-        component times of ``clock`` (ms) and ``optimisation`` as the rest of ``wall``."""
+        component times of ``clock`` (ms) and ``optimisation`` as the rest of ``wall``
+        (measured before the diagnostics were computed), and ``diagnostics``."""
         components = {k: 1e3 * v for k, v in clock.items()}
         if components:
             components["optimisation"] = 1e3 * wall - sum(components.values())
@@ -661,4 +724,5 @@ class SwarmBackend:
             evaluations=(L + 1) * self.options.particles,
             wall_time_s=wall,
             components_ms=types.MappingProxyType(components),
+            diagnostics=diagnostics,
         )

@@ -286,12 +286,14 @@ static int rhc_check_sizes(int n, int d, int np_) {
  * R1, R2 from `randoms` (L*2*n*d uniforms laid out as numpy's rng.random((2, n, d))
  * drawn once per generation) or, when NULL, from `rng`.
  * seconds[0..1]: accumulated evaluation-with-check (mode 2) and repair time.
+ * history: NULL, or L + 1 values: the best cost after the initial evaluation and after
+ * each generation (written only; nothing else depends on it).
  * Returns 0 on success. */
 static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double* upper,
                           double c1, double c2, double w_start, double w_end, double vclamp,
                           int use_repair, double* X, const double* p, rhc_rng* rng,
                           const double* randoms, double* best, double* best_cost,
-                          double* seconds) {
+                          double* seconds, double* history) {
   size_t nd = (size_t)n * (size_t)d, k;
   int i, j, gen, g, status = 1;
   rhc_work wk;
@@ -306,6 +308,7 @@ static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double
   memcpy(Y, X, nd * sizeof(double));
   memcpy(yJ, J, (size_t)n * sizeof(double));
   for (g = 0, i = 1; i < n; ++i) if (yJ[i] < yJ[g]) g = i;
+  if (history) history[0] = yJ[g];
   for (gen = 0; gen < L; ++gen) {
     double w = w_start - (w_start - w_end) * (double)gen / (double)L;
     const double *r0, *r1, *yg;
@@ -344,6 +347,7 @@ static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double
       }
     }
     for (g = 0, i = 1; i < n; ++i) if (yJ[i] < yJ[g]) g = i;
+    if (history) history[gen + 1] = yJ[g];
   }
   memcpy(best, Y + (size_t)g * d, (size_t)d * sizeof(double));
   *best_cost = yJ[g];
@@ -358,23 +362,26 @@ done:
  * randoms: NULL (xoshiro256** seeded with `seed`; n_randoms 0) or n_randoms = L*2*n*d
  * uniforms laid out as numpy's rng.random((2, n, d)) drawn once per generation.
  * lower, upper, best: d; seconds[0..1]: accumulated evaluation-with-check (mode 2) and
- * repair time. Returns 0 on success, a RHC_BAD_* status when the sizes are not the
- * compiled ones. */
+ * repair time; history: NULL (n_history 0) or the best cost per generation (n_history =
+ * L + 1, see rhc_swarm_loop). Returns 0 on success, a RHC_BAD_* status when the sizes are
+ * not the compiled ones. */
 CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int np_, int L, const double* lower,
                                        const double* upper, double c1, double c2,
                                        double w_start, double w_end, double vclamp,
                                        int use_repair, double* X, const double* p,
                                        unsigned long long seed, const double* randoms,
                                        long long n_randoms, double* best, double* best_cost,
-                                       double* seconds) {
+                                       double* seconds, double* history, long long n_history) {
   rhc_rng rng;
   int status = rhc_check_sizes(n, d, np_);
   if (status) return status;
   if (L < 0) return RHC_BAD_L;
   if ((unsigned long long)n_randoms != (randoms ? 2ULL * L * n * d : 0ULL)) return RHC_BAD_RANDOMS;
+  if ((unsigned long long)n_history != (history ? (unsigned long long)L + 1ULL : 0ULL))
+    return RHC_BAD_HISTORY;
   rhc_seed(&rng, seed);
   return rhc_swarm_loop(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair, X,
-                        p, &rng, randoms, best, best_cost, seconds);
+                        p, &rng, randoms, best, best_cost, seconds, history);
 }
 
 /* One evaluation of the swarm objective on particles X (n x d, repaired in place as the
@@ -599,20 +606,23 @@ CASADI_SYMBOL_EXPORT int rhc_smc_initialise(int n, int C, int M, int R, const do
 /* One smc-pso solve at p (np_): Alg. 2 into X (n x 2M, the caller's workspace), then
  * `warm` (2M, if not NULL) as particle 0, then L generations (rhc_swarm_loop), all from
  * one xoshiro256** stream seeded with `seed`. seconds[0..2]: collision check, repair,
- * initialisation. Returns 0 on success, a RHC_BAD_* status when the sizes are not the
- * compiled ones. */
+ * initialisation; history: NULL (n_history 0) or L + 1 best costs (rhc_swarm_loop).
+ * Returns 0 on success, a RHC_BAD_* status when the sizes are not the compiled ones. */
 CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, const double* lower,
                                          const double* upper, double jitter, const double* p,
                                          int np_, double c1, double c2, double w_start,
                                          double w_end, double vclamp, int use_repair,
                                          unsigned long long seed, const double* warm, double* X,
-                                         double* best, double* best_cost, double* seconds) {
+                                         double* best, double* best_cost, double* seconds,
+                                         double* history, long long n_history) {
   int d, status = rhc_check_smc_sizes(n, C, M, R, np_);
   rhc_rng rng;
   rhc_work wk;
   double t0 = rhc_now();
   if (status) return status;
   if (L < 0) return RHC_BAD_L;
+  if ((unsigned long long)n_history != (history ? (unsigned long long)L + 1ULL : 0ULL))
+    return RHC_BAD_HISTORY;
   d = 2 * M;
   status = 1;
   rhc_seed(&rng, seed);
@@ -624,7 +634,7 @@ CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, cons
   seconds[2] = rhc_now() - t0;
   if (!status)
     status = rhc_swarm_loop(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair,
-                            X, p, &rng, NULL, best, best_cost, seconds);
+                            X, p, &rng, NULL, best, best_cost, seconds, history);
   return status;
 }
 #endif
@@ -635,7 +645,9 @@ CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, cons
  * P + v*np, its seed seeds[v] and, without RHC_SMC, its initial particles at X + v*n*d
  * (with RHC_SMC, X + v*n*d is its swarm buffer and warms + v*d replaces particle 0 when
  * has_warm[v]); it writes best + v*d, best_cost[v], seconds + 3v ([check, repair,
- * initialisation], zeroed by the caller) and its own wall time wall[v].
+ * initialisation], zeroed by the caller), its own wall time wall[v] and, when `history`
+ * is not NULL (n_history = k*(L+1); else 0), its best cost per generation at
+ * history + v*(L+1).
  * Returns 0, a RHC_BAD_* status when the sizes are not the compiled ones (no vehicle is
  * solved), or the first failing vehicle's status (later vehicles are not solved). */
 CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, const double* lower,
@@ -645,12 +657,15 @@ CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, cons
                                        const unsigned long long* seeds, int C, int R,
                                        double jitter, const double* warms, const int* has_warm,
                                        double* best, double* best_cost, double* seconds,
-                                       double* wall) {
+                                       double* wall, double* history, long long n_history) {
   int v, status = rhc_check_sizes(n, d, np_);
   (void)C; (void)R; (void)jitter; (void)warms; (void)has_warm;
   if (status) return status;
   if (k < 0) return RHC_BAD_K;
   if (L < 0) return RHC_BAD_L;
+  if ((unsigned long long)n_history !=
+      (history ? (unsigned long long)k * ((unsigned long long)L + 1ULL) : 0ULL))
+    return RHC_BAD_HISTORY;
 #ifdef RHC_SMC
   if (C < n || R < 0) return RHC_BAD_SMC;
 #endif
@@ -662,11 +677,15 @@ CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, cons
     status = rhc_smc_pso_run(n, C, d / 2, R, L, lower, upper, jitter, p, np_, c1, c2, w_start,
                              w_end, vclamp, use_repair, seeds[v],
                              has_warm[v] ? warms + (size_t)v * (size_t)d : NULL, Xv,
-                             best + (size_t)v * (size_t)d, best_cost + v, seconds + 3 * v);
+                             best + (size_t)v * (size_t)d, best_cost + v, seconds + 3 * v,
+                             history ? history + (size_t)v * ((size_t)L + 1) : NULL,
+                             history ? (long long)L + 1 : 0);
 #else
     status = rhc_swarm_run(n, d, np_, L, lower, upper, c1, c2, w_start, w_end, vclamp,
                            use_repair, Xv, p, seeds[v], NULL, 0, best + (size_t)v * (size_t)d,
-                           best_cost + v, seconds + 3 * v);
+                           best_cost + v, seconds + 3 * v,
+                           history ? history + (size_t)v * ((size_t)L + 1) : NULL,
+                           history ? (long long)L + 1 : 0);
 #endif
     wall[v] = rhc_now() - t0;
   }

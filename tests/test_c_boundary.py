@@ -636,15 +636,16 @@ def _(ctx: Context) -> object:
     return None
 
 
-def _swarm_run_status(ctx: Context, L_given: int, n_randoms: int) -> None:
+def _swarm_run_status(ctx: Context, L_given: int, n_randoms: int, n_history: int = 0) -> None:
     backend = ctx.backend("pso")
     o, problem = backend.options, backend.problem
-    X, randoms = ctx.X.copy(), np.zeros((L, 2, N, D))
+    X, randoms, history = ctx.X.copy(), np.zeros((L, 2, N, D)), np.zeros(L + 2)
     best, cost, seconds = np.zeros(D), np.zeros(1), np.zeros(2)
     status = backend.driver._run(  # type: ignore[union-attr]
         N, D, NP, L_given, _address(problem.lower), _address(problem.upper),
         o.c1, o.c2, o.w_start, o.w_end, o.velocity_clamp, 0, _address(X), _address(ctx.p), 1,
         _address(randoms), n_randoms, _address(best), _address(cost), _address(seconds),
+        _address(history) if n_history else None, n_history,
     )  # fmt: skip
     check_status("rhc_swarm_run", status)
 
@@ -652,6 +653,12 @@ def _swarm_run_status(ctx: Context, L_given: int, n_randoms: int) -> None:
 @case("c-status-swarm_run-randoms", _status("RHC_BAD_RANDOMS"))
 def _(ctx: Context) -> object:
     _swarm_run_status(ctx, L + 1, L * 2 * N * D)  # the buffer holds L generations, not L + 1
+    return None
+
+
+@case("c-status-swarm_run-history", _status("RHC_BAD_HISTORY"))
+def _(ctx: Context) -> object:
+    _swarm_run_status(ctx, L, L * 2 * N * D, L + 2)  # the history holds L + 2, not L + 1
     return None
 
 
@@ -694,7 +701,7 @@ def _(ctx: Context) -> object:
         N, o.candidates, 200, o.smc_iterations, L, _address(problem.lower),
         _address(problem.upper), o.jitter, _address(ctx.p), NP, o.c1, o.c2, o.w_start,
         o.w_end, o.velocity_clamp, 1, 0, None, _address(X), _address(best), _address(cost),
-        _address(seconds),
+        _address(seconds), None, 0,
     )  # fmt: skip
     check_status("rhc_smc_pso_run", status)
     return None
@@ -708,7 +715,7 @@ def _(ctx: Context) -> object:
     status = backend.fleet._run(  # type: ignore[union-attr]
         -1, NP, N, D, L, _address(problem.lower), _address(problem.upper), o.c1, o.c2,
         o.w_start, o.w_end, o.velocity_clamp, 0, *[_address(zeros)] * 3, 0, 0, 0.0,
-        *[_address(zeros)] * 6,
+        *[_address(zeros)] * 6, None, 0,
     )  # fmt: skip
     check_status("rhc_fleet_run", status)
     return None

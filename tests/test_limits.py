@@ -145,14 +145,19 @@ def test_an_estimators_relation_is_judged_the_same_way() -> None:
 
 
 def test_the_record_size_is_the_recorders(short: Scenario) -> None:
-    declared = sum(int(np.prod(q.shape)) * np.dtype(q.dtype).itemsize for q in quantities())
+    declared = sum(
+        int(np.prod(q.shape)) * np.dtype(q.dtype).itemsize
+        for q in quantities()
+        if not q.diagnostic  # without diagnostics: views of their fill, no memory
+    )
     assert declared + 4 * 8 == parse.RECORD_BYTES_PER_VEHICLE_STEP
     result = simulate(short, seed=0)  # smc-pso: four component times
     assert len(result.components) == 4
     arrays = [
         value
         for value in (*vars(result).values(), *result.components.values())
-        if isinstance(value, np.ndarray)
+        # the diagnostics' arrays are read-only views of their fill here: no memory
+        if isinstance(value, np.ndarray) and value.flags.writeable
     ]
     recorded = sum(a.nbytes for a in arrays)
     K, N = short.steps, short.vehicles.count

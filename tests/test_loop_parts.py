@@ -267,8 +267,9 @@ def test_every_declared_quantity_reaches_the_record_the_result_and_the_file(
         assert getattr(result, q.name).shape == (K + q.sample, 4, *q.shape), q.name
         assert getattr(result, q.name).dtype == np.dtype(q.dtype), q.name
     result.save(tmp_path)
-    with np.load(tmp_path / "result.npz") as data:
-        assert set(declared) <= set(data.files)
+    with np.load(tmp_path / "result.npz") as data:  # diagnostics: only when recorded
+        assert {q.name for q in quantities() if not q.diagnostic} <= set(data.files)
+        assert not {q.name for q in quantities() if q.diagnostic} & set(data.files)
     summary = json.loads((tmp_path / "summary.json").read_text())
     for q in quantities():
         if q.summary_key is not None:

@@ -55,7 +55,9 @@ to 5 vehicles; the two together (M = 100, N = 64: 6500, ≈ 22 MB of C) would co
 RECORD_BYTES_PER_VEHICLE_STEP = 218
 """Bytes a run records per vehicle and control step: the quantities declared in
 :mod:`rhc_toolbox.sim.quantities` (186 B) and up to four per-component solve times
-(32 B); a test holds it to the declaration and to a result's arrays."""
+(32 B); a test holds it to the declaration and to a result's arrays. A run with
+diagnostics (``simulate(..., diagnostics=True)``) records 16 B more (``close_steps``,
+``plan_slack``) and the convergence histories of one step in ten, not counted here."""
 
 MAX_RECORD_BYTES = 1 << 30
 """The largest record of one run (1 GiB): steps × (218·N + 8·N(N − 1)/2 + 16) bytes

@@ -57,6 +57,7 @@ SIZE_STATUS: dict[str, tuple[int, str]] = {
     "RHC_BAD_K": (-8, "the vehicle count must not be negative"),
     "RHC_BAD_COUNT": (-9, "a call or repetition count is negative"),
     "RHC_BAD_LANES": (-10, "the lane loop needs the lane cost and at least RHC_W particles"),
+    "RHC_BAD_HISTORY": (-11, "the history buffer does not hold L + 1 numbers per solve"),
 }
 """Status codes of a size mismatch in the C entry points: macro → (code, meaning)."""
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from matplotlib.figure import Figure
 
 from rhc_toolbox import solvers
@@ -44,6 +45,7 @@ from rhc_toolbox.progress import track
 from rhc_toolbox.scenarios import ScenarioLike, as_scenario
 from rhc_toolbox.sim.loop import Snapshot, simulate
 
+FloatArray = npt.NDArray[np.float64]
 DEFAULT_SOLVERS = registry.names(registry.BACKENDS)
 SWARM_FAMILY = frozenset(spec.name for spec in registry.BACKENDS if spec.stochastic)
 """Backends counted as 'PSO' in the headline figure: the registry's stochastic ones."""
@@ -82,6 +84,11 @@ class Comparison:
         default_factory=lambda: types.MappingProxyType({})
     )
     """The options in force of every built backend, as plain data."""
+    histories: Mapping[int, Mapping[str, FloatArray]] = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({})
+    )
+    """Every backend's convergence history on every snapshot, ``{snapshot: {solver:
+    history}}`` (:attr:`SolveDiagnostics.history <rhc_toolbox.solvers.SolveDiagnostics>`)."""
 
     @property
     def snapshots(self) -> int:
@@ -199,6 +206,38 @@ class Comparison:
         fig.suptitle(f"{self.scenario}: snapshots from a {self.source} run (seed {self.seed})")
         return fig
 
+    def plot_convergence(self, snapshot: int = 0) -> Figure:
+        """Every backend's convergence history on one snapshot: the swarms' best cost
+        after each generation (the shared cost, or pso's search objective) and IPOPT's
+        objective per iteration (its smooth tracking cost, collisions as constraints),
+        against generations or iterations.
+
+        Raises
+        ------
+        KeyError
+            If ``snapshot`` was not compared.
+        """
+        if snapshot not in self.histories:
+            raise KeyError(f"snapshot {snapshot} not compared (0..{self.snapshots - 1})")
+        fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+        ax = fig.subplots()
+        row = self.by_snapshot().get(snapshot, {})
+        positive = True
+        for name, history in self.histories[snapshot].items():
+            x = np.arange(history.size)
+            finite = np.isfinite(history)
+            positive &= bool((history[finite] > 0).all())
+            ax.plot(x[finite], history[finite], lw=1.2, marker=".", ms=3, label=name)
+        if positive:
+            ax.set_yscale("log")
+        ax.set_xlabel("generation / iteration")
+        ax.set_ylabel("best cost so far (swarms) · objective (IPOPT)")
+        where = next(iter(row.values()), None)
+        at = "" if where is None else f" (step {where.step}, vehicle {where.vehicle + 1})"
+        ax.set_title(f"{self.scenario}: convergence on snapshot {snapshot}{at}")
+        ax.legend(fontsize=8)
+        return fig
+
 
 def snapshot_steps(total_steps: int, count: int) -> list[int]:
     """``count`` control steps spread evenly over a run of ``total_steps`` (step 0
@@ -313,12 +352,21 @@ def compare_solvers(
     reference = backends.get("ipopt")
     d_safe = problem.settings.d_safe
     rows: list[ComparisonRow] = []
+    histories: dict[int, Mapping[str, FloatArray]] = {}
     label = f"compare {scenario.name}"
     for i, snap in enumerate(track(recorded, len(recorded), label, "snapshot", enabled=progress)):
         answers = {
-            name: backend.solve(snap.params, snap.warm_start, np.random.default_rng([seed, i]))
+            name: backend.solve(
+                snap.params, snap.warm_start, np.random.default_rng([seed, i]), diagnostics=True
+            )
             for name, backend in backends.items()
         }
+        histories[i] = types.MappingProxyType(
+            {
+                name: r.diagnostics.history if r.diagnostics is not None else np.zeros(0)
+                for name, r in answers.items()
+            }
+        )
         judged = {name: _judge(problem, snap, r.z) for name, r in answers.items()}
         if reference is not None:
             ref = answers["ipopt"]
@@ -353,4 +401,5 @@ def compare_solvers(
         tuple(solver_names),
         tuple(rows),
         types.MappingProxyType(options),
+        types.MappingProxyType(histories),
     )

@@ -93,8 +93,9 @@ class Decision:
     quantities
         The per-vehicle quantities the fleet produces, by their declared names
         (:class:`~rhc_toolbox.sim.quantities.VehicleQuantities`): ``inputs``,
-        ``solve_times``, ``costs``, ``statuses``, ``fallbacks``, the desired peaks and
-        ``collision_others``.
+        ``solve_times``, ``costs``, ``statuses``, ``fallbacks``, the desired peaks,
+        ``collision_others`` and the diagnostics ``close_steps`` and ``plan_slack`` (of
+        the solver's plan, also where a fallback replaced it).
     """
 
     inputs: FloatArray
@@ -114,6 +115,9 @@ class ControllerFleet:
         A callable ``problem -> Solver`` for a custom backend, or ``None``.
     snapshot_steps
         Control steps k at which every vehicle's problem is kept in the decision.
+    diagnostics
+        Ask every solve for its :class:`~rhc_toolbox.solvers.base.SolveDiagnostics`
+        (recorded as ``close_steps`` and ``plan_slack``; −1 and NaN without).
     """
 
     def __init__(
@@ -121,8 +125,10 @@ class ControllerFleet:
         scenario: Scenario,
         factory: SolverFactory | None = None,
         snapshot_steps: Collection[int] = (),
+        diagnostics: bool = False,
     ) -> None:
         self.scenario = scenario
+        self.diagnostics = diagnostics
         self.n_vehicles = scenario.vehicles.count
         self.horizon, self.dt = scenario.controller.horizon, scenario.controller.dt
         self.steps = scenario.steps
@@ -242,7 +248,7 @@ class ControllerFleet:
             solve_params, n_others = self._collision_terms(params, keep)
             collision_others[j] = n_others
             packed = P[j] if solve_params is params else None
-            job = FleetJob(solve_params, warm, self._rngs[j], packed)
+            job = FleetJob(solve_params, warm, self._rngs[j], packed, self.diagnostics)
             groups.setdefault(n_others, []).append((j, job))
         solved: dict[int, SolveResult] = {}
         for n_others, members in groups.items():  # one fleet-batched call per problem
@@ -260,6 +266,7 @@ class ControllerFleet:
         self.plans = list(all_plans)
         self._broadcast(all_plans, pose, estimate)
         inputs = all_plans[:, 0].copy()
+        found = [result.diagnostics for result in results]
         return Decision(
             inputs=inputs,
             results=results,
@@ -273,6 +280,8 @@ class ControllerFleet:
                 "desired_speed_peak": horizons.u_d_peak,
                 "desired_yaw_rate_peak": horizons.omega_d_peak,
                 "collision_others": collision_others,
+                "close_steps": np.array([-1 if d is None else d.close_steps for d in found]),
+                "plan_slack": np.array([np.nan if d is None else d.slack for d in found]),
             },
         )
 

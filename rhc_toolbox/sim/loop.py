@@ -43,6 +43,9 @@ from rhc_toolbox.solvers import Solver, SolveStatus
 from rhc_toolbox.stability.gains import GainReport, warn_if_violated
 
 FloatArray = npt.NDArray[np.float64]
+HISTORY_EVERY = 10
+"""With diagnostics, the convergence histories of every vehicle are kept at steps
+0, 10, 20, … (``result.npz``: ``convergence_steps``, ``convergence_history``)."""
 
 
 class ClosedLoop:
@@ -67,6 +70,9 @@ class ClosedLoop:
     snapshot_steps
         Control steps k at which every vehicle's problem is recorded in the step's
         :attr:`StepRecord.snapshots <rhc_toolbox.sim.record.StepRecord.snapshots>`.
+    diagnostics
+        Ask every solve for its diagnostics (:class:`~rhc_toolbox.solvers.SolveDiagnostics`,
+        in the step records' results); never changes the run.
 
     Attributes
     ----------
@@ -96,8 +102,10 @@ class ClosedLoop:
         estimator: str | EstimatorFactory | None = None,
         *,
         snapshot_steps: Collection[int] = (),
+        diagnostics: bool = False,
     ) -> None:
         scenario = as_scenario(scenario)
+        self.diagnostics = diagnostics
         factory: SolverFactory | None = solver if callable(solver) else None
         if factory is None:
             named = scenario.solver.named(str(solver or scenario.solver.name))
@@ -116,7 +124,7 @@ class ClosedLoop:
             )
         self.n_vehicles = scenario.vehicles.count
         self.horizon, self.dt = scenario.controller.horizon, scenario.controller.dt
-        self.fleet = ControllerFleet(scenario, factory, snapshot_steps)
+        self.fleet = ControllerFleet(scenario, factory, snapshot_steps, diagnostics)
         self.plant = Plant(scenario)
         self.sensing = Sensing(scenario, estimator_factory)
         self.solver_name = scenario.solver.name if factory is None else self.backend.name
@@ -217,8 +225,9 @@ class ClosedLoop:
 class Recorder:
     """Collects the :class:`~rhc_toolbox.sim.record.StepRecord` of one run into a
     :class:`~rhc_toolbox.sim.result.SimulationResult`: every declared quantity
-    (:mod:`rhc_toolbox.sim.quantities`) stacked over steps, and the solvers' per-component
-    times by name.
+    (:mod:`rhc_toolbox.sim.quantities`) stacked over steps, the solvers' per-component
+    times by name and, with diagnostics, every vehicle's convergence history at every
+    :data:`HISTORY_EVERY`-th step (from step 0).
 
     Parameters
     ----------
@@ -229,12 +238,16 @@ class Recorder:
     def __init__(self, loop: ClosedLoop) -> None:
         K, N = loop.steps, loop.n_vehicles
         self.loop = loop
-        self.arrays = {q.name: q.empty(K, N) for q in quantities()}
+        kept = [q for q in quantities() if loop.diagnostics or not q.diagnostic]
+        self.arrays = {q.name: q.empty(K, N) for q in kept}
+        self._filled = {q.name: q.filled(K, N) for q in quantities() if q not in kept}
         self._samples = tuple(q.name for q in quantities() if q.sample)
         self.arrays["states"][0] = loop.plant.eta
         self.arrays["current_true"][0] = loop.plant.current_true
         self.components: dict[str, FloatArray] = {}
         self.snapshots: list[Snapshot] = []
+        self.history_steps: list[int] = []
+        self.histories: list[list[FloatArray]] = []
 
     def record(self, step: StepRecord) -> None:
         """Store one step."""
@@ -248,6 +261,22 @@ class Recorder:
                 self.components[name] = np.zeros((K, N))
             self.components[name][k] = [r.components_ms.get(name, 0.0) for r in results]
         self.snapshots.extend(step.snapshots)
+        if self.loop.diagnostics and k % HISTORY_EVERY == 0:
+            self.history_steps.append(k)
+            self.histories.append(
+                [np.zeros(0) if r.diagnostics is None else r.diagnostics.history for r in results]
+            )
+
+    def convergence(self) -> tuple[npt.NDArray[np.int64], FloatArray]:
+        """The sampled steps (S,) and histories (S, N, H), NaN after a history's end (H:
+        the longest)."""
+        N = self.loop.n_vehicles
+        H = max((h.size for row in self.histories for h in row), default=0)
+        out = np.full((len(self.histories), N, H), np.nan)
+        for s, row in enumerate(self.histories):
+            for v, h in enumerate(row):
+                out[s, v, : h.size] = h
+        return np.array(self.history_steps, dtype=np.int64), out
 
     def result(self, wall_time_s: float) -> SimulationResult:
         """The finished run (Eq. 29 errors and distances computed here)."""
@@ -258,7 +287,8 @@ class Recorder:
         errors = metrics.tracking_errors(
             loop.fleet.formation, time, states, loop.scenario.metrics.error_weights
         )
-        arrays: dict[str, Any] = self.arrays
+        arrays: dict[str, Any] = {**self.arrays, **self._filled}
+        steps, histories = self.convergence()
         return SimulationResult(
             scenario=loop.scenario,
             solver=loop.solver_name,
@@ -272,6 +302,9 @@ class Recorder:
             snapshots=tuple(self.snapshots),
             solver_options=types.MappingProxyType(options_of(loop.backend)),
             estimator_options=types.MappingProxyType(options_of(loop.sensing.estimators[0])),
+            diagnostics=loop.diagnostics,
+            convergence_steps=steps,
+            convergence_history=histories,
             **arrays,
         )
 
@@ -298,6 +331,7 @@ def simulate(
     *,
     progress: bool = False,
     snapshot_steps: Collection[int] = (),
+    diagnostics: bool = False,
 ) -> SimulationResult:
     """Run the closed loop of Alg. 1 for ``scenario``.
 
@@ -322,6 +356,10 @@ def simulate(
     snapshot_steps
         Control steps k at which every vehicle's problem is recorded in
         :attr:`SimulationResult.snapshots` (for :func:`rhc_toolbox.compare_solvers`).
+    diagnostics
+        Record the per-solve diagnostics (off by default): ``close_steps`` and
+        ``plan_slack`` per step and vehicle, and the convergence histories of every
+        :data:`HISTORY_EVERY`-th step; the run itself is bit for bit the same.
 
     Raises
     ------
@@ -331,7 +369,9 @@ def simulate(
     """
     start = wall_clock.perf_counter()
     seed = None if seed is None else seed_value(seed)
-    loop = ClosedLoop(scenario, solver, estimator, snapshot_steps=snapshot_steps)
+    loop = ClosedLoop(
+        scenario, solver, estimator, snapshot_steps=snapshot_steps, diagnostics=diagnostics
+    )
     result = run_loop(loop, seed, progress)
     return dataclasses.replace(result, wall_time_s=wall_clock.perf_counter() - start)
 

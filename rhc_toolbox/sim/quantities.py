@@ -47,6 +47,12 @@ class Quantity:
         first), else K.
     fill
         Value for results saved before the quantity existed; ``None``: always saved.
+    diagnostic
+        Recorded only by runs with diagnostics (``simulate(..., diagnostics=True)``):
+        saved only then (files stay the same size without); without, the run's array is
+        a read-only view of ``fill`` (no memory: the record limit of
+        :data:`~rhc_toolbox.config.parse.RECORD_BYTES_PER_VEHICLE_STEP` counts the other
+        quantities only).
     summary_key, summarize
         Its ``summary.json`` entry and the function of the run's array that gives it
         (none when ``summary_key`` is ``None``).
@@ -59,10 +65,17 @@ class Quantity:
     fill: Any = None
     summary_key: str | None = None
     summarize: Callable[[npt.NDArray[Any]], Any] | None = None
+    diagnostic: bool = False
 
     def empty(self, steps: int, n_vehicles: int) -> npt.NDArray[Any]:
         """A zeroed run array: (steps [+ 1 for a sample], N, *shape)."""
         return np.zeros((steps + self.sample, n_vehicles, *self.shape), dtype=self.dtype)
+
+    def filled(self, steps: int, n_vehicles: int) -> npt.NDArray[Any]:
+        """A read-only run array of ``fill`` that takes no memory (a broadcast view): a
+        diagnostic's array in a run without diagnostics."""
+        shape = (steps + self.sample, n_vehicles, *self.shape)
+        return np.broadcast_to(np.asarray(self.fill, dtype=self.dtype), shape)
 
 
 def _spec(
@@ -73,6 +86,7 @@ def _spec(
     fill: Any = None,
     summary_key: str | None = None,
     summarize: Callable[[npt.NDArray[Any]], Any] | None = None,
+    diagnostic: bool = False,
 ) -> dict[str, Any]:
     """The metadata of a field of :class:`VehicleQuantities`: its :class:`Quantity`
     (whose name is the field's)."""
@@ -83,6 +97,7 @@ def _spec(
         "fill": fill,
         "summary_key": summary_key,
         "summarize": summarize,
+        "diagnostic": diagnostic,
     }
     return {"quantity": spec}
 
@@ -136,6 +151,13 @@ class VehicleQuantities:
         How many other vehicles each solve held in its collision terms:
         ``controller.collision_slots`` when the reachable ones fit, else N − 1, (N,)
         (−1 in results saved before it was recorded).
+    close_steps
+        Diagnostic (recorded with ``diagnostics=True`` only, else −1): predicted steps
+        m = 1..M of the chosen plan closer than d_safe to another vehicle's broadcast,
+        (N,) (:class:`~rhc_toolbox.solvers.base.SolveDiagnostics`).
+    plan_slack
+        Diagnostic (else NaN): the chosen plan's smallest predicted distance to another
+        vehicle's broadcast minus d_safe, (N,).
     """
 
     states: FloatArray = field(metadata=_spec((3,), sample=True))
@@ -165,6 +187,10 @@ class VehicleQuantities:
         )
     )
     collision_others: npt.NDArray[np.int_] = field(metadata=_spec(dtype="int64", fill=-1))
+    close_steps: npt.NDArray[np.int_] = field(
+        metadata=_spec(dtype="int64", fill=-1, diagnostic=True)
+    )
+    plan_slack: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
 
 
 def quantities() -> Iterator[Quantity]:

@@ -107,6 +107,18 @@ class SimulationResult(VehicleQuantities):
         snapshot_steps=...)``, every vehicle's (in memory only; not saved).
     solver_options, estimator_options
         The options in force of the built backend and estimator, as plain data.
+    diagnostics
+        Whether the run recorded the solvers' diagnostics (``simulate(...,
+        diagnostics=True)``): then ``close_steps``, ``plan_slack`` and the two arrays
+        below are saved, and ``summary.json`` has a ``diagnostics`` entry
+        (:func:`diagnostics_summary`); without, none of them is saved.
+    convergence_steps
+        The control steps whose convergence histories were kept, (S,) (every
+        :data:`~rhc_toolbox.sim.loop.HISTORY_EVERY`-th step; empty without diagnostics).
+    convergence_history
+        Every vehicle's convergence history at those steps, (S, N, H): the best cost after
+        each generation (swarms, H = L + 1) or IPOPT's objective per iteration, NaN after a
+        history's end.
     """
 
     scenario: Scenario
@@ -126,6 +138,11 @@ class SimulationResult(VehicleQuantities):
     estimator_options: Mapping[str, Any] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({})
     )
+    diagnostics: bool = False
+    convergence_steps: npt.NDArray[np.int64] = dataclasses.field(
+        default_factory=lambda: np.zeros(0, dtype=np.int64)
+    )
+    convergence_history: FloatArray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 0)))
 
     @property
     def config_hash(self) -> str:
@@ -221,6 +238,7 @@ class SimulationResult(VehicleQuantities):
             },
             "wall_time_s": self.wall_time_s,
             "loop_time_s": self.loop_time_s,
+            **({"diagnostics": diagnostics_summary(self)} if self.diagnostics else {}),
         }
 
     def save(self, directory: str | Path) -> Path:
@@ -237,8 +255,19 @@ class SimulationResult(VehicleQuantities):
             "solver_options": dict(self.solver_options),
             "estimator_options": dict(self.estimator_options),
         }
+        if self.diagnostics:
+            meta["diagnostics"] = True
         arrays = {name: getattr(self, name) for name in _RUN_ARRAYS}
-        arrays.update({q.name: getattr(self, q.name) for q in quantities()})
+        arrays.update(
+            {
+                q.name: getattr(self, q.name)
+                for q in quantities()
+                if self.diagnostics or not q.diagnostic
+            }
+        )
+        if self.diagnostics:
+            arrays["convergence_steps"] = self.convergence_steps
+            arrays["convergence_history"] = self.convergence_history
         arrays.update({f"{_COMPONENT}{k}": v for k, v in self.components.items()})
         atomic_write(
             out / "result.npz", lambda f: np.savez_compressed(f, meta=json.dumps(meta), **arrays)
@@ -265,6 +294,10 @@ class SimulationResult(VehicleQuantities):
             components = {
                 k[len(_COMPONENT) :]: data[k] for k in data.files if k.startswith(_COMPONENT)
             }
+            diagnostics = bool(meta.get("diagnostics", False))
+            if diagnostics:
+                arrays["convergence_steps"] = data["convergence_steps"]
+                arrays["convergence_history"] = data["convergence_history"]
         return cls(
             scenario=scenario_from_dict(meta["scenario"]),
             solver=meta["solver"],
@@ -275,5 +308,51 @@ class SimulationResult(VehicleQuantities):
             components=types.MappingProxyType(components),
             solver_options=types.MappingProxyType(meta.get("solver_options", {})),
             estimator_options=types.MappingProxyType(meta.get("estimator_options", {})),
+            diagnostics=diagnostics,
             **arrays,
         )
+
+
+def generations_to_converge(history: FloatArray, share: float = 0.99) -> int | None:
+    """The first generation (iteration) index at which a convergence history has made
+    ``share`` of its whole improvement (over its finite values); ``None`` when it has
+    fewer than two finite values, 0 when it did not improve."""
+    h = history[np.isfinite(history)]
+    if h.size < 2:
+        return None
+    gain = h[0] - h[-1]
+    if not gain > 0:
+        return 0
+    reached = np.flatnonzero(h[0] - h >= share * gain)
+    return int(np.flatnonzero(np.isfinite(history))[reached[0]])
+
+
+def diagnostics_summary(result: SimulationResult) -> dict[str, Any]:
+    """The ``summary.json`` ``diagnostics`` entry of a run with diagnostics.
+
+    ``median_generations_to_99pct``: median over the sampled histories of
+    :func:`generations_to_converge`; ``sampled_histories``: how many there are;
+    ``close_plan_share``: share of the recorded plans with a close step;
+    ``close_plans``: their count; ``min_plan_slack``: the smallest slack (m; ``None``
+    without other vehicles).
+    """
+    reached = [
+        g
+        for g in (
+            generations_to_converge(h)
+            for h in result.convergence_history.reshape(-1, result.convergence_history.shape[-1])
+        )
+        if g is not None
+    ] if result.convergence_history.size else []  # fmt: skip
+    recorded = result.close_steps[result.close_steps >= 0]
+    slack = result.plan_slack[np.isfinite(result.plan_slack)]
+    return {
+        "history_every": (
+            int(np.diff(result.convergence_steps)[0]) if result.convergence_steps.size > 1 else None
+        ),
+        "sampled_histories": len(reached),
+        "median_generations_to_99pct": float(np.median(reached)) if reached else None,
+        "close_plans": int((recorded > 0).sum()),
+        "close_plan_share": float((recorded > 0).mean()) if recorded.size else None,
+        "min_plan_slack": float(slack.min()) if slack.size else None,
+    }
