@@ -35,6 +35,29 @@ class SolveStatus(enum.Enum):
 
 
 @dataclass(frozen=True)
+class InitialSwarm:
+    """Statistics of a swarm's initial particles (before any repair or evaluation; the
+    warm start, when given, is particle 0).
+
+    Attributes
+    ----------
+    terminal_position_std
+        Spread of the particles' predicted terminal positions p^M (m): the square root
+        of the summed variances of x and y over the particles.
+    u0_std, omega0_std
+        Standard deviations over the particles of the first inputs u^0 and ω^0.
+    close_share
+        Share of the particles with a close step (a predicted step m = 1..M closer than
+        d_safe to another vehicle's broadcast).
+    """
+
+    terminal_position_std: float
+    u0_std: float
+    omega0_std: float
+    close_share: float
+
+
+@dataclass(frozen=True)
 class SolveDiagnostics:
     """What one solve did, beyond its result (DESIGN.md §5: uniform diagnostics).
 
@@ -55,18 +78,22 @@ class SolveDiagnostics:
     slack
         Smallest predicted distance of the chosen plan to another vehicle's broadcast,
         minus d_safe (negative: inside d_safe); +inf without other vehicles.
+    initial
+        The swarms' :class:`InitialSwarm` (``None`` for IPOPT).
     """
 
     history: FloatArray
     close_steps: int
     slack: float
+    initial: InitialSwarm | None = None
 
     @classmethod
-    def of_plan(cls, problem: RHCProblem, z: FloatArray, p: FloatArray, history: FloatArray
-                ) -> SolveDiagnostics:  # fmt: skip
-        """The diagnostics of plan ``z`` (2M,) at ``p`` with the convergence ``history``."""
+    def of_plan(cls, problem: RHCProblem, z: FloatArray, p: FloatArray, history: FloatArray,
+                initial: InitialSwarm | None = None) -> SolveDiagnostics:  # fmt: skip
+        """The diagnostics of plan ``z`` (2M,) at ``p`` with the convergence ``history``
+        (and the ``initial`` swarm's statistics)."""
         close_steps, slack = plan_clearance(problem, z, p)
-        return cls(np.asarray(history, dtype=np.float64), close_steps, slack)
+        return cls(np.asarray(history, dtype=np.float64), close_steps, slack, initial)
 
 
 def plan_clearance(problem: RHCProblem, z: FloatArray, p: FloatArray) -> tuple[int, float]:

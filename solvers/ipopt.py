@@ -63,6 +63,7 @@ class IpoptSolver:
         self.options = options or IpoptOptions()
         self.builds = 0
         self._last_history: FloatArray = np.zeros(0)
+        self._keep_history = False
         self.dual_warm_starts = 0
         self._duals: OrderedDict[bytes, tuple[FloatArray, FloatArray]] = OrderedDict()
         self._build()
@@ -115,9 +116,10 @@ class IpoptSolver:
         except RuntimeError:
             return SolveStatus.FAILED, 0, 0, np.asarray(args["x0"], dtype=float).ravel()
         stats = self._solver.stats()
-        self._last_history = np.asarray(
-            stats.get("iterations", {}).get("obj", []), dtype=np.float64
-        )
+        if self._keep_history:
+            self._last_history = np.asarray(
+                stats.get("iterations", {}).get("obj", []), dtype=np.float64
+            )
         status = STATUS.get(str(stats.get("return_status")), SolveStatus.FAILED)
         iterations = int(stats.get("iter_count", 0))
         evaluations = int(stats.get("n_call_nlp_f", iterations + 1))
@@ -172,7 +174,7 @@ class IpoptSolver:
         if self.options.warm_start_duals and duals is not None:
             args.update({"lam_x0": ca.DM(duals[0]), "lam_g0": ca.DM(duals[1])})
             self.dual_warm_starts += 1
-        self._last_history = np.zeros(0)
+        self._last_history, self._keep_history = np.zeros(0), diagnostics
         if np.isfinite(p).all():
             status, iterations, evaluations, z = self._run(args)
         else:  # IPOPT would only report NaNs from deep inside; say it here, do not call it

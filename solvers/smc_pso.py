@@ -84,7 +84,21 @@ class SMCPSOSolver(SwarmBackend):
         given, receives the best cost per generation)."""
         assert self.compiled_smc is not None
         _, seed = self.compiled_start(params, p, warm, rng, clock)
+        if history is not None:
+            self._initial_X = self.fleet_initial_particles(self._initial_X, p, seed, warm)
         return self.compiled_smc.run(p, warm, self.options, seed, self.use_repair, history)
+
+    def fleet_initial_particles(
+        self, X: FloatArray, p: FloatArray, seed: int, warm: FloatArray | None
+    ) -> FloatArray:
+        """The initial swarm the C solve seeded with ``seed`` draws (Alg. 2 first in its
+        stream: ``rhc_smc_initialise`` with the same seed gives the same particles), with
+        ``warm`` as particle 0; for the diagnostics only (the solve draws its own)."""
+        assert self.compiled_smc is not None
+        X0 = self.compiled_smc.initialise(p, seed)
+        if warm is not None:
+            X0[0] = warm
+        return X0
 
     def compiled_start(
         self,

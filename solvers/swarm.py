@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import enum
+import functools
 import time
 import types
 from collections.abc import Callable, Iterator, Sequence
@@ -31,7 +32,13 @@ from rhc_toolbox.control.problem import (
     map_particles,
 )
 from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source
-from rhc_toolbox.solvers.base import FleetJob, SolveDiagnostics, SolveResult, SolveStatus
+from rhc_toolbox.solvers.base import (
+    FleetJob,
+    InitialSwarm,
+    SolveDiagnostics,
+    SolveResult,
+    SolveStatus,
+)
 
 FloatArray = npt.NDArray[np.float64]
 Objective = Callable[[FloatArray], FloatArray]
@@ -439,6 +446,7 @@ class SwarmBackend:
         self.driver = CompiledSwarm(self.library, *sizes) if self.library else None
         self.fleet = CompiledFleet(self.library, *sizes) if self.library else None
         self._fleet_costs: dict[int, BufferedFunction] = {}
+        self._initial_X = np.zeros((n, problem.n_z))  # the last diagnosed initial swarm
         self._cost = self.evaluator(functions.cost, n)
         self._repair = self.evaluator(functions.repair, n) if functions.repair else None
 
@@ -480,6 +488,8 @@ class SwarmBackend:
         problem = self.problem
         X, seed = self.compiled_start(params, p, warm, rng, clock)
         assert X is not None
+        if history is not None:
+            self._initial_X = X.copy()
         return self.driver.run(
             X, p, problem.lower, problem.upper, self.options, seed, self.use_repair,
             history=history,
@@ -499,6 +509,37 @@ class SwarmBackend:
         if warm is not None:
             X[0] = warm
         return X, int(rng.integers(2**63))
+
+    @functools.cached_property
+    def _initial_function(self) -> BufferedFunction:
+        """Per particle, mapped over the swarm: [x^M, y^M, the collision margins]."""
+        problem, n = self.problem, self.options.particles
+        z, p, M = problem.symbols.z, problem.symbols.p, problem.horizon
+        eta = problem.rollout(z, p)
+        out = ca.vertcat(eta[0, M], eta[1, M], problem.collision_margins(z, p))
+        return BufferedFunction(ca.Function("initial_swarm", [z, p], [out]).map(n))
+
+    def initial_swarm(self, X: FloatArray, p: FloatArray) -> InitialSwarm:
+        """Statistics of initial particles ``X`` (n × n_z, n = ``options.particles``) at
+        ``p`` (:class:`~rhc_toolbox.solvers.base.InitialSwarm`)."""
+        problem, n = self.problem, X.shape[0]
+        M, n_o = problem.horizon, problem.settings.n_others
+        out = np.asarray(self._initial_function(X.T, np.repeat(p[:, None], n, axis=1))[0])
+        terminal, margins = out[:2], out[2:].T.reshape(n, M, n_o)
+        close = np.any(margins < 0, axis=(1, 2)) if n_o else np.zeros(n, dtype=bool)
+        return InitialSwarm(
+            terminal_position_std=float(np.sqrt(terminal.var(axis=1).sum())),
+            u0_std=float(X[:, 0].std()),
+            omega0_std=float(X[:, M].std()),
+            close_share=float(close.mean()),
+        )
+
+    def fleet_initial_particles(
+        self, X: FloatArray, p: FloatArray, seed: int, warm: FloatArray | None
+    ) -> FloatArray:
+        """A fleet solve's initial particles, for its diagnostics: ``X`` as given to C
+        (smc-pso overrides it: its particles are drawn in C)."""
+        return X.copy()
 
     def _warm(self, warm_start: npt.ArrayLike | None) -> FloatArray | None:
         """The warm start in force: clipped, or None when ``warm_start`` is off.
@@ -582,6 +623,14 @@ class SwarmBackend:
         wanted = [job.diagnostics for job in jobs]
         L = self.options.generations
         history = np.zeros((k, L + 1)) if any(wanted) else None
+        initial = [
+            self.fleet_initial_particles(
+                X[v], P[v], int(seeds[v]), warms[v] if has_warm[v] else None
+            )
+            if wanted[v]
+            else None
+            for v in range(k)
+        ]
         best, _, seconds, wall = self._fleet_run(X, P, seeds, warms, has_warm, history)
         if k not in self._fleet_costs:
             self._fleet_costs[k] = BufferedFunction(problem.cost.map(k))
@@ -592,10 +641,12 @@ class SwarmBackend:
             self._add_driver_times(clock, driver_seconds)
         share = (time.perf_counter() - start - wall.sum()) / k
         diagnostics = [
-            SolveDiagnostics.of_plan(problem, best[v], P[v], history[v])
-            if history is not None and wanted[v]
+            SolveDiagnostics.of_plan(
+                problem, best[v], P[v], history[v], self.initial_swarm(X0, P[v])
+            )
+            if history is not None and X0 is not None
             else None
-            for v in range(k)
+            for v, X0 in enumerate(initial)
         ]
         return [
             self._result(
@@ -689,6 +740,8 @@ class SwarmBackend:
             X = self.initial_particles(params, p, rng, clock)
             if warm is not None:
                 X[0] = warm
+            if history is not None:
+                self._initial_X = X.copy()
             outcome = run_swarm(
                 lambda Z: self.objective(Z, p, clock), X, problem.lower, problem.upper,
                 self.options, rng, history=history,
@@ -697,7 +750,11 @@ class SwarmBackend:
         inputs = problem.split(outcome.best)
         wall = time.perf_counter() - start
         found = (
-            None if history is None else SolveDiagnostics.of_plan(problem, outcome.best, p, history)
+            None
+            if history is None
+            else SolveDiagnostics.of_plan(
+                problem, outcome.best, p, history, self.initial_swarm(self._initial_X, p)
+            )
         )
         return self._result(inputs, cost, wall, clock, found)
 

@@ -69,6 +69,7 @@ def test_fleet_call_gives_the_single_solves_diagnostics(name, problem, scenario)
         assert result.diagnostics is not None and single.diagnostics is not None
         np.testing.assert_array_equal(result.diagnostics.history, single.diagnostics.history)
         assert result.diagnostics.slack == single.diagnostics.slack
+        assert result.diagnostics.initial == single.diagnostics.initial
 
 
 def test_numpy_path_fills_the_history_as_the_driver(problem, scenario) -> None:  # type: ignore[no-untyped-def]
@@ -165,3 +166,30 @@ def test_compare_solvers_draws_every_backends_convergence(tmp_path: Path) -> Non
     assert len(comparison.plot_convergence(1).axes[0].lines) == 2
     with pytest.raises(KeyError):
         comparison.plot_convergence(5)
+
+
+@pytest.mark.parametrize("name", SWARMS)
+def test_initial_swarm_statistics_are_of_the_swarm_the_solve_started_from(
+    name: str, problem: RHCProblem, scenario
+) -> None:  # type: ignore[no-untyped-def]
+    solver = make(name, problem, scenario.solver.named(name).options)
+    params = initial_snapshot(scenario, 1)
+    result = solver.solve(params, None, np.random.default_rng(5), diagnostics=True)
+    assert result.diagnostics is not None and result.diagnostics.initial is not None
+    initial = result.diagnostics.initial
+    assert initial.terminal_position_std > 0 and initial.u0_std > 0 and initial.omega0_std > 0
+    assert 0.0 <= initial.close_share <= 1.0
+    X0 = solver._initial_X  # type: ignore[attr-defined]
+    costs, _ = solver.particle_costs(X0, problem.pack(params))  # type: ignore[attr-defined]
+    assert costs.min() == result.diagnostics.history[0]  # the driver's initial best
+    assert initial.u0_std == pytest.approx(X0[:, 0].std())
+
+
+def test_smc_initialisation_narrows_the_initial_swarm(problem: RHCProblem, scenario) -> None:  # type: ignore[no-untyped-def]
+    def initial(name: str):  # type: ignore[no-untyped-def]
+        d = _solve(name, problem, scenario, True).diagnostics
+        assert d is not None and d.initial is not None
+        return d.initial
+
+    assert initial("smc-pso").terminal_position_std < initial("pso").terminal_position_std
+    assert _solve("ipopt", problem, scenario, True).diagnostics.initial is None  # type: ignore[union-attr]
