@@ -84,8 +84,6 @@ class Decision:
 
     Attributes
     ----------
-    inputs
-        Inputs [u, ω] to apply, (N, 2): the first of each plan.
     results
         Every vehicle's :class:`~rhc_toolbox.solvers.SolveResult`.
     snapshots
@@ -98,10 +96,14 @@ class Decision:
         the solver's plan, also where a fallback replaced it).
     """
 
-    inputs: FloatArray
     results: tuple[SolveResult, ...]
     snapshots: tuple[Snapshot, ...]
     quantities: QuantityValues
+
+    @property
+    def inputs(self) -> FloatArray:
+        """Inputs [u, ω] to apply, (N, 2): the first of each plan."""
+        return self.quantities["inputs"]
 
 
 class ControllerFleet:
@@ -268,7 +270,6 @@ class ControllerFleet:
         inputs = all_plans[:, 0].copy()
         found = [result.diagnostics for result in results]
         return Decision(
-            inputs=inputs,
             results=results,
             snapshots=tuple(snapshots),
             quantities={
