@@ -547,8 +547,8 @@ def test_stability_bounds_use_the_field_peak_speed() -> None:
     assert bands.current_speed == (0.0, scenario.current.vortex.peak_speed)
 
 
-def test_the_readme_examples_load(tmp_path: Path) -> None:
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
+def test_the_guides_examples_load(tmp_path: Path) -> None:
+    readme = (Path(__file__).parents[1] / "docs" / "guide.md").read_text()
     section = readme.split("## Current fields", 1)[1].split("\n## ", 1)[0]
     blocks = [b.split("```", 1)[0] for b in section.split("```toml\n")[1:]]
     assert len(blocks) == 3

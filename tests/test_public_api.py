@@ -1,4 +1,4 @@
-"""The public API and every import the README and the notebooks show (issue 19: the
+"""The public API and every import the README, the docs and the notebooks show (issue 19: the
 layout may move modules, never a user's import without updating it)."""
 
 from __future__ import annotations
@@ -16,8 +16,10 @@ IMPORT = re.compile(r"^\s*(from rhc_toolbox[\w.]* import [\w, ]+|import rhc_tool
 
 
 def shown_imports() -> list[tuple[str, str]]:
-    """(where, line) of every rhc_toolbox import in the README and the notebooks' code."""
-    found = [("README.md", line) for line in (ROOT / "README.md").read_text().splitlines()]
+    """(where, line) of every rhc_toolbox import in the README, the docs and the
+    notebooks' code."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    found = [(page.name, line) for page in pages for line in page.read_text().splitlines()]
     for notebook in sorted((ROOT / "notebooks").glob("*.ipynb")):
         cells = json.loads(notebook.read_text())["cells"]
         for cell in cells:
