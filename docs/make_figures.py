@@ -1,5 +1,5 @@
-"""Regenerate the README's tour figures in ``docs/tour/`` (the "Notebooks and figures"
-section), each from the command the README prints beside it.
+"""Regenerate the tour figures in ``docs/tour/`` (docs/guide.md, "Notebooks and figures"
+section), each from the command the guide prints beside it.
 
 Usage, from the repository root with the toolbox installed::
 
