@@ -16,7 +16,9 @@ what is implemented:
    originals in the swarm. Speeds are not adjusted, which is the limitation the paper
    names ("it is difficult to adjust both linear and angular velocities").
 
-Initialisation is uniform, as for ``pso``. The reported cost is the shared cost.
+Initialisation is uniform, as for ``pso``. The reported cost is the shared cost (with
+``objective = "tracking"`` the ranking leaves the penalty out, so nothing rejects
+colliding particles any more).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import casadi as ca
 
 from rhc_toolbox.config.options import RHPSOOptions
 from rhc_toolbox.control.problem import RHCProblem
-from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
+from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions, ranking
 from rhc_toolbox.world import model
 
 
@@ -50,7 +52,7 @@ class RHPSOSolver(SwarmBackend):
         opts = options or RHPSOOptions()
         functions = SwarmFunctions(
             Mode.REPAIR_ALL,
-            problem.cost_and_count,
+            ranking(problem, opts, with_count=True),
             repair=heading_repair_function(problem),
         )
         self.use_repair = opts.heading_repair

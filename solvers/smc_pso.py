@@ -33,7 +33,14 @@ from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import FloatArray
 from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.smc import CompiledSMC, SMCInitialiser, penultimate_function
-from rhc_toolbox.solvers.swarm import Clock, Mode, SwarmBackend, SwarmFunctions, SwarmOutcome
+from rhc_toolbox.solvers.swarm import (
+    Clock,
+    Mode,
+    SwarmBackend,
+    SwarmFunctions,
+    SwarmOutcome,
+    ranking,
+)
 
 
 class SMCPSOSolver(SwarmBackend):
@@ -46,7 +53,7 @@ class SMCPSOSolver(SwarmBackend):
         penultimate = penultimate_function(problem, opts)
         functions = SwarmFunctions(
             Mode.REPAIR_COLLIDING,
-            problem.cost_and_count,
+            ranking(problem, opts, with_count=True),
             repair=collision_repair_function(problem, opts.repair_margin),
             extra=((penultimate, opts.candidates), (penultimate, opts.particles)),
             initialise=penultimate,

@@ -138,6 +138,16 @@ def run_swarm(
     return SwarmOutcome(Y[g].copy(), float(y_cost[g]), L, (L + 1) * n)
 
 
+def ranking(problem: RHCProblem, options: PSOOptions, *, with_count: bool) -> ca.Function:
+    """The Function of ``(z, p)`` a swarm ranks particles by (``options.objective``):
+    the shared cost of Eq. 10 or the tracking cost alone, with the number of colliding
+    steps as a second output when ``with_count`` (the repairing modes' collision
+    check)."""
+    if options.objective == "tracking":
+        return problem.tracking_and_count if with_count else problem.tracking_cost
+    return problem.cost_and_count if with_count else problem.cost
+
+
 class Mode(enum.IntEnum):
     """How a swarm evaluates its particles (the driver's RHC_MODE)."""
 
@@ -661,7 +671,8 @@ class SwarmBackend:
         Evaluates the swarm objective exactly as a generation does — in the compiled
         driver when there is one, else in the numpy/VM loop — on a copy of ``X``:
         repair may change a particle, never the objective, so ``costs`` equal the
-        shared cost ``problem.cost`` of the returned (repaired) particles.
+        shared cost ``problem.cost`` of the returned (repaired) particles (with
+        ``options.objective = "tracking"``, their ``problem.tracking_cost``).
 
         Parameters
         ----------

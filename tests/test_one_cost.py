@@ -129,3 +129,47 @@ def test_every_backend_reports_the_shared_cost(
         result = backend.solve(params, Z[0], np.random.default_rng(seed))
         by_hand = shared_cost_by_hand(problem, result.z, params)
         assert result.cost == pytest.approx(by_hand, rel=1e-12, abs=1e-12), name
+
+
+@pytest.fixture(scope="module")
+def tracking_swarms(problem: RHCProblem) -> dict[tuple[str, bool], SwarmBackend]:
+    built = {}
+    for name in SWARMS:
+        for compiled in (True, False):
+            backend = solvers.make(name, problem, compiled=compiled, objective="tracking", **SMALL)
+            assert isinstance(backend, SwarmBackend)
+            built[(name, compiled)] = backend
+    return built
+
+
+@settings(
+    max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(seed=st.integers(0, 2**31), close=close_st, radius=st.floats(0.0, 1.3))
+@example(seed=3, close={0: [1, 5, 10], 1: [5], 2: [2, 9]}, radius=1.0)
+def test_the_tracking_objective_ranks_without_the_penalty_and_reports_the_shared_cost(
+    problem: RHCProblem,
+    tracking_swarms: dict[tuple[str, bool], SwarmBackend],
+    seed: int,
+    close: dict[int, list[int]],
+    radius: float,
+) -> None:
+    """``objective = "tracking"`` (the paper's conventional PSO): the ranking is the shared
+    cost by hand minus δt·P per close step, i.e. the tracking cost; the reported cost of
+    a solve is still the shared cost of its plan."""
+    params, Z = scenario_params(problem, seed, close, radius)
+    p = problem.pack(params)
+    s = problem.settings
+    for (name, compiled), backend in tracking_swarms.items():
+        costs, ranked = backend.particle_costs(Z, p)
+        for k in range(N_PARTICLES):
+            path = problem.trajectory(ranked[k], p)[:, :2]
+            distance = np.linalg.norm(params.others - path[None], axis=2)
+            close_steps = int((distance[:, 1:].min(axis=0) < s.d_safe).sum())
+            by_hand = shared_cost_by_hand(problem, ranked[k], params)
+            expected = by_hand - s.dt * s.collision_penalty * close_steps
+            assert costs[k] == pytest.approx(expected, rel=1e-12, abs=1e-12), (name, compiled)
+    result = tracking_swarms[("pso", True)].solve(params, None, np.random.default_rng(seed))
+    assert result.cost == pytest.approx(
+        shared_cost_by_hand(problem, result.z, params), rel=1e-12, abs=1e-12
+    )

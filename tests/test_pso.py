@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from rhc_toolbox import ScenarioError, solvers
 from rhc_toolbox.config.options import PSOOptions
-from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.swarm import run_swarm, uniform_particles
 from tests.helpers import straight_params
 
@@ -84,3 +84,31 @@ def test_registry_lists_available_on_unknown_name(problem: RHCProblem) -> None:
     with pytest.raises(ScenarioError, match=r"solver\.particles"):
         solvers.make("pso", problem, particles=0)
     assert "pso" in solvers.available()
+
+
+def test_conventional_pso_drives_through_a_parked_neighbour_the_shared_one_avoids(
+    problem: RHCProblem,
+) -> None:
+    """A neighbour parked 2 m ahead on the desired line, 1.4 m = d_safe off nothing:
+    ranking by the tracking cost alone (the paper's conventional PSO) keeps the plan on
+    the line through it; ranking by the shared cost leaves no close step."""
+    params = straight_params(problem)
+    others = params.others.copy()
+    others[0] = [2.2, 0.0]
+    params = ProblemParameters(
+        params.eta0, params.eta_d, params.u_d, params.omega_d, params.current, others
+    )
+    close = {}
+    for objective in ("tracking", "shared"):
+        solver = solvers.make("pso", problem, particles=40, generations=40, objective=objective)
+        result = solver.solve(params, None, np.random.default_rng(3), diagnostics=True)
+        assert result.diagnostics is not None
+        close[objective] = result.diagnostics.close_steps
+        assert result.cost == pytest.approx(problem.evaluate_cost(result.z, problem.pack(params)))
+    assert close["tracking"] > 0
+    assert close["shared"] == 0
+
+
+def test_an_unknown_objective_is_refused_naming_the_field() -> None:
+    with pytest.raises(ScenarioError, match=r"objective.*'shared' or 'tracking'"):
+        PSOOptions(objective="penalised")

@@ -245,13 +245,16 @@ def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path)
         p95 = [float(row["solve_p95_ms"]) for row in csv.DictReader(handle)]
     expected = "Every p95 is below δt = 200 ms" if max(p95) < 200 else "cells is not below δt"
     assert len(p95) == 20 and expected in report
-    for figure in ("fig8/fig8.png", "fig9/fig9.png", "fig6_smc_pso.png", "fig10_pso.png"):
+    figures = ("fig8/fig8.png", "fig9/fig9.png", "fig6_smc_pso.png", "fig10_pso_tracking.png")
+    for figure in (*figures, "fig10_pso.png"):
         assert (tmp_path / figure).stat().st_size > 1000
     assert "re-simulated bit for bit" in report
     # table1 and fig8 share the smc-pso cell at 0.4 m/s: computed once, labelled by each
     fig8 = (tmp_path / "fig8" / "table.md").read_text()
     assert "solver.generations" in next(line for line in fig8.splitlines() if line[:1] == "|")
-    assert fig8.count("| smc-pso | 50 |") == 1
+    assert fig8.count("| smc-pso | shared | 50 |") == 1
+    # the conventional PSO (tracking objective) has its own column in Table 1
+    assert "| conventional PSO (pso, tracking) (ours) | pso (shared) (ours) |" in report
     assert "current.speed" in (tmp_path / "table1" / "table.md").read_text()
 
 

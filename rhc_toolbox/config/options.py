@@ -63,6 +63,10 @@ solve is limited by ``max_cpu_time`` anyway.
 """
 
 
+SWARM_OBJECTIVES = ("shared", "tracking")
+"""What a swarm may rank particles by (:attr:`PSOOptions.objective`)."""
+
+
 @dataclass(frozen=True)
 class PSOOptions:
     """Options of the global-best PSO of Eq. 13 (Kennedy & Eberhart 1995).
@@ -89,6 +93,15 @@ class PSOOptions:
         Generate C for the swarm's functions and its generation loop and compile it
         with the system compiler (cached on disk); without a compiler, or with
         ``false``, the CasADi virtual machine and a numpy loop are used.
+    objective
+        What the swarm ranks its particles by: ``"shared"``, the one cost of Eq. 10
+        (``problem.cost``, collision penalty included), or ``"tracking"``, its smooth
+        part alone (``problem.tracking_cost``): a search that does not take collisions
+        into account, the paper's *conventional PSO* ("collisions occur in all
+        results", Section 4). Either way the result's ``cost`` is the shared cost of
+        the plan found, so the backends stay judged by one cost; repairs (RHPSO's yaw
+        rates, SMC-PSO's Alg. 3) run as before, since they are triggered by the
+        collision check, not by the ranking.
     """
 
     particles: int = 50
@@ -100,8 +113,14 @@ class PSOOptions:
     velocity_clamp: float = 0.5
     warm_start: bool = False
     compiled: bool = True
+    objective: str = "shared"
 
     def __post_init__(self) -> None:
+        check(
+            self.objective in SWARM_OBJECTIVES,
+            "objective",
+            f"must be 'shared' or 'tracking' (got {self.objective!r})",
+        )
         check(
             2 <= self.particles <= MAX_PARTICLES,
             "particles",

@@ -15,6 +15,8 @@ rollout over M Euler steps and the cost terms of Eq. 10 as separate
   every backend minimises and reports;
 - ``cost_and_count``: (cost, collision_count) from one rollout, the same expression as
   ``cost`` (the swarm backends' objective with its fused collision check);
+- ``tracking_and_count``: (tracking_cost, collision_count) from one rollout (the swarms'
+  objective with ``objective = "tracking"``, the paper's conventional PSO);
 - ``collision_margins``: |p^m − o_i^m|² − d_safe² for m = 1..M (smooth, for IPOPT);
 - ``terminal_residuals``: [y_e^M, x_e^M] of the terminal region Ω (Eq. 22).
 
@@ -337,6 +339,9 @@ class RHCProblem:
         self.cost = ca.Function("cost", args, [cost], names, ["J"], opts)
         self.cost_and_count = ca.Function(
             "cost_and_count", args, [cost, count], names, ["J", "n"], opts
+        )
+        self.tracking_and_count = ca.Function(
+            "tracking_and_count", args, [tracking, count], names, ["J", "n"], opts
         )
         self.collision_margins = ca.Function(
             "collision_margins",

@@ -29,12 +29,28 @@ from rhc_toolbox.plots.runs import plot_distances, plot_trajectories
 from rhc_toolbox.plots.style import mark_titles, save_png
 from rhc_toolbox.sim.loop import simulate
 
-METHODS = ("pso", "rhpso", "smc-pso")
+METHODS: dict[str, tuple[str, str]] = {
+    "conventional PSO (pso, tracking)": ("pso", "tracking"),
+    "pso (shared)": ("pso", "shared"),
+    "rhpso": ("rhpso", "shared"),
+    "smc-pso": ("smc-pso", "shared"),
+}
+"""The methods of the paper's comparison by their report label: (``solver.name``,
+``solver.objective``). The paper's conventional PSO does not take collisions into
+account, so it is ``pso`` ranking by the tracking cost alone; ``pso`` on the shared cost
+(collision penalty included) is a method of ours, named for what it is."""
 
 
-def _row(rows: list[dict[str, Any]], **match: Any) -> dict[str, Any] | None:
+def method_of(label: Mapping[str, Any]) -> str | None:
+    """The :data:`METHODS` label of a cell or row (``solver.objective`` absent: the
+    default, ``"shared"``), or None for a solver outside the comparison."""
+    key = (label.get("solver.name"), label.get("solver.objective", "shared"))
+    return next((name for name, method in METHODS.items() if method == key), None)
+
+
+def _row(rows: list[dict[str, Any]], method: str, **match: Any) -> dict[str, Any] | None:
     for row in rows:
-        if all(row.get(k) == v for k, v in match.items()):
+        if method_of(row) == method and all(row.get(k) == v for k, v in match.items()):
             return row
     return None
 
@@ -62,21 +78,30 @@ def table1_section(rows: list[dict[str, Any]]) -> list[str]:
     lines = [
         "## Table 1: collisions at the corners (N_co / N_total, p_ca with 95 % CI)",
         "",
-        "| V_c (m/s) | pso (ours) | rhpso (ours) | smc-pso (ours) | RHPSO (paper) "
-        "| proposed (paper) |",
-        "|---|---|---|---|---|---|",
+        "| V_c (m/s) | "
+        + " | ".join(f"{m} (ours)" for m in METHODS)
+        + " | RHPSO (paper) | proposed (paper) |",
+        "|---|" + "---|" * (len(METHODS) + 2),
     ]
     claims = []
     for speed, (r_n, r_p, p_n, p_p) in PAPER_TABLE1.items():
-        ours = {m: _row(rows, **{"solver.name": m, "current.speed": speed}) for m in METHODS}
+        ours = {m: _row(rows, m, **{"current.speed": speed}) for m in METHODS}
         lines.append(
-            f"| {speed} | {_ci(ours['pso'])} | {_ci(ours['rhpso'])} | {_ci(ours['smc-pso'])} "
-            f"| {r_n}/90, {r_p} % | {p_n}/90, {p_p} % |"
+            f"| {speed} | "
+            + " | ".join(_ci(ours[m]) for m in METHODS)
+            + f" | {r_n}/90, {r_p} % | {p_n}/90, {p_p} % |"
         )
         smc, rh = ours["smc-pso"], ours["rhpso"]
         if smc and rh:
             claims.append((speed, smc["p_ca"], rh["p_ca"]))
-    lines.append("")
+    lines += [
+        "",
+        "Columns: the paper's conventional PSO does not take collisions into account "
+        '(`solver.objective = "tracking"`: it ranks particles by the tracking cost '
+        "alone); `pso (shared)` ranks by the one cost, collision penalty included; "
+        "every cell is judged by the shared cost and the same collision count.",
+        "",
+    ]
     for speed, smc_p, rh_p in claims:
         verdict = (
             "reproduced"
@@ -100,14 +125,18 @@ def fig8_section(out: Mapping[str, Any]) -> list[str]:
     lines.append("| cell | runs | steady_error [95 % CI] | mean_error |")
     lines.append("|---|---|---|---|")
     for r in ranked:
-        label = ", ".join(f"{k}={r[k]}" for k in ("solver.name", "solver.generations") if k in r)
+        label = ", ".join(
+            f"{k}={r[k]}"
+            for k in ("solver.name", "solver.objective", "solver.generations")
+            if k in r
+        )
         lines.append(
             f"| {label} | {r['runs']} "
             f"| {interval(r['steady_error'], r['steady_low'], r['steady_high'])} "
             f"| {format_value(r['mean_error'])} |"
         )
     order = " < ".join(
-        f"{r.get('solver.name')}"
+        f"{method_of(r) or r.get('solver.name')}"
         + (f" (L={r['solver.generations']})" if "solver.generations" in r else "")
         for r in ranked
     )
@@ -217,11 +246,11 @@ def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> 
     """
 
     lines = ["## Figs. 6, 7 and 10: the best run of each method at 0.4 m/s", ""]
-    for method in METHODS:
+    for method, (name, objective) in METHODS.items():
         chosen = [
             c
             for c in cells
-            if c.cell.label.get("solver.name") == method
+            if method_of(c.cell.label) == method
             and c.cell.label.get("current.speed") == 0.4
             and c.summaries
         ]
@@ -230,7 +259,7 @@ def best_run_figures(result: StudyResult, cells: list[CellRuns], root: Path) -> 
         cell_runs = chosen[0]
         best = min(cell_runs.summaries, key=lambda s: s["steady_error"])
         run = simulate(cell_runs.cell.scenario, seed=best["seed"])
-        stem = method.replace("-", "_")
+        stem = name.replace("-", "_") + ("_tracking" if objective == "tracking" else "")
         scale = min(1.0, run.time[-1] / 160.0)  # the paper's 60–110 s of 160 s
         figures = {
             f"fig6_{stem}.png": plot_trajectories(run),
