@@ -17,9 +17,26 @@ from typing import Any
 from rhc_toolbox.config import registry
 from rhc_toolbox.config.convert import from_mapping, to_plain
 from rhc_toolbox.control.problem import RHCProblem
-from rhc_toolbox.solvers.base import SolveDiagnostics, Solver, SolveResult, SolveStatus
+from rhc_toolbox.solvers.base import (
+    InitialSwarm,
+    RepairStats,
+    SolveDiagnostics,
+    Solver,
+    SolveResult,
+    SolveStatus,
+)
 
-__all__ = ["SolveDiagnostics", "SolveResult", "SolveStatus", "Solver", "available", "make", "spec"]
+__all__ = [
+    "InitialSwarm",
+    "RepairStats",
+    "SolveDiagnostics",
+    "SolveResult",
+    "SolveStatus",
+    "Solver",
+    "available",
+    "make",
+    "spec",
+]
 
 
 def available() -> tuple[str, ...]:

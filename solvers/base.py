@@ -15,6 +15,17 @@ import numpy.typing as npt
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+DEPTH_EDGES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.8)
+"""Edges (m) of the intrusion-depth bins of :class:`RepairStats`: [0, 0.01), [0.01, 0.02),
+…, [0.4, 0.8), [0.8, ∞)."""
+DEPTH_BINS = len(DEPTH_EDGES) + 1
+STEP_BINS = 8
+"""Bins of the first close step m of :class:`RepairStats`: m = 1, 2, …, 7 and m ≥ 8."""
+REPAIR_STATS = 2 + 2 * DEPTH_BINS + 2 * STEP_BINS + 3
+"""Length of a solve's repair statistics in the compiled driver's diagnostics buffer
+(after the convergence history; ``swarm_driver.c``'s ``rhc_tally`` has the layout)."""
 
 
 class SolveStatus(enum.Enum):
@@ -58,6 +69,64 @@ class InitialSwarm:
 
 
 @dataclass(frozen=True)
+class RepairStats:
+    """What the collision repair of Alg. 3 / Eq. 28 did in one solve (SMC-PSO's; the
+    backends without it report ``None``), over every evaluation of every generation.
+
+    A repair is *attempted* for each evaluated particle with a close step (a predicted
+    step m = 1..M closer than d_safe to another vehicle's broadcast) and *applied* when
+    the repaired particle has no close step left (a repair that leaves one, e.g. because
+    a refitted input would break Eq. 12b–c, is attempted but not applied).
+
+    Attributes
+    ----------
+    attempted, applied
+        Totals over the solve.
+    attempted_by_depth, applied_by_depth
+        The same by the particle's intrusion depth before the repair, max over m, i of
+        d_safe − |p^m − o_i^m| (m), in the bins of :data:`DEPTH_EDGES`, (DEPTH_BINS,).
+    attempted_by_step, applied_by_step
+        The same by the particle's first close step m (bins m = 1..7, ≥ 8), (STEP_BINS,).
+    best_repaired
+        Whether the returned best came out of a repair (its personal best was a repaired
+        particle).
+    best_du0, best_domega0
+        Then the change of its first inputs u^0 (m/s) and ω^0 (rad/s) by that repair;
+        NaN otherwise.
+    """
+
+    attempted: int
+    applied: int
+    attempted_by_depth: IntArray
+    applied_by_depth: IntArray
+    attempted_by_step: IntArray
+    applied_by_step: IntArray
+    best_repaired: bool
+    best_du0: float
+    best_domega0: float
+
+    @classmethod
+    def from_values(cls, values: npt.ArrayLike) -> RepairStats:
+        """From the driver's :data:`REPAIR_STATS` values (the layout of ``rhc_tally``)."""
+        v = np.asarray(values, dtype=np.float64)
+        if v.shape != (REPAIR_STATS,):
+            raise ValueError(f"repair statistics: expected {REPAIR_STATS} values, got {v.shape}")
+        b, s = DEPTH_BINS, STEP_BINS
+        counts = v[: REPAIR_STATS - 3].astype(np.int64)
+        return cls(
+            attempted=int(counts[0]),
+            applied=int(counts[1]),
+            attempted_by_depth=counts[2 : 2 + b],
+            applied_by_depth=counts[2 + b : 2 + 2 * b],
+            attempted_by_step=counts[2 + 2 * b : 2 + 2 * b + s],
+            applied_by_step=counts[2 + 2 * b + s : 2 + 2 * b + 2 * s],
+            best_repaired=bool(v[-3]),
+            best_du0=float(v[-2]),
+            best_domega0=float(v[-1]),
+        )
+
+
+@dataclass(frozen=True)
 class SolveDiagnostics:
     """What one solve did, beyond its result (DESIGN.md §5: uniform diagnostics).
 
@@ -80,20 +149,25 @@ class SolveDiagnostics:
         minus d_safe (negative: inside d_safe); +inf without other vehicles.
     initial
         The swarms' :class:`InitialSwarm` (``None`` for IPOPT).
+    repair
+        SMC-PSO's :class:`RepairStats` (``None`` for backends without Alg. 3, or with
+        ``repair = false``).
     """
 
     history: FloatArray
     close_steps: int
     slack: float
     initial: InitialSwarm | None = None
+    repair: RepairStats | None = None
 
     @classmethod
     def of_plan(cls, problem: RHCProblem, z: FloatArray, p: FloatArray, history: FloatArray,
-                initial: InitialSwarm | None = None) -> SolveDiagnostics:  # fmt: skip
+                initial: InitialSwarm | None = None,
+                repair: RepairStats | None = None) -> SolveDiagnostics:  # fmt: skip
         """The diagnostics of plan ``z`` (2M,) at ``p`` with the convergence ``history``
-        (and the ``initial`` swarm's statistics)."""
+        (and the ``initial`` swarm's statistics and the ``repair`` statistics)."""
         close_steps, slack = plan_clearance(problem, z, p)
-        return cls(np.asarray(history, dtype=np.float64), close_steps, slack, initial)
+        return cls(np.asarray(history, dtype=np.float64), close_steps, slack, initial, repair)
 
 
 def plan_clearance(problem: RHCProblem, z: FloatArray, p: FloatArray) -> tuple[int, float]:

@@ -32,10 +32,14 @@ from rhc_toolbox.world import model
 
 
 def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function:
-    """(z, p) → (z', flag): Alg. 3 / Eq. 28 repair (see the module docstring).
+    """(z, p) → (z', flag, depth, step): Alg. 3 / Eq. 28 repair (see the module docstring).
 
     ``flag`` is 1 when the particle could not be repaired within Eq. 12b–c (it then
-    keeps colliding steps, which the shared cost charges), else 0.
+    keeps colliding steps, which the shared cost charges), else 0. ``depth`` and
+    ``step`` describe the particle *before* the repair, for the diagnostics
+    (:class:`~rhc_toolbox.solvers.base.RepairStats`): its intrusion depth, the largest
+    d_safe − |p^m − o_i^m| over steps m = 1..M and other vehicles i (0 when no step is
+    close), and its first close step m (0 when none).
     """
     sym, s = problem.symbols, problem.settings
     M, dt, n_o = s.horizon, s.dt, s.n_others
@@ -46,6 +50,12 @@ def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function
     u = [sym.z[k] for k in range(M)]
     w = [sym.z[M + k] for k in range(M)]
     flag = ca.SX(0)
+    depth, step = ca.SX(0), ca.SX(0)
+    for m in range(M, 0, -1):  # from the last step, so the first close step is kept
+        for i in range(n_o):
+            intrusion = d_safe - ca.norm_2(sym.other(i, m) - P[m])
+            step = ca.if_else(intrusion > 0, m, step)
+            depth = ca.fmax(depth, intrusion)
 
     def fit(a: ca.SX, psi_old: ca.SX) -> tuple[ca.SX, ca.SX]:
         """Heading (nearest to psi_old) and speed that cover displacement a in δt."""
@@ -95,7 +105,7 @@ def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function
     return ca.Function(
         "collision_repair",
         [sym.z, sym.p],
-        [z_new, ca.if_else(flag, 1, 0)],
+        [z_new, ca.if_else(flag, 1, 0), depth, step],
         ["z", "p"],
-        ["z_repaired", "flag"],
+        ["z_repaired", "flag", "depth", "step"],
     )

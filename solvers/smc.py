@@ -50,7 +50,7 @@ from rhc_toolbox.config.options import PSOOptions, SMCPSOOptions
 from rhc_toolbox.control.cbuffers import c_array, c_pointer, check_status
 from rhc_toolbox.control.codegen import CompiledLibrary
 from rhc_toolbox.control.problem import BatchEvaluator, ProblemParameters, RHCProblem
-from rhc_toolbox.solvers.base import FloatArray
+from rhc_toolbox.solvers.base import REPAIR_STATS, FloatArray
 from rhc_toolbox.solvers.swarm import SwarmOutcome
 from rhc_toolbox.world import model
 
@@ -398,7 +398,8 @@ class CompiledSMC:
         L_max generations of Eq. 13 with collision repair, from one xoshiro256** stream.
 
         ``p`` (n_p,) and ``warm`` (n_z,) must be C-contiguous float64 arrays; ``history``
-        None or (L + 1,), written with the best cost per generation.
+        None or (L + 1 + REPAIR_STATS,), written with the best cost per generation and
+        the repair statistics.
 
         Returns the outcome and [collision check, repair, initialisation] seconds.
 
@@ -415,7 +416,7 @@ class CompiledSMC:
         h_ptr = (
             None
             if history is None
-            else c_pointer(where, "history", history, (L + 1,), writable=True)
+            else c_pointer(where, "history", history, (L + 1 + REPAIR_STATS,), writable=True)
         )
         self._seconds[:] = 0.0
         status = self._run(
@@ -426,7 +427,7 @@ class CompiledSMC:
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
             int(use_repair), seed, warm_ptr, X_ptr, self._best.ctypes.data,
             self._best_cost.ctypes.data, self._seconds.ctypes.data, h_ptr,
-            0 if history is None else L + 1,
+            0 if history is None else L + 1 + REPAIR_STATS,
         )  # fmt: skip
         check_status("rhc_smc_pso_run", status)
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)

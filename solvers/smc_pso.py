@@ -133,5 +133,5 @@ class SMCPSOSolver(SwarmBackend):
     def repair(self, X: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Alg. 3 on particles ``X``: (repaired copies, 1 where unrepairable)."""
         assert self._repair is not None
-        repaired, flag = self._repair.evaluate(X, p)
+        repaired, flag, _, _ = self._repair.evaluate(X, p)
         return repaired, flag

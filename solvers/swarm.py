@@ -33,8 +33,13 @@ from rhc_toolbox.control.problem import (
 )
 from rhc_toolbox.control.simd import UnsupportedOperationError, lane_source
 from rhc_toolbox.solvers.base import (
+    DEPTH_BINS,
+    DEPTH_EDGES,
+    REPAIR_STATS,
+    STEP_BINS,
     FleetJob,
     InitialSwarm,
+    RepairStats,
     SolveDiagnostics,
     SolveResult,
     SolveStatus,
@@ -62,6 +67,58 @@ def uniform_particles(
     return lower + (upper - lower) * rng.random((n, lower.size))
 
 
+class RepairTally:
+    """The repair statistics of one solve on the numpy path, kept as the compiled
+    driver's ``rhc_tally`` keeps them (the same counts for the same swarm):
+    :meth:`record` after each evaluation's repairs, :meth:`keep` where personal bests
+    move, :meth:`best` for the returned one; :meth:`values` in the driver's layout."""
+
+    def __init__(self, n: int) -> None:
+        self.out = np.zeros(REPAIR_STATS)
+        self.mark = np.zeros(n, dtype=bool)
+        self.delta = np.zeros((n, 2))  # change of [u^0, ω^0] by the latest repair
+        self.kept_mark = np.zeros(n, dtype=bool)
+        self.kept_delta = np.zeros((n, 2))
+
+    def record(
+        self, repaired: npt.NDArray[np.bool_], delta: FloatArray, depth: FloatArray,
+        step: FloatArray, applied: npt.NDArray[np.bool_],
+    ) -> None:  # fmt: skip
+        """One evaluation: ``repaired`` (n,) marks the particles sent to Alg. 3, with the
+        change of their first inputs ``delta`` (r × 2), their ``depth`` and first close
+        ``step`` before the repair and whether it ``applied`` (no close step left)."""
+        self.mark[:] = repaired
+        self.delta[repaired] = delta
+        b, s = DEPTH_BINS, STEP_BINS
+        depth_bin = np.searchsorted(np.array(DEPTH_EDGES), depth, side="right")
+        step_bin = np.clip(step.astype(np.int64), 1, s) - 1
+        for offset, bins, size in ((2, depth_bin, b), (2 + 2 * b, step_bin, s)):
+            self.out[offset : offset + size] += np.bincount(bins, minlength=size)
+            self.out[offset + size : offset + 2 * size] += np.bincount(
+                bins[applied], minlength=size
+            )
+        self.out[0] += repaired.sum()
+        self.out[1] += applied.sum()
+
+    def clear(self) -> None:
+        """An evaluation without repairs."""
+        self.mark[:] = False
+
+    def keep(self, better: npt.NDArray[np.bool_]) -> None:
+        """The personal bests of ``better`` moved to their latest evaluation."""
+        self.kept_mark[better] = self.mark[better]
+        self.kept_delta[better] = self.delta[better]
+
+    def best(self, g: int) -> None:
+        """The returned best is particle ``g``'s personal best."""
+        self.out[-3] = float(self.kept_mark[g])
+        self.out[-2:] = self.kept_delta[g] if self.kept_mark[g] else np.nan
+
+    def values(self) -> FloatArray:
+        """The :data:`~rhc_toolbox.solvers.base.REPAIR_STATS` values."""
+        return self.out.copy()
+
+
 def _finite_or_inf(cost: FloatArray) -> FloatArray:
     """NaN costs count as +∞ (as in the compiled driver)."""
     return np.where(np.isnan(cost), np.inf, cost)
@@ -76,6 +133,7 @@ def run_swarm(
     rng: np.random.Generator,
     randoms: FloatArray | None = None,
     history: FloatArray | None = None,
+    tally: RepairTally | None = None,
 ) -> SwarmOutcome:
     """Global-best PSO (Eq. 13) from initial particles ``X``.
 
@@ -106,6 +164,9 @@ def run_swarm(
     history
         Optional output (L + 1,): the best cost after the initial evaluation and after
         each generation (only written).
+    tally
+        Optional :class:`RepairTally` that ``objective`` records its repairs in; told
+        where the personal bests move and which is returned.
     """
     n, d = X.shape
     L = options.generations
@@ -115,6 +176,8 @@ def run_swarm(
     Y = X.copy()
     y_cost = cost.copy()
     g = int(np.argmin(y_cost))
+    if tally is not None:
+        tally.keep(np.ones(n, dtype=bool))
     if history is not None:
         history[0] = y_cost[g]
     for gen in range(L):
@@ -132,9 +195,13 @@ def run_swarm(
         better = cost < y_cost
         Y[better] = X[better]
         y_cost[better] = cost[better]
+        if tally is not None:
+            tally.keep(better)
         g = int(np.argmin(y_cost))
         if history is not None:
             history[gen + 1] = y_cost[g]
+    if tally is not None:
+        tally.best(g)
     return SwarmOutcome(Y[g].copy(), float(y_cost[g]), L, (L + 1) * n)
 
 
@@ -232,7 +299,9 @@ class CompiledSwarm:
 
         ``X`` (n × d) is modified in place; ``p`` (n_p,), ``lower`` and ``upper`` (d,),
         ``randoms`` None or (L, 2, n, d) as :func:`run_swarm` takes them; ``history``
-        None or (L + 1,), written with the best cost per generation.
+        None or (L + 1 + REPAIR_STATS,), written with the best cost per generation and
+        then the repair statistics (:meth:`RepairStats.from_values
+        <rhc_toolbox.solvers.base.RepairStats.from_values>`).
 
         Raises
         ------
@@ -250,7 +319,7 @@ class CompiledSwarm:
         h_ptr = (
             None
             if history is None
-            else c_pointer(where, "history", history, (L + 1,), writable=True)
+            else c_pointer(where, "history", history, (L + 1 + REPAIR_STATS,), writable=True)
         )
         self._seconds[:] = 0.0
         status = self._run(
@@ -259,7 +328,7 @@ class CompiledSwarm:
             options.c1, options.c2, options.w_start, options.w_end, options.velocity_clamp,
             int(use_repair), X_ptr, c_pointer(where, "p", p, (self.n_p,)), seed,
             r_ptr, r_size, self._best.ctypes.data, self._best_cost.ctypes.data,
-            self._seconds.ctypes.data, h_ptr, 0 if history is None else L + 1,
+            self._seconds.ctypes.data, h_ptr, 0 if history is None else L + 1 + REPAIR_STATS,
         )  # fmt: skip
         check_status("rhc_swarm_run", status)
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
@@ -320,8 +389,9 @@ class CompiledFleet:
         """Solve k vehicles: particles ``X`` (k × n × d, float64; with SMC the swarm
         buffers), parameters ``P`` (k × n_p), one seed each (``seeds``: k, uint64);
         ``smc`` = (candidates, rounds, jitter) and ``warms`` (k × d, float64) with
-        ``has_warm`` (k, int32) for smc-pso; ``history`` None or (k × (L + 1), float64),
-        written with each vehicle's best cost per generation.
+        ``has_warm`` (k, int32) for smc-pso; ``history`` None or
+        (k × (L + 1 + REPAIR_STATS), float64), written with each vehicle's best cost per
+        generation and its repair statistics.
 
         Returns (best (k × d), best costs (k,), [check, repair, initialisation] seconds
         (k × 3), wall seconds (k,)).
@@ -343,7 +413,7 @@ class CompiledFleet:
         h_ptr = (
             None
             if history is None
-            else c_pointer(where, "history", history, (k, L + 1), writable=True)
+            else c_pointer(where, "history", history, (k, L + 1 + REPAIR_STATS), writable=True)
         )
         status = self._run(
             k, self.n_p, n, d, options.generations,
@@ -354,7 +424,7 @@ class CompiledFleet:
             c_pointer(where, "warms", warms, (k, d)),
             c_pointer(where, "has_warm", has_warm, (k,), np.int32),
             best.ctypes.data, best_cost.ctypes.data, seconds.ctypes.data, wall.ctypes.data,
-            h_ptr, 0 if history is None else k * (L + 1),
+            h_ptr, 0 if history is None else k * (L + 1 + REPAIR_STATS),
         )  # fmt: skip
         check_status("rhc_fleet_run", status)
         return best, best_cost, seconds, wall
@@ -401,6 +471,10 @@ def _driver_source(functions: SwarmFunctions) -> str:
         f"#define RHC_COST {cost.name()}",
         f"#define RHC_D {cost.nnz_in(0)}",
         f"#define RHC_NP {cost.nnz_in(1)}",
+        f"#define RHC_STATS {REPAIR_STATS}",
+        f"#define RHC_DEPTH_BINS {DEPTH_BINS}",
+        f"#define RHC_STEP_BINS {STEP_BINS}",
+        f"#define RHC_DEPTH_EDGES {', '.join(repr(e) for e in DEPTH_EDGES)}",
         *function_sizes(cost, "RHC_COST_SIZES"),
         _lane_code(functions),
     ]
@@ -491,8 +565,9 @@ class SwarmBackend:
         """One solve in the compiled driver: (outcome, [check, repair, …] seconds).
 
         Initial particles from :meth:`initial_particles` (``warm``, if given, as
-        particle 0), then the generation loop seeded from ``rng``; ``history`` (L + 1,),
-        if given, receives the best cost per generation.
+        particle 0), then the generation loop seeded from ``rng``; ``history``
+        (L + 1 + REPAIR_STATS,), if given, receives the best cost per generation and the
+        repair statistics.
         """
         assert self.driver is not None
         problem = self.problem
@@ -632,7 +707,7 @@ class SwarmBackend:
                 warms[v], has_warm[v] = warm, 1
         wanted = [job.diagnostics for job in jobs]
         L = self.options.generations
-        history = np.zeros((k, L + 1)) if any(wanted) else None
+        history = np.zeros((k, L + 1 + REPAIR_STATS)) if any(wanted) else None
         initial = [
             self.fleet_initial_particles(
                 X[v], P[v], int(seeds[v]), warms[v] if has_warm[v] else None
@@ -651,9 +726,7 @@ class SwarmBackend:
             self._add_driver_times(clock, driver_seconds)
         share = (time.perf_counter() - start - wall.sum()) / k
         diagnostics = [
-            SolveDiagnostics.of_plan(
-                problem, best[v], P[v], history[v], self.initial_swarm(X0, P[v])
-            )
+            self._diagnostics(best[v], P[v], history[v], X0)
             if history is not None and X0 is not None
             else None
             for v, X0 in enumerate(initial)
@@ -664,6 +737,24 @@ class SwarmBackend:
             )
             for v in range(k)
         ]
+
+    @property
+    def repairs_collisions(self) -> bool:
+        """True when solves run Alg. 3's collision repair (and so report
+        :class:`~rhc_toolbox.solvers.base.RepairStats`)."""
+        return self.functions.mode is Mode.REPAIR_COLLIDING and self.use_repair
+
+    def _diagnostics(
+        self, z: FloatArray, p: FloatArray, buffer: FloatArray, X0: FloatArray
+    ) -> SolveDiagnostics:
+        """The diagnostics of a solve that returned ``z`` at ``p``, from its diagnostics
+        ``buffer`` (the L + 1 best costs, then the repair statistics) and its initial
+        particles ``X0``."""
+        L = self.options.generations
+        repair = RepairStats.from_values(buffer[L + 1 :]) if self.repairs_collisions else None
+        return SolveDiagnostics.of_plan(
+            self.problem, z, p, buffer[: L + 1], self.initial_swarm(X0, p), repair
+        )
 
     def particle_costs(self, X: npt.ArrayLike, p: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
         """What this backend ranks particles by: (costs, the particles as ranked).
@@ -699,8 +790,11 @@ class SwarmBackend:
             return self.driver.objective(Z, q, self.use_repair), Z
         return _finite_or_inf(self.objective(Z, q, Clock())), Z
 
-    def objective(self, X: FloatArray, p: FloatArray, clock: Clock) -> FloatArray:
-        """Swarm costs of particles ``X``, repaired in place as the mode says."""
+    def objective(
+        self, X: FloatArray, p: FloatArray, clock: Clock, tally: RepairTally | None = None
+    ) -> FloatArray:
+        """Swarm costs of particles ``X``, repaired in place as the mode says (Alg. 3's
+        repairs recorded in ``tally``, if given)."""
         mode = self.functions.mode
         if mode is Mode.REPAIR_ALL and self.use_repair and self._repair is not None:
             with clock.time("repair"):
@@ -710,10 +804,19 @@ class SwarmBackend:
         with clock.time("collision_check"):
             J, count = self._cost.evaluate(X, p)
         colliding = count > 0
+        if tally is not None:
+            tally.clear()
         if self.use_repair and self._repair is not None and colliding.any():
             with clock.time("repair"):
-                X[colliding] = self._repair(X, p)[colliding]
-                J[colliding] = self._cost(X, p)[colliding]
+                repaired, _, depth, step = self._repair.evaluate(X, p)
+                first = [0, self.problem.horizon]  # u^0, ω^0
+                delta = repaired[colliding][:, first] - X[colliding][:, first]
+                X[colliding] = repaired[colliding]
+                after, count_after = self._cost.evaluate(X, p)
+                J[colliding] = after[colliding]
+                if tally is not None:
+                    applied = ~(count_after[colliding] > 0)
+                    tally.record(colliding, delta, depth[colliding], step[colliding], applied)
         return J
 
     def solve(
@@ -743,7 +846,8 @@ class SwarmBackend:
         p = problem.pack(params)
         clock = Clock()
         warm = self._warm(warm_start)
-        history = np.zeros(self.options.generations + 1) if diagnostics else None
+        L = self.options.generations
+        history = np.zeros(L + 1 + REPAIR_STATS) if diagnostics else None
         if self.driver is not None:
             outcome, seconds = self.run_compiled(params, p, warm, rng, clock, history)
             self._add_driver_times(clock, seconds)
@@ -751,21 +855,23 @@ class SwarmBackend:
             X = self.initial_particles(params, p, rng, clock)
             if warm is not None:
                 X[0] = warm
+            tally = RepairTally(X.shape[0]) if history is not None else None
             if history is not None:
                 self._initial_X = X.copy()
             outcome = run_swarm(
-                lambda Z: self.objective(Z, p, clock), X, problem.lower, problem.upper,
-                self.options, rng, history=history,
+                lambda Z: self.objective(Z, p, clock, tally), X, problem.lower, problem.upper,
+                self.options, rng, history=None if history is None else history[: L + 1],
+                tally=tally,
             )  # fmt: skip
+            if history is not None and tally is not None:
+                history[L + 1 :] = tally.values()
         cost = problem.evaluate_cost(outcome.best, p)
         inputs = problem.split(outcome.best)
         wall = time.perf_counter() - start
         found = (
             None
             if history is None
-            else SolveDiagnostics.of_plan(
-                problem, outcome.best, p, history, self.initial_swarm(self._initial_X, p)
-            )
+            else self._diagnostics(outcome.best, p, history, self._initial_X)
         )
         return self._result(inputs, cost, wall, clock, found)
 

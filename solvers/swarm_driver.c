@@ -18,6 +18,9 @@
  *              numbers of inputs and outputs and their nonzeros for F = RHC_COST_SIZES,
  *              RHC_REPAIR_SIZES, RHC_SMC_SIZES (checked below, at compile time);
  *   RHC_BAD_*  the size-mismatch statuses of rhc_toolbox.control.cbuffers.
+ *   RHC_STATS, RHC_DEPTH_BINS, RHC_STEP_BINS, RHC_DEPTH_EDGES  the layout of the repair statistics that
+ *              follow a solve's convergence history (rhc_toolbox.solvers.base.RepairStats):
+ *              a solve's diagnostics buffer holds L + 1 best costs, then RHC_STATS values.
  * Every entry point compares the sizes it is given (n, d, n_p, the random buffers'
  * lengths, ...) with the compiled ones and returns a negative RHC_BAD_* status on a
  * mismatch before it touches a buffer; the Python side has checked every array's dtype,
@@ -55,9 +58,13 @@ _Static_assert(RHC_REPAIR_SIZES_IN0 == RHC_D && RHC_REPAIR_SIZES_IN1 == RHC_NP &
                "REPAIR maps a particle (RHC_D) to a particle: its output goes to tmp (d)");
 #endif
 #if RHC_MODE == 2
-_Static_assert(RHC_REPAIR_SIZES_N_OUT == 2 && RHC_REPAIR_SIZES_OUT1 == 1,
-               "in mode 2 REPAIR's second output is one flag");
+_Static_assert(RHC_REPAIR_SIZES_N_OUT == 4 && RHC_REPAIR_SIZES_OUT1 == 1 &&
+                   RHC_REPAIR_SIZES_OUT2 == 1 && RHC_REPAIR_SIZES_OUT3 == 1,
+               "in mode 2 REPAIR's outputs 1..3 are one flag, the intrusion depth and the "
+               "first close step");
 #endif
+_Static_assert(RHC_STATS == 2 + 2 * RHC_DEPTH_BINS + 2 * RHC_STEP_BINS + 3,
+               "the repair statistics' layout (see rhc_tally)");
 #ifdef RHC_SMC
 _Static_assert(RHC_D % 2 == 0 && RHC_D >= 2, "z = [u; omega]: d = 2M");
 _Static_assert(RHC_SMC_SIZES_IN0 == RHC_D && RHC_SMC_SIZES_IN1 == RHC_NP &&
@@ -167,6 +174,61 @@ static void rhc_work_free(rhc_work* wk) {
   free(wk->arg); free(wk->res); free(wk->iw); free(wk->w); free(wk->lane); free(wk->rows);
 }
 
+/* Repair statistics of one solve (written only with a diagnostics buffer; nothing else
+ * reads them). `out` (RHC_STATS values, zeroed here and accumulated over the solve's
+ * evaluations): [0] repairs attempted (a particle with a close step sent to Alg. 3),
+ * [1] applied (no close step left after it), then attempted and applied by the intrusion
+ * depth before the repair (RHC_DEPTH_BINS each, edges rhc_depth_edges), then attempted and
+ * applied by the first close step m (RHC_STEP_BINS each: m = 1, 2, ..., the last bin
+ * m >= RHC_STEP_BINS), then [RHC_STATS - 3] 1 if the returned best came out of a repair,
+ * and the change of its first inputs u^0, omega^0 by that repair (NaN if not repaired).
+ * Per particle: whether its latest evaluation repaired it and the change of its first
+ * inputs (mark, du, dw), and the same for the position held as its personal best. */
+static const double rhc_depth_edges[RHC_DEPTH_BINS - 1] = {RHC_DEPTH_EDGES};
+typedef struct {
+  double* out;
+  int *mark, *ymark, *dbin, *sbin;
+  double *du, *dw, *ydu, *ydw;
+} rhc_tally;
+
+static int rhc_tally_alloc(rhc_tally* t, double* out, int n) {
+  memset(t, 0, sizeof(*t));
+  if (!out) return 0;
+  t->out = out;
+  memset(out, 0, sizeof(double) * RHC_STATS);
+  t->mark = calloc((size_t)n, sizeof(int)); t->ymark = calloc((size_t)n, sizeof(int));
+  t->dbin = calloc((size_t)n, sizeof(int)); t->sbin = calloc((size_t)n, sizeof(int));
+  t->du = calloc((size_t)n, sizeof(double)); t->dw = calloc((size_t)n, sizeof(double));
+  t->ydu = calloc((size_t)n, sizeof(double)); t->ydw = calloc((size_t)n, sizeof(double));
+  return t->mark && t->ymark && t->dbin && t->sbin && t->du && t->dw && t->ydu && t->ydw
+             ? 0 : 1;
+}
+
+static void rhc_tally_free(rhc_tally* t) {
+  free(t->mark); free(t->ymark); free(t->dbin); free(t->sbin);
+  free(t->du); free(t->dw); free(t->ydu); free(t->ydw);
+}
+
+static int rhc_depth_bin(double depth) {
+  int b = 0;
+  while (b < RHC_DEPTH_BINS - 1 && depth >= rhc_depth_edges[b]) ++b;
+  return b;
+}
+
+/* Particle i's personal best moved to its latest evaluation. */
+static void rhc_tally_keep(rhc_tally* t, int i) {
+  if (!t->out) return;
+  t->ymark[i] = t->mark[i]; t->ydu[i] = t->du[i]; t->ydw[i] = t->dw[i];
+}
+
+/* The returned best is particle g's personal best. */
+static void rhc_tally_best(rhc_tally* t, int g) {
+  if (!t->out) return;
+  t->out[RHC_STATS - 3] = t->ymark[g];
+  t->out[RHC_STATS - 2] = t->ymark[g] ? t->ydu[g] : NAN;
+  t->out[RHC_STATS - 1] = t->ymark[g] ? t->ydw[g] : NAN;
+}
+
 #ifdef RHC_LANE_COST
 /* COST of the `m` (1..RHC_W) rows of X (row length d == RHC_D) listed in wk->rows,
  * through the lane code: the rows are gathered into wk->lane (RHC_W rows of the compiled
@@ -221,12 +283,14 @@ static void rhc_lane_eval(rhc_work* wk, int first, int n, int d, const double* X
 #endif
 
 /* Objective of all n particles; z rows may be repaired in place.
- * seconds[0]: evaluation with the fused collision check (mode 2), seconds[1]: repair. */
+ * seconds[0]: evaluation with the fused collision check (mode 2), seconds[1]: repair;
+ * tally: the repair statistics (rhc_tally; its out NULL: none kept). */
 static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p, double* J,
-                         double* count, double* tmp, int use_repair, double* seconds) {
+                         double* count, double* tmp, int use_repair, double* seconds,
+                         rhc_tally* tally) {
   int i;
-  double flag, t0 = rhc_now(), t1;
-  (void)tmp; (void)use_repair; (void)flag; (void)t1;
+  double flag, depth, step, t0 = rhc_now(), t1;
+  (void)tmp; (void)use_repair; (void)flag; (void)t1; (void)depth; (void)step; (void)tally;
 #if RHC_MODE == 1
   if (use_repair) {
     for (i = 0; i < n; ++i) {
@@ -254,9 +318,19 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
   seconds[0] += t1 - t0;
   if (use_repair) {
     for (i = 0; i < n; ++i) {
+      if (tally->out) tally->mark[i] = 0;
       if (count[i] > 0) {
         wk->arg[0] = X + (size_t)i * d; wk->arg[1] = p; wk->res[0] = tmp; wk->res[1] = &flag;
+        wk->res[2] = &depth; wk->res[3] = &step;
         if (RHC_REPAIR(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
+        if (tally->out) {
+          int m = (int)step;
+          tally->mark[i] = 1;
+          tally->du[i] = tmp[0] - X[(size_t)i * d];
+          tally->dw[i] = tmp[d / 2] - X[(size_t)i * d + (size_t)(d / 2)];
+          tally->dbin[i] = rhc_depth_bin(depth);
+          tally->sbin[i] = m < 1 ? 0 : (m > RHC_STEP_BINS ? RHC_STEP_BINS - 1 : m - 1);
+        }
         memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
 #ifndef RHC_LANE_COST
         wk->arg[0] = X + (size_t)i * d; wk->res[0] = J + i; wk->res[1] = count + i;
@@ -267,6 +341,18 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
 #ifdef RHC_LANE_COST
     rhc_lane_eval(wk, 0, n, d, X, p, J, count, 1); /* the repaired particles */
 #endif
+    if (tally->out) {
+      double* out = tally->out;
+      for (i = 0; i < n; ++i) {
+        if (!tally->mark[i]) continue;
+        int applied = !(count[i] > 0);
+        out[0] += 1; out[1] += applied;
+        out[2 + tally->dbin[i]] += 1;
+        out[2 + RHC_DEPTH_BINS + tally->dbin[i]] += applied;
+        out[2 + 2 * RHC_DEPTH_BINS + tally->sbin[i]] += 1;
+        out[2 + 2 * RHC_DEPTH_BINS + RHC_STEP_BINS + tally->sbin[i]] += applied;
+      }
+    }
     seconds[1] += rhc_now() - t1;
   }
 #endif
@@ -286,8 +372,9 @@ static int rhc_check_sizes(int n, int d, int np_) {
  * R1, R2 from `randoms` (L*2*n*d uniforms laid out as numpy's rng.random((2, n, d))
  * drawn once per generation) or, when NULL, from `rng`.
  * seconds[0..1]: accumulated evaluation-with-check (mode 2) and repair time.
- * history: NULL, or L + 1 values: the best cost after the initial evaluation and after
- * each generation (written only; nothing else depends on it).
+ * history: NULL, or L + 1 + RHC_STATS values: the best cost after the initial evaluation
+ * and after each generation, then the repair statistics (rhc_tally) (written only;
+ * nothing else depends on it).
  * Returns 0 on success. */
 static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double* upper,
                           double c1, double c2, double w_start, double w_end, double vclamp,
@@ -297,16 +384,22 @@ static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double
   size_t nd = (size_t)n * (size_t)d, k;
   int i, j, gen, g, status = 1;
   rhc_work wk;
+  rhc_tally tally;
   double *V = calloc(nd, sizeof(double)), *Y = malloc(nd * sizeof(double));
   double *J = malloc((size_t)n * sizeof(double)), *yJ = malloc((size_t)n * sizeof(double));
   double *count = malloc((size_t)n * sizeof(double));
   double *tmp = malloc((size_t)d * sizeof(double)), *vmax = malloc((size_t)d * sizeof(double));
   double *r = randoms ? NULL : malloc(2 * nd * sizeof(double));
-  if (rhc_work_alloc(&wk) || !V || !Y || !J || !yJ || !count || !tmp || !vmax || (!randoms && !r)) goto done;
+  int no_tally = rhc_tally_alloc(&tally, history ? history + L + 1 : NULL, n);
+  if (rhc_work_alloc(&wk) || no_tally || !V || !Y || !J || !yJ || !count || !tmp || !vmax ||
+      (!randoms && !r))
+    goto done;
   for (j = 0; j < d; ++j) vmax[j] = vclamp * (upper[j] - lower[j]);
-  if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds))) goto done;
+  if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds, &tally)))
+    goto done;
   memcpy(Y, X, nd * sizeof(double));
   memcpy(yJ, J, (size_t)n * sizeof(double));
+  for (i = 0; i < n; ++i) rhc_tally_keep(&tally, i);
   for (g = 0, i = 1; i < n; ++i) if (yJ[i] < yJ[g]) g = i;
   if (history) history[0] = yJ[g];
   for (gen = 0; gen < L; ++gen) {
@@ -339,11 +432,13 @@ static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double
         Xi[j] = below ? lower[j] : (above ? upper[j] : x);
       }
     }
-    if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds))) goto done;
+    if ((status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds, &tally)))
+      goto done;
     for (i = 0; i < n; ++i) {
       if (J[i] < yJ[i]) {
         yJ[i] = J[i];
         memcpy(Y + (size_t)i * d, X + (size_t)i * d, (size_t)d * sizeof(double));
+        rhc_tally_keep(&tally, i);
       }
     }
     for (g = 0, i = 1; i < n; ++i) if (yJ[i] < yJ[g]) g = i;
@@ -351,9 +446,11 @@ static int rhc_swarm_loop(int n, int d, int L, const double* lower, const double
   }
   memcpy(best, Y + (size_t)g * d, (size_t)d * sizeof(double));
   *best_cost = yJ[g];
+  rhc_tally_best(&tally, g);
   status = 0;
 done:
   rhc_work_free(&wk);
+  rhc_tally_free(&tally);
   free(V); free(Y); free(J); free(yJ); free(count); free(tmp); free(vmax); free(r);
   return status;
 }
@@ -362,8 +459,8 @@ done:
  * randoms: NULL (xoshiro256** seeded with `seed`; n_randoms 0) or n_randoms = L*2*n*d
  * uniforms laid out as numpy's rng.random((2, n, d)) drawn once per generation.
  * lower, upper, best: d; seconds[0..1]: accumulated evaluation-with-check (mode 2) and
- * repair time; history: NULL (n_history 0) or the best cost per generation (n_history =
- * L + 1, see rhc_swarm_loop). Returns 0 on success, a RHC_BAD_* status when the sizes are
+ * repair time; history: NULL (n_history 0) or the best cost per generation and the repair
+ * statistics (n_history = L + 1 + RHC_STATS, see rhc_swarm_loop). Returns 0 on success, a RHC_BAD_* status when the sizes are
  * not the compiled ones. */
 CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int np_, int L, const double* lower,
                                        const double* upper, double c1, double c2,
@@ -377,7 +474,7 @@ CASADI_SYMBOL_EXPORT int rhc_swarm_run(int n, int d, int np_, int L, const doubl
   if (status) return status;
   if (L < 0) return RHC_BAD_L;
   if ((unsigned long long)n_randoms != (randoms ? 2ULL * L * n * d : 0ULL)) return RHC_BAD_RANDOMS;
-  if ((unsigned long long)n_history != (history ? (unsigned long long)L + 1ULL : 0ULL))
+  if ((unsigned long long)n_history != (history ? (unsigned long long)L + 1ULL + RHC_STATS : 0ULL))
     return RHC_BAD_HISTORY;
   rhc_seed(&rng, seed);
   return rhc_swarm_loop(n, d, L, lower, upper, c1, c2, w_start, w_end, vclamp, use_repair, X,
@@ -392,13 +489,15 @@ CASADI_SYMBOL_EXPORT int rhc_swarm_objective(int n, int d, int np_, double* X, c
   int status = rhc_check_sizes(n, d, np_);
   double seconds[2] = {0.0, 0.0};
   rhc_work wk;
+  rhc_tally none;
   double *count, *tmp;
   if (status) return status;
   status = 1;
   count = malloc((size_t)n * sizeof(double));
   tmp = malloc((size_t)d * sizeof(double));
+  rhc_tally_alloc(&none, NULL, n);
   if (!rhc_work_alloc(&wk) && count && tmp)
-    status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds);
+    status = rhc_objective(&wk, n, d, X, p, J, count, tmp, use_repair, seconds, &none);
   rhc_work_free(&wk);
   free(count); free(tmp);
   return status;
@@ -606,7 +705,8 @@ CASADI_SYMBOL_EXPORT int rhc_smc_initialise(int n, int C, int M, int R, const do
 /* One smc-pso solve at p (np_): Alg. 2 into X (n x 2M, the caller's workspace), then
  * `warm` (2M, if not NULL) as particle 0, then L generations (rhc_swarm_loop), all from
  * one xoshiro256** stream seeded with `seed`. seconds[0..2]: collision check, repair,
- * initialisation; history: NULL (n_history 0) or L + 1 best costs (rhc_swarm_loop).
+ * initialisation; history: NULL (n_history 0) or L + 1 best costs and the repair
+ * statistics (L + 1 + RHC_STATS values, rhc_swarm_loop).
  * Returns 0 on success, a RHC_BAD_* status when the sizes are not the compiled ones. */
 CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, const double* lower,
                                          const double* upper, double jitter, const double* p,
@@ -621,7 +721,7 @@ CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, cons
   double t0 = rhc_now();
   if (status) return status;
   if (L < 0) return RHC_BAD_L;
-  if ((unsigned long long)n_history != (history ? (unsigned long long)L + 1ULL : 0ULL))
+  if ((unsigned long long)n_history != (history ? (unsigned long long)L + 1ULL + RHC_STATS : 0ULL))
     return RHC_BAD_HISTORY;
   d = 2 * M;
   status = 1;
@@ -646,8 +746,8 @@ CASADI_SYMBOL_EXPORT int rhc_smc_pso_run(int n, int C, int M, int R, int L, cons
  * (with RHC_SMC, X + v*n*d is its swarm buffer and warms + v*d replaces particle 0 when
  * has_warm[v]); it writes best + v*d, best_cost[v], seconds + 3v ([check, repair,
  * initialisation], zeroed by the caller), its own wall time wall[v] and, when `history`
- * is not NULL (n_history = k*(L+1); else 0), its best cost per generation at
- * history + v*(L+1).
+ * is not NULL (n_history = k*(L+1+RHC_STATS); else 0), its best cost per generation and
+ * its repair statistics at history + v*(L+1+RHC_STATS).
  * Returns 0, a RHC_BAD_* status when the sizes are not the compiled ones (no vehicle is
  * solved), or the first failing vehicle's status (later vehicles are not solved). */
 CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, const double* lower,
@@ -664,7 +764,7 @@ CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, cons
   if (k < 0) return RHC_BAD_K;
   if (L < 0) return RHC_BAD_L;
   if ((unsigned long long)n_history !=
-      (history ? (unsigned long long)k * ((unsigned long long)L + 1ULL) : 0ULL))
+      (history ? (unsigned long long)k * ((unsigned long long)L + 1ULL + RHC_STATS) : 0ULL))
     return RHC_BAD_HISTORY;
 #ifdef RHC_SMC
   if (C < n || R < 0) return RHC_BAD_SMC;
@@ -678,14 +778,14 @@ CASADI_SYMBOL_EXPORT int rhc_fleet_run(int k, int np_, int n, int d, int L, cons
                              w_end, vclamp, use_repair, seeds[v],
                              has_warm[v] ? warms + (size_t)v * (size_t)d : NULL, Xv,
                              best + (size_t)v * (size_t)d, best_cost + v, seconds + 3 * v,
-                             history ? history + (size_t)v * ((size_t)L + 1) : NULL,
-                             history ? (long long)L + 1 : 0);
+                             history ? history + (size_t)v * ((size_t)L + 1 + RHC_STATS) : NULL,
+                             history ? (long long)L + 1 + RHC_STATS : 0);
 #else
     status = rhc_swarm_run(n, d, np_, L, lower, upper, c1, c2, w_start, w_end, vclamp,
                            use_repair, Xv, p, seeds[v], NULL, 0, best + (size_t)v * (size_t)d,
                            best_cost + v, seconds + 3 * v,
-                           history ? history + (size_t)v * ((size_t)L + 1) : NULL,
-                           history ? (long long)L + 1 : 0);
+                           history ? history + (size_t)v * ((size_t)L + 1 + RHC_STATS) : NULL,
+                           history ? (long long)L + 1 + RHC_STATS : 0);
 #endif
     wall[v] = rhc_now() - t0;
   }

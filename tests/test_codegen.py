@@ -22,10 +22,11 @@ from rhc_toolbox.config.options import PSOOptions, RHPSOOptions, SMCPSOOptions
 from rhc_toolbox.control import codegen
 from rhc_toolbox.control.codegen import CompilerMissingWarning, compile_library
 from rhc_toolbox.control.problem import BatchEvaluator, RHCProblem, map_particles
+from rhc_toolbox.solvers.base import REPAIR_STATS, RepairStats
 from rhc_toolbox.solvers.collision import collision_repair_function
 from rhc_toolbox.solvers.rhpso import heading_repair_function
 from rhc_toolbox.solvers.smc import penultimate_function
-from rhc_toolbox.solvers.swarm import run_swarm, uniform_particles
+from rhc_toolbox.solvers.swarm import RepairTally, run_swarm, uniform_particles
 from tests.helpers import straight_params
 
 
@@ -229,3 +230,40 @@ def test_a_killed_compile_leaves_only_temporaries_which_are_swept_later(
     assert compile_library([twice()], "next") is not None  # a miss: sweeps the cache
     remaining = {p.name for p in cache.rglob("*") if p.is_file()}
     assert remaining == {".tmp-fresh.c", "next.c", "libnext.so"}
+
+
+def test_compiled_loop_counts_the_repairs_the_numpy_loop_counts(problem: RHCProblem) -> None:
+    """The driver's repair statistics (after the history in its diagnostics buffer) are
+    the numpy loop's :class:`RepairTally` for the same particles and random numbers."""
+    options = SMCPSOOptions(particles=16, generations=12, candidates=16)
+    solver = solvers.make("smc-pso", problem, options)
+    p = problem.pack(straight_params(problem, others_far=False))
+    rng = np.random.default_rng(7)
+    X = uniform_particles(options.particles, problem.lower, problem.upper, rng)
+    randoms = rng.random((options.generations, 2, *X.shape))
+    L = options.generations
+    buffer = np.zeros(L + 1 + REPAIR_STATS)
+    solver.driver.run(  # type: ignore[attr-defined]
+        X.copy(), p, problem.lower, problem.upper, options, 1, True, randoms, history=buffer
+    )
+    tally = RepairTally(options.particles)
+    history = np.zeros(L + 1)
+    clock = solvers.swarm.Clock()
+    run_swarm(
+        lambda Z: solver.objective(Z, p, clock, tally),  # type: ignore[attr-defined]
+        X.copy(), problem.lower, problem.upper, options, rng, randoms, history, tally,
+    )  # fmt: skip
+    np.testing.assert_allclose(buffer[: L + 1], history, rtol=1e-12)
+    c_stats, py_stats = (RepairStats.from_values(v) for v in (buffer[L + 1 :], tally.values()))
+    assert c_stats.attempted > 0  # the test sees repairs
+    for name in ("attempted_by_depth", "applied_by_depth", "attempted_by_step", "applied_by_step"):
+        np.testing.assert_array_equal(getattr(c_stats, name), getattr(py_stats, name))
+    assert (c_stats.attempted, c_stats.applied, c_stats.best_repaired) == (
+        py_stats.attempted,
+        py_stats.applied,
+        py_stats.best_repaired,
+    )
+    np.testing.assert_allclose(
+        [c_stats.best_du0, c_stats.best_domega0], [py_stats.best_du0, py_stats.best_domega0],
+        rtol=1e-12, atol=1e-12,
+    )  # fmt: skip

@@ -193,3 +193,35 @@ def test_smc_initialisation_narrows_the_initial_swarm(problem: RHCProblem, scena
 
     assert initial("smc-pso").terminal_position_std < initial("pso").terminal_position_std
     assert _solve("ipopt", problem, scenario, True).diagnostics.initial is None  # type: ignore[union-attr]
+
+
+def test_a_run_records_the_initial_swarm_and_the_repairs_of_every_solve(tmp_path: Path) -> None:
+    """``simulate(..., diagnostics=True)`` with smc-pso through the first corner
+    (vehicles close): per step and vehicle the initial-swarm statistics and Alg. 3's
+    counts, with the invariants of the repair's geometry — bins add up to the totals,
+    nothing is applied at m = 1 (that waypoint cannot move), a repaired best keeps its
+    u^0 exactly — and they survive ``result.npz`` and reach ``summary.json``."""
+    scenario = load_scenario("paper-square", duration=6.0)
+    run = simulate(scenario, solver="smc-pso", seed=2, diagnostics=True)
+    assert np.isfinite(run.initial_spread).all() and (run.initial_spread > 0).all()
+    assert ((run.initial_close_share >= 0) & (run.initial_close_share <= 1)).all()
+    attempted, applied = run.repairs_attempted, run.repairs_applied
+    assert (attempted >= 0).all() and (applied <= attempted).all() and attempted.sum() > 0
+    np.testing.assert_array_equal(run.repair_depth_attempted.sum(axis=2), attempted)
+    np.testing.assert_array_equal(run.repair_step_applied.sum(axis=2), applied)
+    assert (run.repair_depth_applied <= run.repair_depth_attempted).all()
+    assert (run.repair_step_applied[..., 0] == 0).all()
+    repaired = run.best_repaired == 1
+    assert set(np.unique(run.best_repaired)) <= {0, 1}
+    assert (run.best_du0[repaired] == 0).all() and np.isnan(run.best_du0[~repaired]).all()
+    run.save(tmp_path)
+    loaded = SimulationResult.load(tmp_path)
+    for name in ("repair_depth_attempted", "best_domega0", "initial_u0_std", "best_repaired"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(run, name))
+    summary = json.loads((tmp_path / "summary.json").read_text())["diagnostics"]
+    assert summary["repairs"]["attempted"] == int(attempted.sum())
+    assert summary["repairs"]["repaired_plans"] == int(repaired.sum())
+    assert summary["initial_swarm"]["median_terminal_spread"] > 0
+    other = simulate(scenario, solver="rhpso", seed=2, diagnostics=True)
+    assert (other.repairs_attempted == -1).all()  # no Alg. 3
+    assert other.summary()["diagnostics"]["repairs"] is None

@@ -153,3 +153,48 @@ def test_rhpso_heading_repair_zeroes_terminal_heading_error(two_others: RHCProbl
     psi_M = problem.trajectory(X[0], p)[-1, 2]
     assert psi_M == pytest.approx(params.eta_d[-1, 2], abs=1e-12)
     np.testing.assert_array_equal(X[0, :M], z[:M])  # speeds untouched
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    u=st.lists(st.floats(0.0, 2.0), min_size=10, max_size=10),
+    w=st.lists(st.floats(-np.pi / 2, np.pi / 2), min_size=10, max_size=10),
+    ox=st.floats(0.0, 3.0),
+    oy=st.floats(-1.0, 1.0),
+)
+def test_repair_reports_the_intrusion_depth_and_first_close_step_of_the_particle(
+    smc: SMCPSOSolver, u: list[float], w: list[float], ox: float, oy: float
+) -> None:
+    """The repair's diagnostic outputs, against the distances computed here: depth =
+    max(0, d_safe − the smallest distance over m = 1..M), step = the first m closer than
+    d_safe (0 when none), both of the particle before it is repaired."""
+    problem = smc.problem
+    params = params_with(np.stack([standing(ox, oy), FAR]))
+    z = np.array(u + w)
+    assert smc._repair is not None
+    _, _, depth, step = smc._repair.evaluate(np.tile(z, (8, 1)), problem.pack(params))
+    traj = problem.trajectory(z, problem.pack(params))[1:, :2]
+    distance = np.linalg.norm(params.others[:, 1:] - traj[None], axis=2).min(axis=0)
+    close = np.flatnonzero(distance < SETTINGS.d_safe)
+    assert depth[0] == pytest.approx(max(0.0, SETTINGS.d_safe - distance.min()), abs=1e-12)
+    assert step[0] == (close[0] + 1 if close.size else 0)
+
+
+def test_a_repair_never_changes_the_first_speed_and_the_first_yaw_rate_only_at_m_2(
+    smc: SMCPSOSolver,
+) -> None:
+    """Alg. 3 in this discretisation refits u_{m−1}, u_m and ω_{m−2}..ω_m around a
+    waypoint m ≥ 2 (m = 1 cannot move): u^0 never changes, ω^0 only for m = 2."""
+    problem = smc.problem
+    M = problem.horizon
+    z = problem.join(np.column_stack([np.full(M, 1.0), np.zeros(M)]))
+    path = problem.trajectory(z, problem.pack(params_with(np.stack([FAR, FAR]))))[:, :2]
+    for m in (2, 3, 6):
+        heading = path[m + 1] - path[m - 1]
+        normal = np.array([-heading[1], heading[0]]) / np.linalg.norm(heading)
+        spot = path[m] + (SETTINGS.d_safe - 0.005) * normal
+        params = params_with(np.stack([standing(*spot), FAR]))
+        repaired, flag = smc.repair(np.tile(z, (8, 1)), problem.pack(params))
+        assert flag[0] == 0, m
+        assert repaired[0, 0] == z[0], m
+        assert (repaired[0, M] != z[M]) == (m == 2), m

@@ -380,3 +380,17 @@ def test_quick_figures_say_quick(serial: Path, tmp_path: Path) -> None:
         "distances (quick)",
         "(quick)",
     ]
+
+
+def test_the_published_cells_keep_their_keys_and_so_their_seeds() -> None:
+    """``solver.objective`` came after Table 1 was measured: at its key-neutral value
+    ("shared") it is left out of the cell key, so the published cells keep their keys
+    (and run seeds, :func:`run_seed`); the tracking objective is a cell of its own."""
+    cells = {
+        (c.label["solver.name"], c.label["solver.objective"], c.label["current.speed"]): c.key
+        for c in read_study("table1").cells()
+    }
+    assert cells[("smc-pso", "shared", 0.4)] == "9de865594b25a7a0"  # the key measured before
+    assert cells[("rhpso", "shared", 0.2)] == "ad846982fae54e8e"
+    assert cells[("pso", "tracking", 0.4)] != cells[("pso", "shared", 0.4)]
+    assert len(set(cells.values())) == len(cells)

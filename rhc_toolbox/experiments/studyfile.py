@@ -109,10 +109,21 @@ class StudySpec:
         return self.quick_runs if quick else self.runs
 
 
+KEY_NEUTRAL_SOLVER_OPTIONS: Mapping[str, Any] = types.MappingProxyType({"objective": "shared"})
+"""Solver options added after studies had been stored, with the value every earlier run
+had: at that value an option is left out of a cell's key, so a cell stored before the
+option existed keeps its key, and so its runs' seeds and stored runs."""
+
+
 def scenario_key(scenario: Scenario) -> str:
-    """A hash of a resolved scenario without its seed (16 hex digits)."""
+    """A hash of a resolved scenario without its seed (16 hex digits); solver options at
+    their :data:`KEY_NEUTRAL_SOLVER_OPTIONS` value are left out."""
     data = scenario.to_dict()
     data.pop("seed")
+    solver = data["solver"]
+    for name, neutral in KEY_NEUTRAL_SOLVER_OPTIONS.items():
+        if solver.get(name) == neutral:
+            del solver[name]
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -25,7 +25,7 @@ from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control import reach
 from rhc_toolbox.control.problem import BufferedFunction, ProblemParameters, RHCProblem
-from rhc_toolbox.sim.quantities import QuantityValues, Snapshot
+from rhc_toolbox.sim.quantities import QuantityValues, Snapshot, diagnostic_values
 from rhc_toolbox.solvers import Solver, SolveResult
 from rhc_toolbox.solvers.base import FleetJob, solve_fleet
 from rhc_toolbox.world.fields import make_field
@@ -281,8 +281,7 @@ class ControllerFleet:
                 "desired_speed_peak": horizons.u_d_peak,
                 "desired_yaw_rate_peak": horizons.omega_d_peak,
                 "collision_others": collision_others,
-                "close_steps": np.array([-1 if d is None else d.close_steps for d in found]),
-                "plan_slack": np.array([np.nan if d is None else d.slack for d in found]),
+                **diagnostic_values(found),
             },
         )
 

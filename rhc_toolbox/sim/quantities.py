@@ -23,6 +23,7 @@ import numpy.typing as npt
 
 from rhc_toolbox.control.problem import ProblemParameters
 from rhc_toolbox.sim import metrics
+from rhc_toolbox.solvers.base import DEPTH_BINS, STEP_BINS, SolveDiagnostics
 
 FloatArray = npt.NDArray[np.float64]
 QuantityValues = dict[str, npt.NDArray[Any]]
@@ -158,6 +159,26 @@ class VehicleQuantities:
     plan_slack
         Diagnostic (else NaN): the chosen plan's smallest predicted distance to another
         vehicle's broadcast minus d_safe, (N,).
+    initial_spread, initial_u0_std, initial_omega0_std, initial_close_share
+        Diagnostic (NaN for IPOPT): the swarm's initial particles
+        (:class:`~rhc_toolbox.solvers.base.InitialSwarm`): spread of the predicted
+        terminal positions (m), standard deviations of u^0 and ω^0, share with a close
+        step, (N,) each.
+    repairs_attempted, repairs_applied
+        Diagnostic (−1 for backends without Alg. 3): collision repairs attempted and
+        applied in the solve (:class:`~rhc_toolbox.solvers.base.RepairStats`), (N,).
+    repair_depth_attempted, repair_depth_applied
+        Diagnostic (−1 without Alg. 3): the same by intrusion depth (bins of
+        :data:`~rhc_toolbox.solvers.base.DEPTH_EDGES`), (N, DEPTH_BINS).
+    repair_step_attempted, repair_step_applied
+        Diagnostic (−1 without Alg. 3): the same by first close step m = 1..7, ≥ 8,
+        (N, STEP_BINS).
+    best_repaired
+        Diagnostic: 1 when the chosen plan came out of a repair, 0 when not, −1 without
+        Alg. 3, (N,).
+    best_du0, best_domega0
+        Diagnostic (NaN unless the plan came out of a repair): the change of its first
+        inputs u^0 and ω^0 by that repair, (N,).
     """
 
     states: FloatArray = field(metadata=_spec((3,), sample=True))
@@ -191,6 +212,33 @@ class VehicleQuantities:
         metadata=_spec(dtype="int64", fill=-1, diagnostic=True)
     )
     plan_slack: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
+    initial_spread: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
+    initial_u0_std: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
+    initial_omega0_std: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
+    initial_close_share: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
+    repairs_attempted: npt.NDArray[np.int_] = field(
+        metadata=_spec(dtype="int64", fill=-1, diagnostic=True)
+    )
+    repairs_applied: npt.NDArray[np.int_] = field(
+        metadata=_spec(dtype="int64", fill=-1, diagnostic=True)
+    )
+    repair_depth_attempted: npt.NDArray[np.int_] = field(
+        metadata=_spec((DEPTH_BINS,), dtype="int64", fill=-1, diagnostic=True)
+    )
+    repair_depth_applied: npt.NDArray[np.int_] = field(
+        metadata=_spec((DEPTH_BINS,), dtype="int64", fill=-1, diagnostic=True)
+    )
+    repair_step_attempted: npt.NDArray[np.int_] = field(
+        metadata=_spec((STEP_BINS,), dtype="int64", fill=-1, diagnostic=True)
+    )
+    repair_step_applied: npt.NDArray[np.int_] = field(
+        metadata=_spec((STEP_BINS,), dtype="int64", fill=-1, diagnostic=True)
+    )
+    best_repaired: npt.NDArray[np.int_] = field(
+        metadata=_spec(dtype="int64", fill=-1, diagnostic=True)
+    )
+    best_du0: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
+    best_domega0: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
 
 
 def quantities() -> Iterator[Quantity]:
@@ -226,3 +274,45 @@ class Snapshot:
     vehicle: int
     params: ProblemParameters
     warm_start: FloatArray | None
+
+
+def diagnostic_values(found: list[SolveDiagnostics | None]) -> QuantityValues:
+    """The diagnostic quantities of one step from every vehicle's
+    :class:`~rhc_toolbox.solvers.base.SolveDiagnostics` (``None``: not recorded),
+    with each quantity's ``fill`` where a solve has no such diagnostic."""
+    fills = {q.name: q for q in quantities() if q.diagnostic}
+    if all(d is None for d in found):  # a run without diagnostics: read-only views
+        return {
+            name: np.broadcast_to(np.asarray(q.fill, dtype=q.dtype), (len(found), *q.shape))
+            for name, q in fills.items()
+        }
+    rows: list[dict[str, Any]] = []
+    for d in found:
+        row: dict[str, Any] = {}
+        if d is not None:
+            row["close_steps"], row["plan_slack"] = d.close_steps, d.slack
+            if d.initial is not None:
+                row["initial_spread"] = d.initial.terminal_position_std
+                row["initial_u0_std"] = d.initial.u0_std
+                row["initial_omega0_std"] = d.initial.omega0_std
+                row["initial_close_share"] = d.initial.close_share
+            if d.repair is not None:
+                r = d.repair
+                row["repairs_attempted"], row["repairs_applied"] = r.attempted, r.applied
+                row["repair_depth_attempted"] = r.attempted_by_depth
+                row["repair_depth_applied"] = r.applied_by_depth
+                row["repair_step_attempted"] = r.attempted_by_step
+                row["repair_step_applied"] = r.applied_by_step
+                row["best_repaired"] = int(r.best_repaired)
+                row["best_du0"], row["best_domega0"] = r.best_du0, r.best_domega0
+        rows.append(row)
+    return {
+        name: np.array(
+            [
+                row.get(name, np.broadcast_to(np.asarray(q.fill, dtype=q.dtype), q.shape))
+                for row in rows
+            ],
+            dtype=q.dtype,
+        )
+        for name, q in fills.items()
+    }

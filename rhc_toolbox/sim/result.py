@@ -25,6 +25,7 @@ from rhc_toolbox.files import atomic_write
 from rhc_toolbox.scenarios import scenario_from_dict
 from rhc_toolbox.sim import metrics
 from rhc_toolbox.sim.quantities import Snapshot, VehicleQuantities, quantities
+from rhc_toolbox.solvers.base import DEPTH_EDGES
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -334,7 +335,11 @@ def diagnostics_summary(result: SimulationResult) -> dict[str, Any]:
     :func:`generations_to_converge`; ``sampled_histories``: how many there are;
     ``close_plan_share``: share of the recorded plans with a close step;
     ``close_plans``: their count; ``min_plan_slack``: the smallest slack (m; ``None``
-    without other vehicles).
+    without other vehicles); ``plans_on_d_safe``: plans whose slack is within
+    :data:`ON_D_SAFE` of 0 (a repaired plan lies there); ``initial_swarm``: medians of the
+    initial-swarm statistics (``None`` for IPOPT); ``repairs``: Alg. 3's totals over the
+    run, by intrusion depth and by first close step, with the plans that came out of a
+    repair and the largest change of their first inputs (``None`` without Alg. 3).
     """
     reached = [
         g
@@ -355,4 +360,49 @@ def diagnostics_summary(result: SimulationResult) -> dict[str, Any]:
         "close_plans": int((recorded > 0).sum()),
         "close_plan_share": float((recorded > 0).mean()) if recorded.size else None,
         "min_plan_slack": float(slack.min()) if slack.size else None,
+        "plans_on_d_safe": int((np.abs(slack) < ON_D_SAFE).sum()),
+        "initial_swarm": _initial_swarm_summary(result),
+        "repairs": _repair_summary(result),
+    }
+
+
+ON_D_SAFE = 1e-4
+"""A plan lies *on* d_safe when its slack is within this (m) of 0: Alg. 3 moves a
+waypoint out to d_safe plus ``repair_margin`` (1e-6 m by default)."""
+
+
+def _initial_swarm_summary(result: SimulationResult) -> dict[str, float] | None:
+    spread = result.initial_spread[np.isfinite(result.initial_spread)]
+    if not spread.size:
+        return None
+    return {
+        "median_terminal_spread": float(np.median(spread)),
+        "median_u0_std": float(np.nanmedian(result.initial_u0_std)),
+        "median_omega0_std": float(np.nanmedian(result.initial_omega0_std)),
+        "median_close_share": float(np.nanmedian(result.initial_close_share)),
+    }
+
+
+def _repair_summary(result: SimulationResult) -> dict[str, Any] | None:
+    kept = result.repairs_attempted >= 0
+    if not kept.any():
+        return None
+    repaired = result.best_repaired == 1
+
+    def total(values: npt.NDArray[np.int64]) -> list[int]:
+        return [int(v) for v in values[kept].sum(axis=0)]
+
+    return {
+        "attempted": int(result.repairs_attempted[kept].sum()),
+        "applied": int(result.repairs_applied[kept].sum()),
+        "depth_edges_m": list(DEPTH_EDGES),
+        "attempted_by_depth": total(result.repair_depth_attempted),
+        "applied_by_depth": total(result.repair_depth_applied),
+        "attempted_by_step": total(result.repair_step_attempted),
+        "applied_by_step": total(result.repair_step_applied),
+        "repaired_plans": int(repaired.sum()),
+        "max_abs_du0": float(np.abs(result.best_du0[repaired]).max()) if repaired.any() else None,
+        "max_abs_domega0": (
+            float(np.abs(result.best_domega0[repaired]).max()) if repaired.any() else None
+        ),
     }
