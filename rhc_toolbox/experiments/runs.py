@@ -33,12 +33,14 @@ MARKER = "study.json"
 
 @dataclass(frozen=True)
 class RunTask:
-    """One run to execute: a resolved scenario (plain data) and its seed."""
+    """One run to execute: a resolved scenario (plain data), its seed and whether it
+    records the solvers' diagnostics."""
 
     cell: str
     index: int
     seed: int
     scenario: dict[str, Any]
+    diagnostics: bool = False
 
 
 @dataclass(frozen=True)
@@ -94,8 +96,11 @@ class RunStore:
         folder = self.runs / cell
         return folder / f"{index}.json", folder / f"{index}.npz"
 
-    def load(self, cell: str, index: int, seed: int) -> dict[str, Any] | None:
-        """The summary of a done run, or None (missing, truncated, or another run's)."""
+    def load(
+        self, cell: str, index: int, seed: int, diagnostics: bool = False
+    ) -> dict[str, Any] | None:
+        """The summary of a done run, or None (missing, truncated, another run's, or
+        without the diagnostics that ``diagnostics`` asks for)."""
         summary_path, traces_path = self._paths(cell, index)
         try:
             summary: dict[str, Any] = json.loads(summary_path.read_text(encoding="utf-8"))
@@ -104,6 +109,8 @@ class RunStore:
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
             return None
         if summary.get("cell") != cell or summary.get("seed") != seed:
+            return None
+        if diagnostics and "diagnostics" not in summary:
             return None
         return summary
 

@@ -53,6 +53,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.errors import ScenarioError, StudyInterrupted
+from rhc_toolbox.experiments.mechanism import write_mechanism_report
 from rhc_toolbox.experiments.paper_report import write_paper_report
 from rhc_toolbox.experiments.runs import (
     MARKER,
@@ -82,11 +83,28 @@ def run_seed(root: int, cell: str, index: int) -> int:
 
 
 @functools.lru_cache(maxsize=8)
-def _loop(scenario_json: str) -> Any:
-    """One closed loop per distinct scenario in this worker, built once, reset per run."""
+def _loop(scenario_json: str, diagnostics: bool = False) -> Any:
+    """One closed loop per distinct scenario (and diagnostics flag) in this worker, built
+    once, reset per run."""
     from rhc_toolbox.sim.loop import ClosedLoop
 
-    return ClosedLoop(scenario_from_dict(json.loads(scenario_json)))
+    return ClosedLoop(scenario_from_dict(json.loads(scenario_json)), diagnostics=diagnostics)
+
+
+DIAGNOSTIC_TRACES = {
+    "close_steps": np.int16,
+    "plan_slack": np.float32,
+    "best_repaired": np.int8,
+    "best_du0": np.float32,
+    "best_domega0": np.float32,
+    "initial_spread": np.float32,
+    "initial_u0_std": np.float32,
+    "initial_omega0_std": np.float32,
+    "initial_close_share": np.float32,
+}
+"""The per-step diagnostics a study with ``diagnostics = true`` stores with each run's
+traces, (K, N) each, with their stored dtypes (the summary's ``diagnostics`` entry has
+the run's totals, the repair counts by depth and step among them)."""
 
 
 def execute(task: RunTask) -> RunOutcome:
@@ -94,7 +112,7 @@ def execute(task: RunTask) -> RunOutcome:
     from rhc_toolbox.sim.loop import run_loop
 
     try:
-        loop = _loop(json.dumps(task.scenario, sort_keys=True))
+        loop = _loop(json.dumps(task.scenario, sort_keys=True), task.diagnostics)
         result = run_loop(loop, task.seed)
         distances = result.distances
         traces: Traces = {
@@ -106,6 +124,9 @@ def execute(task: RunTask) -> RunOutcome:
             "current_true": result.current_true.astype(np.float32),
             "current_estimate": result.current_estimate.astype(np.float32),
         }
+        if task.diagnostics:
+            for name, dtype in DIAGNOSTIC_TRACES.items():
+                traces[name] = getattr(result, name).astype(dtype)
         summary = result.summary()
         summary.update(cell=task.cell, run=task.index)
         return RunOutcome(task, summary, traces)
@@ -116,13 +137,22 @@ def execute(task: RunTask) -> RunOutcome:
 Runner = Callable[[RunTask], RunOutcome]
 
 
+PAIRED = "0"
+"""The cell key that seeds every cell's runs in a ``paired`` study (:func:`run_seed`)."""
+
+
 def plan(spec: StudySpec, quick: bool) -> list[tuple[Cell, list[RunTask]]]:
-    """Every cell with its run tasks (seeds keyed by the cell and the run index)."""
+    """Every cell with its run tasks (seeds keyed by the cell, or in a ``paired`` study
+    by nothing but the study's seed, and the run index)."""
     runs = spec.run_count(quick)
     out = []
     for cell in spec.cells(quick):
         data = cell.scenario.to_dict()
-        tasks = [RunTask(cell.key, i, run_seed(spec.seed, cell.key, i), data) for i in range(runs)]
+        seeding = PAIRED if spec.paired else cell.key
+        tasks = [
+            RunTask(cell.key, i, run_seed(spec.seed, seeding, i), data, spec.diagnostics)
+            for i in range(runs)
+        ]
         out.append((cell, tasks))
     return out
 
@@ -203,14 +233,18 @@ def _outcomes(
 
 
 def definition_hash(
-    plans: Mapping[str, Sequence[tuple[Cell, list[RunTask]]]], seeds: Mapping[str, int]
+    plans: Mapping[str, Sequence[tuple[Cell, list[RunTask]]]],
+    seeds: Mapping[str, int],
+    paired: Mapping[str, bool] | None = None,
 ) -> str:
     """What the runs of a study folder are, as 16 hex digits: per study that carries runs
-    (the included ones of a ``paper`` study), its name, root seed and the keys of its
-    cells (the quick cells in ``--quick`` mode). The run counts are left out, so
-    ``--resume --runs N`` may extend a study."""
+    (the included ones of a ``paper`` study), its name, root seed, the keys of its
+    cells (the quick cells in ``--quick`` mode) and, for a ``paired`` study, that it is.
+    The run counts are left out, so ``--resume --runs N`` may extend a study."""
+    paired = paired or {}
     data = [
         {"name": name, "seed": seeds[name], "cells": [cell.key for cell, _ in plan]}
+        | ({"paired": True} if paired.get(name) else {})
         for name, plan in plans.items()
     ]
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
@@ -306,7 +340,7 @@ def collect(spec: StudySpec, root: Path, quick: bool) -> tuple[CellRuns, ...]:
     store = RunStore(root)
     cells = []
     for cell, tasks in plan(spec, quick):
-        done = [(t.index, store.load(t.cell, t.index, t.seed)) for t in tasks]
+        done = [(t.index, store.load(t.cell, t.index, t.seed, t.diagnostics)) for t in tasks]
         cells.append(
             CellRuns(
                 cell=cell,
@@ -396,7 +430,9 @@ def run_study(
     for study in studies:
         for cell, _ in plans[study.name]:
             seeds.setdefault(cell.key, study.seed)
-    definition = definition_hash(plans, {s.name: s.seed for s in studies})
+    definition = definition_hash(
+        plans, {s.name: s.seed for s in studies}, {s.name: s.paired for s in studies}
+    )
     check_folder(store, spec.name, definition, quick, seeds, resume)
     client = connect(scheduler, connect_timeout) if scheduler else None
     try:
@@ -430,7 +466,10 @@ def _run(
         for _, tasks in plans[study.name]:
             for t in tasks:
                 key = (t.cell, t.index)
-                if key not in planned and store.load(t.cell, t.index, t.seed) is None:
+                if (
+                    key not in planned
+                    and store.load(t.cell, t.index, t.seed, t.diagnostics) is None
+                ):
                     pending[key] = t
                     if study.workers == 1 and workers is None and client is None:
                         serial.add(key)
@@ -499,6 +538,9 @@ def write_report(result: StudyResult, studies: Sequence[StudySpec]) -> None:
     (:func:`~rhc_toolbox.experiments.paper_report.write_paper_report`, which re-runs the
     best run of each method to draw its figures)."""
     root = result.root
+    if result.spec.report == "mechanism":
+        write_mechanism_report(result)
+        return
     if result.spec.report != "paper":
         write_study_outputs(result, studies[0], root)
         return

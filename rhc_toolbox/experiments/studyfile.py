@@ -7,7 +7,9 @@ times ``runs`` seeds per cell::
     base = "paper-square"          # a bundled scenario or a TOML path
     runs = 30
     seed = 2020                    # root of every run's seed (SeedSequence)
-    report = "table"               # table | timeseries | timing | scaling | paper
+    report = "table"               # table | timeseries | timing | scaling | paper | mechanism
+    paired = false                 # true: run i of every cell has the same seed
+    diagnostics = false            # true: record the solvers' diagnostics in every run
     [set]                          # fixed overrides of every cell
     "solver.warm_start" = false
     [[axis]]                       # one path and its values ...
@@ -21,6 +23,12 @@ times ``runs`` seeds per cell::
     set = { duration = 8.0 }
 
 A ``paper`` study instead ``include``s other studies by name and writes one report.
+
+``paired = true`` gives run i of every cell the same seed (common random numbers: a
+difference between two cells' run i is the cells' difference, not another draw; the
+default keys each run's seed by its cell as well). ``diagnostics = true`` runs every
+cell with the solvers' diagnostics (``simulate(..., diagnostics=True)``) and stores them
+with the traces (:data:`DIAGNOSTIC_TRACES`); it never changes a run.
 Everything is validated at load time: an unknown key, an empty axis, a path that does
 not exist in the scenario (every cell is resolved and validated like a scenario file),
 each a one-line :class:`~rhc_toolbox.errors.ScenarioError` naming the field.
@@ -42,8 +50,11 @@ from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.scenarios import load_scenario, read_named_toml
 
-REPORTS = ("table", "timeseries", "timing", "scaling", "paper")
-_KEYS = ("name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers")
+REPORTS = ("table", "timeseries", "timing", "scaling", "paper", "mechanism")
+_KEYS = (
+    "name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers",
+    "paired", "diagnostics",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -91,6 +102,8 @@ class StudySpec:
     quick_set: Mapping[str, Any]
     include: tuple[str, ...]
     workers: int | None
+    paired: bool = False
+    diagnostics: bool = False
 
     def cells(self, quick: bool = False) -> tuple[Cell, ...]:
         """Every cell of the grid, resolved and validated (the product of the axes)."""
@@ -215,6 +228,11 @@ def study_from_dict(data: Mapping[str, Any]) -> StudySpec:
     if workers is not None:
         workers = _int(data, "workers", None, 1)
     runs = _int(data, "runs", 1, 1)
+    flags = {}
+    for key in ("paired", "diagnostics"):
+        flags[key] = data.get(key, False)
+        if not isinstance(flags[key], bool):
+            raise ScenarioError(key, f"must be true or false (got {flags[key]!r})")
     spec = StudySpec(
         name=name,
         base=str(data.get("base", "paper-square")),
@@ -227,6 +245,8 @@ def study_from_dict(data: Mapping[str, Any]) -> StudySpec:
         quick_set=_table(quick, "set"),
         include=tuple(include),
         workers=workers,
+        paired=flags["paired"],
+        diagnostics=flags["diagnostics"],
     )
     if not include:
         for quick_mode in (False, True):
