@@ -26,6 +26,7 @@ def test_the_promised_notebooks_exist() -> None:
         "01_paper_reproduction.ipynb",
         "02_solver_swap.ipynb",
         "03_stability_gains.ipynb",
+        "05_why_smc_pso_collides.ipynb",
     } <= names
 
 

@@ -422,7 +422,7 @@ PENALTY_METHODS = ("smc-pso", "rhpso", "pso (shared)")
 
 def penalty_section(audits: Sequence[CellAudit], root: Path, quick: bool) -> list[str]:
     """The collision penalty's scale: N_co against δt·P, and paired runs compared."""
-    lines = ["## The collision penalty's scale", ""]
+    lines = ["## (d) The collision penalty's scale", ""]
     table = {m: penalty_sweep(audits, m) for m in PENALTY_METHODS}
     penalties = sorted({P for cells in table.values() for P in cells})
     if not any(len(v) > 1 for v in table.values()):
