@@ -18,11 +18,16 @@ from rhc_toolbox.experiments.mechanism import (
     AUDIT,
     LEAD_S,
     LOOKBACK_S,
+    PENALTY_METHODS,
     TAIL_S,
+    CellAudit,
     audit_run,
+    find,
+    penalty_sweep,
+    sweep,
     switch_time,
 )
-from rhc_toolbox.experiments.runs import RunStore
+from rhc_toolbox.experiments.runs import CellRuns, RunStore
 from rhc_toolbox.experiments.study import (
     DIAGNOSTIC_TRACES,
     definition_hash,
@@ -157,3 +162,22 @@ def test_the_bundled_mechanism_study_runs_quick(tmp_path: Path) -> None:
     summary = tracking.summaries[0]
     assert summary["diagnostics"]["repairs"] is None  # pso has no Alg. 3
     assert not math.isnan(summary["diagnostics"]["close_plan_share"])
+
+
+def test_the_report_picks_each_part_s_cells_by_their_labels() -> None:
+    """Every part of the report finds its cells in the bundled study: one cell per audit
+    method, the σ, margin and penalty sweeps with the paper's cell shared by all."""
+    cells = read_study("mechanism").cells()
+    audits = [CellAudit(CellRuns(c, 0, (), (), ()), ()) for c in cells]
+    found = {name: find(audits, wanted) for name, wanted in AUDIT.items()}
+    assert all(a is not None for a in found.values())
+    assert len({id(a) for a in found.values()}) == len(AUDIT)
+    assert found["SMC only"].cell.cell.label["solver.repair"] is False  # type: ignore[union-attr]
+    sigmas = sweep(audits, "solver.kernel_sigma", AUDIT["smc-pso"])
+    assert list(sigmas) == [0.5, 1.0, 2.0, 4.0] and sigmas[0.5] is found["smc-pso"]
+    margins = sweep(audits, "solver.repair_margin", AUDIT["smc-pso"])
+    assert list(margins) == [1e-6, 0.05, 0.2]
+    for method in PENALTY_METHODS:
+        penalties = penalty_sweep(audits, method)
+        assert list(penalties) == [50.0, 250.0, 1250.0]
+        assert penalties[50.0] is found[method]

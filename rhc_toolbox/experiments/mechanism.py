@@ -467,88 +467,152 @@ def identical_runs(a: CellAudit, b: CellAudit) -> tuple[int, int]:
     return sum(np.array_equal(x.errors, y.errors) for x, y in pairs), len(pairs)
 
 
+def _verdict(holds: bool) -> str:
+    return "**reproduced**" if holds else "**refuted**"
+
+
+def _concat(values: Iterable[FloatArray]) -> FloatArray:
+    kept = list(values)
+    return np.concatenate(kept) if kept else np.zeros(0)
+
+
+def _shallow_rate(counts: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]) -> float:
+    """Share of repairs applied for intrusions under ``DEPTH_EDGES[1]`` (2 cm)."""
+    attempted, applied = counts
+    return float(applied[:2].sum() / max(int(attempted[:2].sum()), 1))
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b > 0 else math.inf
+
+
 def findings(audits: Sequence[CellAudit]) -> list[str]:
-    """A verdict on each finding the study checks, by the rule stated with it."""
+    """A verdict on each finding the study was built to check (issue 21's "measured
+    while investigating"), by the rule stated with it; each claim of a finding that
+    carries several is judged on its own."""
     out = ["## Findings checked", ""]
-    smc = find(audits, SMC_PSO)
+    get = {name: find(audits, wanted) for name, wanted in AUDIT.items()}
+    smc, rh, shared = get["smc-pso"], get["rhpso"], get["pso (shared)"]
     aware = [a for a in audits if not _matches(a.cell.cell.label, AUDIT["pso (tracking)"])]
     every = [e for a in aware for e in a.events]
     if every:
         inside = sum(e.in_window for e in every)
         swapped = sum(e.swapped for e in every if e.in_window)
-        verdict = "reproduced" if inside == len(every) else "refuted"
         out.append(
-            f"1. *Every collision is a failed pass at the P1→P2 switch* — **{verdict}** "
-            "(rule: every event of every cell whose search sees collisions — all but "
-            f"pso (tracking) — starts in the switch window): {inside} of {len(every)} "
-            f"events start there, and in {swapped} of those {inside} the pair swapped "
-            "sides across the window (they passed each other)."
+            f"1. *Every collision is a failed pass at the P1→P2 switch* — "
+            f"{_verdict(inside == len(every) and swapped == inside)} (rule: every event of "
+            "every cell whose search sees collisions, all but pso (tracking), starts in the "
+            f"switch window and its pair swapped sides across it): {inside} of "
+            f"{len(every)} events start there; in {swapped} of those {inside} the pair "
+            "passed each other."
         )
     sweeps = {m: penalty_sweep(audits, m) for m in PENALTY_METHODS}
     smc_sweep = sweeps["smc-pso"]
-    if len(smc_sweep) > 1 and all(set(s) == set(smc_sweep) for s in sweeps.values()):
+    if len(smc_sweep) > 2 and all(set(v) == set(smc_sweep) for v in sweeps.values()):
         worse = all(
             a.n_co > sweeps[m][P].n_co for P, a in smc_sweep.items() for m in PENALTY_METHODS[1:]
         )
-        counts = ", ".join(
-            f"δt·P = {a.cell.cell.scenario.controller.dt * P:g}: {a.n_co}"
-            + "".join(f" ({m} {sweeps[m][P].n_co})" for m in PENALTY_METHODS[1:])
+        dt = float(audits[0].cell.cell.scenario.controller.dt)
+        counts = "; ".join(
+            f"δt·P = {dt * P:g}: smc-pso {a.n_co} ({a.colliding_runs} runs), "
+            + ", ".join(f"{m} {sweeps[m][P].n_co}" for m in PENALTY_METHODS[1:])
             for P, a in smc_sweep.items()
         )
+        base, *raised = list(smc_sweep)
+        kept = [
+            sum(x.n_co > 0 and y.n_co > 0 for x, y in zip(smc_sweep[base].runs,
+                                                         smc_sweep[P].runs, strict=False))
+            for P in raised
+        ]  # fmt: skip
+        same = identical_runs(smc_sweep[raised[0]], smc_sweep[raised[1]])
         out.append(
-            f"2. *The penalty scale is not the cause* — **{'reproduced' if worse else 'refuted'}** "
-            "(rule: at every penalty tested smc-pso collides more than rhpso and pso "
-            f"(shared)): smc-pso's N_co {counts}."
-        )
-    if smc is not None:
-        counts = smc.depth_counts()
-        du0 = np.concatenate([r.repaired_du0 for r in smc.runs] or [np.zeros(0)])
-        if counts is not None:
-            attempted, applied = counts
-            shallow = applied[:2].sum() / max(attempted[:2].sum(), 1)
-            deep = applied[6:].sum()
-            keeps = bool(du0.size) and bool((du0 == 0).all())
-            out.append(
-                f"3. *Repair keeps the intruder's first input and reaches only shallow "
-                f"intrusions* — **{'reproduced' if keeps and deep == 0 else 'refuted'}** "
-                "(rule: no repaired plan changed u⁰ and no repair applied at a depth "
-                f"≥ {DEPTH_EDGES[5]:g} m): applied for {100 * shallow:.0f} % of intrusions "
-                f"under {DEPTH_EDGES[1]:g} m and {int(deep)} times beyond {DEPTH_EDGES[5]:g} m; "
-                f"largest |Δu⁰| of a repaired plan {_max_abs(du0)} m/s; "
-                f"{_pct(smc.share(lambda r: r.on_d_safe))} of the window's smc-pso plans lie "
-                "on d_safe"
-                + "".join(
-                    f", {_pct(a.share(lambda r: r.on_d_safe))} of {name}'s"
-                    for name in ("rhpso", "pso (shared)")
-                    if (a := find(audits, AUDIT[name])) is not None
-                )
-                + "."
+            f"2. *The penalty scale is not the cause* — {_verdict(worse)} (rule: at every "
+            f"penalty tested smc-pso collides more than rhpso and pso (shared)): {counts}. "
+            f"Of the {smc_sweep[base].colliding_runs} smc-pso runs that collide at "
+            f"δt·P = {dt * base:g}, "
+            + " and ".join(
+                f"{k} collide at δt·P = {dt * P:g}" for k, P in zip(kept, raised, strict=True)
             )
-        uniform = find(audits, AUDIT["repair only"])
+            + f" (paired seeds); {same[0]} of {same[1]} runs are bit-identical at "
+            f"δt·P = {dt * raised[0]:g} and {dt * raised[1]:g}."
+        )
+    if smc is not None and (counts_smc := smc.depth_counts()) is not None:
+        du0 = _concat(r.repaired_du0 for r in smc.runs)
+        dw0 = _concat(r.repaired_domega0 for r in smc.runs)
+        attempted, applied = counts_smc
+        deep = int(applied[6:].sum())
+        out.append(
+            "3. *Alg. 3's repair as built* (each claim judged on its own):\n"
+            f"   - *never changes u⁰* — {_verdict(du0.size > 0 and bool((du0 == 0).all()))} "
+            f"(rule: every applied plan that came out of a repair has Δu⁰ = 0): "
+            f"{du0.size} such plans, largest |Δu⁰| {_max_abs(du0)} m/s;\n"
+            f"   - *changes ω⁰ by ≤ 0.002 rad/s* — "
+            f"{_verdict(dw0.size > 0 and float(np.abs(dw0).max()) <= 0.002)} "
+            f"(rule: the largest |Δω⁰| of those plans ≤ 0.002 rad/s): {int((dw0 != 0).sum())} "
+            f"of them changed ω⁰, by up to {_max_abs(dw0)} rad/s;\n"
+            f"   - *succeeds for 65 % of intrusions under 2 cm and for none beyond 0.4 m* — "
+            f"{_verdict(abs(_shallow_rate(counts_smc) - 0.65) <= 0.1 and deep == 0)} (rule: "
+            "within 10 points of 65 % under 2 cm and never applied at a depth ≥ 0.4 m): "
+            f"{100 * _shallow_rate(counts_smc):.0f} % under 2 cm (of "
+            f"{int(attempted[:2].sum())}), applied {deep} times at ≥ 0.4 m;\n"
+            f"   - *turns intruders into plans exactly on d_safe, far more often than the "
+            f"baselines* — "
+            + (
+                _verdict(
+                    min(
+                        _ratio(smc.share(lambda r: r.on_d_safe), o.share(lambda r: r.on_d_safe))
+                        for o in (rh, shared)
+                    )
+                    >= 4
+                )
+                if rh is not None and shared is not None
+                else "not checked"
+            )
+            + " (rule: smc-pso's share of the window's plans on d_safe is at least 4 times "
+            f"rhpso's and pso (shared)'s): {_pct(smc.share(lambda r: r.on_d_safe))} vs "
+            + ", ".join(
+                f"{_pct(o.share(lambda r: r.on_d_safe))}" for o in (rh, shared) if o is not None
+            )
+            + f"; {sum(e.on_d_safe_before for e in smc.events)} of {len(smc.events)} smc-pso "
+            f"collisions follow a plan on d_safe within {LOOKBACK_S:g} s."
+        )
+        uniform = get["repair only"]
         if uniform is not None:
-            narrower = smc.initial("initial_spread") < uniform.initial("initial_spread")
-            closer = smc.initial("initial_close_share") >= uniform.initial("initial_close_share")
+            narrower = smc.initial("initial_spread") < uniform.initial("initial_spread") / 2
             out.append(
-                "4. *Alg. 2 collapses the swarm onto paths through the neighbour* — "
-                f"**{'reproduced' if narrower and closer else 'refuted'}** (rule: at the "
-                "switch its swarm is narrower and at least as often close as a uniform "
-                f"one): particles with a close step {_pct(smc.initial('initial_close_share'))} "
-                f"vs {_pct(uniform.initial('initial_close_share'))}, terminal spread "
+                "4. *Alg. 2's swarm at the switch is narrow: the kernel pulls it onto the "
+                f"drive to the target* — {_verdict(narrower)} (rule: the terminal spread of "
+                "its initial swarm is under half the uniform swarm's in the contested "
+                "solves): spread "
                 f"{format_value(smc.initial('initial_spread'), 2)} vs "
                 f"{format_value(uniform.initial('initial_spread'), 2)} m, std u⁰ "
                 f"{format_value(smc.initial('initial_u0_std'), 2)} vs "
                 f"{format_value(uniform.initial('initial_u0_std'), 2)}, std ω⁰ "
                 f"{format_value(smc.initial('initial_omega0_std'), 2)} vs "
-                f"{format_value(uniform.initial('initial_omega0_std'), 2)}."
+                f"{format_value(uniform.initial('initial_omega0_std'), 2)}, particles with a "
+                f"close step {_pct(smc.initial('initial_close_share'))} vs "
+                f"{_pct(uniform.initial('initial_close_share'))}."
             )
-    tracking = find(audits, AUDIT["pso (tracking)"])
+        by_sigma = sweep(audits, "solver.kernel_sigma", SMC_PSO)
+        if len(by_sigma) > 2:
+            n_co = [a.n_co for a in by_sigma.values()]
+            falls = all(x >= y for x, y in itertools.pairwise(n_co)) and n_co[0] > n_co[-1]
+            out.append(
+                "   - *and that narrowness is what collides* — "
+                f"{_verdict(falls)} (rule: N_co falls as σ widens the swarm): N_co "
+                + ", ".join(
+                    f"{n} at σ = {float(sg):g} m" for sg, n in zip(by_sigma, n_co, strict=True)
+                )
+                + (f", {uniform.n_co} without SMC rounds" if uniform is not None else "")
+                + "."
+            )
+    tracking = get["pso (tracking)"]
     if tracking is not None:
         most = tracking.colliding_runs > len(tracking.runs) / 2
         out.append(
             "5. *The paper's conventional PSO (collisions left out of its search) collides "
-            f"in most runs* — **{'reproduced' if most else 'refuted'}** (rule: more than "
-            f"half its runs collide): {tracking.colliding_runs} of {len(tracking.runs)} "
-            f"runs, N_co {tracking.n_co}."
+            f"in most runs* — {_verdict(most)} (rule: more than half its runs collide): "
+            f"{tracking.colliding_runs} of {len(tracking.runs)} runs, N_co {tracking.n_co}."
         )
     out.append(
         "6. *An event spanning a window edge was counted twice* — **fixed**: every N_co "
@@ -559,37 +623,76 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
 
 
 def mechanism_summary(audits: Sequence[CellAudit]) -> list[str]:
-    """The mechanism in a few sentences, each number from the audits."""
-    smc, rh = find(audits, SMC_PSO), find(audits, AUDIT["rhpso"])
-    uniform, smc_only = find(audits, AUDIT["repair only"]), find(audits, AUDIT["SMC only"])
-    if smc is None or rh is None:
+    """The mechanism in a few sentences; each claim is made only when the audits'
+    numbers support it, and otherwise the sentence says what was measured instead."""
+    get = {name: find(audits, wanted) for name, wanted in AUDIT.items()}
+    smc, rh, shared = get["smc-pso"], get["rhpso"], get["pso (shared)"]
+    if smc is None or rh is None or shared is None:
         return []
+    smc_only, repair_only = get["SMC only"], get["repair only"]
     lines = ["## The mechanism, as measured", ""]
+    events = smc.events
+    after_repair = sum(e.on_d_safe_before for e in events)
+    aware = [a for a in audits if not _matches(a.cell.cell.label, AUDIT["pso (tracking)"])]
+    every = [e for a in aware for e in a.events]
+    at_switch = bool(every) and all(e.in_window and e.swapped for e in every)
     lines.append(
-        f"At the switch the vehicles must pass each other. smc-pso applies plans that lie "
-        f"on d_safe ({_pct(smc.share(lambda r: r.on_d_safe))} of the window's plans, "
-        f"rhpso {_pct(rh.share(lambda r: r.on_d_safe))}) and that came out of a repair "
-        f"({_pct(smc.share(lambda r: r.repaired))}): Alg. 3 moves a close waypoint out to "
-        "d_safe and refits the inputs next to it, which gives the plan zero penalty while "
-        "its first input — the only one applied — stays the intruder's. Its collisions are "
-        f"N_co {smc.n_co} in {len(smc.runs)} runs against rhpso's {rh.n_co}."
+        (
+            "Every collision here is a pass that fails at the P1 → P2 switch, for every "
+            "method whose search sees collisions. "
+            if at_switch
+            else f"{sum(e.in_window for e in every)} of {len(every)} collisions start in the "
+            "switch window. "
+        )
+        + f"smc-pso collides in {smc.colliding_runs} of {len(smc.runs)} runs (N_co "
+        f"{smc.n_co}), rhpso in {rh.colliding_runs} and pso (shared) in "
+        f"{shared.colliding_runs}, with the same seeds."
     )
-    if uniform is not None and smc_only is not None:
+    if events and after_repair == len(events):
         lines.append(
-            f"Without Alg. 2 (uniform initial swarm, repair on) N_co is {uniform.n_co}; "
-            f"without the repair (Alg. 2 on) {smc_only.n_co}: the initial swarm's "
-            f"narrowness (terminal spread {format_value(smc.initial('initial_spread'), 2)} m "
-            f"vs {format_value(uniform.initial('initial_spread'), 2)} m uniform) leaves the "
-            "search few alternatives to a path through the neighbour, and the repair makes "
-            "such a path look free."
+            f"Each of smc-pso's {len(events)} collisions follows, within {LOOKBACK_S:g} s, "
+            "a plan of one of the pair that lies exactly on d_safe — the mark of Alg. 3, "
+            "which moves a close waypoint out to d_safe and refits the inputs beside it "
+            f"({_pct(smc.share(lambda r: r.on_d_safe))} of smc-pso's plans in the switch "
+            f"window lie there, {_pct(rh.share(lambda r: r.on_d_safe))} of rhpso's). Such "
+            "a plan has zero penalty, so it wins the ranking, and the repair never changes "
+            "its first speed: the vehicle applies the intruder's u⁰, and within a few steps "
+            f"the pair is inside 2ρ (a close step is first predicted a median "
+            f"{_median(e.lead_s for e in events)} before the collision)."
+        )
+    else:
+        lines.append(
+            f"{after_repair} of smc-pso's {len(events)} collisions follow a plan on d_safe "
+            f"within {LOOKBACK_S:g} s: the repair's plans are not behind every collision."
+        )
+    if smc_only is not None and repair_only is not None:
+        both_more = smc.n_co > max(smc_only.n_co, repair_only.n_co) > shared.n_co
+        lines.append(
+            f"Each component alone already collides more than pso (shared) ({shared.n_co}): "
+            f"Alg. 2 without the repair {smc_only.n_co}, the repair without Alg. 2 "
+            f"{repair_only.n_co}, both {smc.n_co}."
+            if both_more
+            else f"N_co by component: Alg. 2 without the repair {smc_only.n_co}, the repair "
+            f"without Alg. 2 {repair_only.n_co}, both {smc.n_co}, neither (pso (shared)) "
+            f"{shared.n_co}."
+        )
+        lines.append(
+            f"Without the repair the collisions rarely follow a plan on d_safe "
+            f"({sum(e.on_d_safe_before for e in smc_only.events)} of {len(smc_only.events)}): "
+            "Alg. 2's swarm is narrower than a uniform one (terminal spread "
+            f"{format_value(smc.initial('initial_spread'), 2)} m vs "
+            f"{format_value(repair_only.initial('initial_spread'), 2)} m), but the σ sweep "
+            "below does not show the narrowness itself driving N_co; the repair's "
+            "zero-penalty plans are the part the audit ties to each collision."
         )
     lines += [
         "",
-        "What this does not show: the audit counts plans and events, it does not replay a "
-        "solve with another first input, so it shows that the applied first inputs were "
-        "those of repaired intruders, not that another first input would have avoided each "
-        "collision; every number is of this scenario (four vehicles, one switch that "
-        "reverses their order), not of formations in general.",
+        "What this does not show: the audit counts plans and events; it does not replay a "
+        "solve with another first input, so it shows that collisions follow repaired plans "
+        "whose first input the repair kept, not that another first input would have "
+        "avoided each of them. Thirty runs per cell leave N_co differences of a few "
+        "collisions within noise. Every number is of this scenario (four vehicles, one "
+        "switch that reverses their order on a line), not of formations in general.",
         "",
     ]
     return lines

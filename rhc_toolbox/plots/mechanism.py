@@ -62,15 +62,11 @@ def plot_audit(by_method: Mapping[str, tuple[float, float, int]]) -> Figure:
     ax.bar(x - 0.2, on, width=0.4, color=colors[0], label="plans on d_safe")
     ax.bar(x + 0.2, close, width=0.4, color=colors[1], label="plans with a close step")
     top = max([*on, *close, 1.0])
-    for i, n in enumerate(names):
-        ax.annotate(
-            f"N_co {by_method[n][2]}", (x[i], top * 1.04), ha="center", va="bottom", fontsize=9
-        )
-    ax.set_ylim(0, top * 1.18)
-    ax.set_xticks(x, names, rotation=15)
+    ax.set_ylim(0, top * 1.1)
+    ax.set_xticks(x, [f"{n}\nN_co {by_method[n][2]}" for n in names])
     ax.set_ylabel("share of the switch window's applied plans (%)")
     ax.set_title("Switch-window audit of the applied plans")
-    ax.legend(loc="upper left")
+    ax.legend(loc="upper center")
     return fig
 
 
