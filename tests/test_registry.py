@@ -19,13 +19,14 @@ import pytest
 from rhc_toolbox import compare_solvers, load_scenario, simulate, solvers
 from rhc_toolbox.cli import main
 from rhc_toolbox.config import registry
-from rhc_toolbox.config.options import LINEAR_SOLVERS
+from rhc_toolbox.config.options import LINEAR_SOLVERS, SWARM_OBJECTIVES
 from rhc_toolbox.errors import ScenarioError
 
 NO_ALTERNATIVE = {"linear_solver"}
 """Keys with no other value that works here: CasADi's wheels ship only MUMPS."""
 
-CHOICES = ("off", "soft", "hard")
+CHOICES = {"terminal_region": ("off", "soft", "hard"), "objective": SWARM_OBJECTIVES}
+"""The allowed values of each string option."""
 
 
 def non_default(spec: registry.Spec) -> dict[str, Any]:
@@ -43,7 +44,7 @@ def non_default(spec: registry.Spec) -> dict[str, Any]:
         elif isinstance(default, float):
             value = 0.9 * default if default else 0.5
         else:
-            value = next(c for c in CHOICES if c != default)
+            value = next(c for c in CHOICES[f.name] if c != default)
         values[f.name] = value
     spec.options(**values)  # valid together
     return values

@@ -83,7 +83,8 @@ BACKENDS: tuple[Spec, ...] = (
         PSOOptions,
         "rhc_toolbox.solvers.pso:PSOSolver",
         True,
-        "conventional global-best PSO (Eq. 13), uniform initial particles, no repair",
+        "global-best PSO (Eq. 13), uniform initial particles, no repair "
+        "(objective = tracking: the paper's conventional PSO)",
     ),
     Spec(
         "rhpso",

@@ -216,11 +216,15 @@ class CellAudit:
 
     def depth_counts(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]] | None:
         """Alg. 3's (attempted, applied) by intrusion depth over the cell's runs."""
-        kept = [r for r in self.runs if r.attempted_by_depth is not None]
-        if not kept:
+        pairs = [
+            (r.attempted_by_depth, r.applied_by_depth)
+            for r in self.runs
+            if r.attempted_by_depth is not None and r.applied_by_depth is not None
+        ]
+        if not pairs:
             return None
-        attempted = np.sum([r.attempted_by_depth for r in kept], axis=0)
-        applied = np.sum([r.applied_by_depth for r in kept], axis=0)
+        attempted = np.sum([a for a, _ in pairs], axis=0)
+        applied = np.sum([b for _, b in pairs], axis=0)
         return attempted, applied
 
 
@@ -268,7 +272,7 @@ def _pct(x: float) -> str:
     return "–" if math.isnan(x) else f"{100 * x:.1f} %"
 
 
-def _median(values: Iterable[float]) -> str:
+def _median(values: Iterable[float | None]) -> str:
     kept = [v for v in values if v is not None]
     return "–" if not kept else f"{float(np.median(kept)):.1f} s"
 

@@ -176,12 +176,16 @@ def _pool_outcomes(tasks: list[RunTask], workers: int, runner: Runner) -> Iterat
         for future in concurrent.futures.as_completed(futures):
             yield future.result()
     except BaseException:  # Ctrl-C, here or in the caller (GeneratorExit): stop the runs now
-        processes = getattr(pool, "_processes", None) or {}
-        for process in list(processes.values()):
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        for process in processes:
             process.terminate()  # the runs in flight are lost; the finished ones are saved
+        # not shutdown(wait=True): a pool whose worker died to the same Ctrl-C before its
+        # initializer ran is broken, and waiting on its manager thread can hang for good
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.join(timeout=5.0)
         raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    pool.shutdown(wait=True)
 
 
 CONNECT_TIMEOUT_S = 5.0
