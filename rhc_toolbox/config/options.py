@@ -224,6 +224,64 @@ class SMCPSOOptions(PSOOptions):
         )
 
 
+MAX_MARGIN_STEPS = 10.0
+"""Largest ``margin_steps`` of :class:`SafePSOOptions` (a margin of 10 δt·u_max steps)."""
+
+
+@dataclass(frozen=True)
+class SafePSOOptions(PSOOptions):
+    """Options of safe-pso (beyond the paper; ``rhc_toolbox.solvers.safe_pso``).
+
+    Attributes
+    ----------
+    warm_start
+        On by default here: the shifted previous plan joins the swarm, so the avoidance
+        planned at one step is the one flown at the next.
+    margin_steps
+        The search's clearance margin beyond d_safe, in units of δt·u_max (how far a
+        neighbour can move off its broadcast in one step): 1 means d_safe + δt·u_max.
+    clearance_weight
+        Weight of the graded clearance term, relative to the step penalty: a predicted
+        step that intrudes the full margin into d_safe + margin costs
+        ``clearance_weight``·δt·P on top of the one cost (0: off).
+    starboard_weight
+        Weight (relative to δt·P) of the passing preference of COLREG rules 14–15: a
+        neighbour predicted on the starboard side within ``starboard_range``·d_safe
+        costs up to this per step, so encounters pass port to port (0: off).
+    starboard_range
+        Range of that preference, in multiples of d_safe.
+    """
+
+    warm_start: bool = True
+    margin_steps: float = 1.0
+    clearance_weight: float = 1.0
+    starboard_weight: float = 0.0
+    starboard_range: float = 3.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check(
+            0 < self.margin_steps <= MAX_MARGIN_STEPS,
+            "margin_steps",
+            f"must be in (0, {MAX_MARGIN_STEPS:g}] steps of δt·u_max (got {self.margin_steps})",
+        )
+        check(
+            self.clearance_weight >= 0,
+            "clearance_weight",
+            f"must be ≥ 0 (got {self.clearance_weight})",
+        )
+        check(
+            self.starboard_weight >= 0,
+            "starboard_weight",
+            f"must be ≥ 0 (got {self.starboard_weight})",
+        )
+        check(
+            1 <= self.starboard_range <= 10,
+            "starboard_range",
+            f"must be in [1, 10] multiples of d_safe (got {self.starboard_range})",
+        )
+
+
 LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
 """IPOPT's linear solvers; CasADi's wheels ship ``mumps`` (the others need HSL/Pardiso)."""
 

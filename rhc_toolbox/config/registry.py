@@ -27,6 +27,7 @@ from rhc_toolbox.config.options import (
     ObserverOptions,
     PSOOptions,
     RHPSOOptions,
+    SafePSOOptions,
     SMCPSOOptions,
     TruthOptions,
 )
@@ -99,6 +100,13 @@ BACKENDS: tuple[Spec, ...] = (
         "rhc_toolbox.solvers.smc_pso:SMCPSOSolver",
         True,
         "the paper's method: SMC initialisation (Alg. 2) and collision repair (Alg. 3)",
+    ),
+    Spec(
+        "safe-pso",
+        SafePSOOptions,
+        "rhc_toolbox.solvers.safe_pso:SafePSOSolver",
+        True,
+        "beyond the paper: graded clearance with a one-step margin, warm start",
     ),
     Spec(
         "ipopt",

@@ -1,0 +1,77 @@
+"""safe-pso: a swarm RHC built not to collide (beyond the paper; issue 22).
+
+What the mechanism study (``rhc-toolbox study mechanism``) shows is the starting point:
+every collision is a failed pass at a formation switch, and the paper's method collides
+after its repair has moved an intruding plan onto d_safe (zero penalty, so it wins the
+ranking) with the intruder's first input kept; the step penalty of the one cost is flat
+(a particle deep inside d_safe costs what a grazing one costs), so it cannot tell the
+swarm which way is out. safe-pso keeps the conventional swarm (uniform particles, no
+repair) and changes what it searches on, each ingredient an option that the
+``safe-ablation`` study switches on and off:
+
+- **graded clearance** (``clearance_weight``, ``margin_steps``): the search adds
+  Σ_{m=1}^{M} Σ_i (max(0, d_c − |p^m − o_i^m|) / δ)², weighted so that one step that
+  intrudes the full margin costs ``clearance_weight``·δt·P, where δ =
+  ``margin_steps``·δt·u_max and d_c = d_safe + δ. δ is how far a neighbour can move off
+  its broadcast in one step, so a plan keeps clear of where the neighbour may be, not
+  only of where it said it would be; and the term grows with depth, so of two close
+  particles the less deep one ranks better and the swarm is pulled apart from the
+  neighbour rather than onto d_safe;
+- **warm start** (``warm_start``, on): the shifted previous plan joins the swarm, so the
+  avoidance planned at one step is the one flown at the next;
+- **passing preference** (``starboard_weight``, ``starboard_range``; off by default): a
+  neighbour predicted on the vehicle's starboard side within ``starboard_range``·d_safe
+  costs up to ``starboard_weight``·δt·P per step (scaled by how near it is), the
+  COLREG rules 14–15 preference for passing port to port, as a preference in the
+  search, not a manoeuvre.
+
+The search objective is one CasADi Function of (z, p) built from the problem's symbols
+(the same rollout), compiled into the swarm driver and its lane code like the others;
+the result is judged and reported by the one cost (``problem.cost``), like every
+backend's.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from rhc_toolbox.config.options import SafePSOOptions
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
+
+
+def safe_objective(problem: RHCProblem, options: SafePSOOptions) -> ca.Function:
+    """(z, p) → J_search: the one cost plus the graded clearance and passing terms (see
+    the module docstring); equal to ``problem.cost`` when both weights are 0."""
+    sym, s = problem.symbols, problem.settings
+    M, n_o, dt, P = s.horizon, s.n_others, s.dt, s.collision_penalty
+    margin = options.margin_steps * dt * s.u_max
+    clear_to = s.d_safe + margin
+    reach = options.starboard_range * s.d_safe
+    clearance: ca.SX = ca.SX(0)
+    starboard: ca.SX = ca.SX(0)
+    for m in range(1, M + 1):
+        position, psi = sym.etas[m][:2], sym.etas[m][2]
+        for i in range(n_o):
+            offset = sym.other(i, m) - position
+            distance = ca.sqrt(ca.sumsqr(offset) + 1e-12)
+            if options.clearance_weight:
+                clearance += (ca.fmax(0, clear_to - distance) / margin) ** 2
+            if options.starboard_weight:
+                port = (ca.cos(psi) * offset[1] - ca.sin(psi) * offset[0]) / distance
+                starboard += ca.fmax(0, -port) * ca.fmax(0, reach - distance) / reach
+    J = problem.cost(sym.z, sym.p) + dt * P * (
+        options.clearance_weight * clearance + options.starboard_weight * starboard
+    )
+    return ca.Function("safe_cost", [sym.z, sym.p], [J], ["z", "p"], ["J"], {"cse": True})
+
+
+class SafePSOSolver(SwarmBackend):
+    """safe-pso: a uniform swarm ranking by the one cost plus graded clearance (and,
+    optionally, a port-to-port passing preference), warm-started (see the module doc)."""
+
+    name = "safe-pso"
+
+    def __init__(self, problem: RHCProblem, options: SafePSOOptions | None = None) -> None:
+        opts = options or SafePSOOptions()
+        super().__init__(problem, opts, SwarmFunctions(Mode.PLAIN, safe_objective(problem, opts)))

@@ -1,0 +1,143 @@
+"""safe-pso (issue 22): its search objective against numbers computed here, its
+options' load-time checks, and that it is judged by the one cost like every backend."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rhc_toolbox import ScenarioError, load_scenario, simulate, solvers
+from rhc_toolbox.config.options import SafePSOOptions
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.solvers.safe_pso import safe_objective
+from tests.helpers import run_cli, straight_params
+
+
+def parked(problem: RHCProblem, where: tuple[float, float]) -> ProblemParameters:
+    """The straight-line problem with other vehicle 0 parked at ``where``."""
+    params = straight_params(problem)
+    others = params.others.copy()
+    others[0] = where
+    return ProblemParameters(
+        params.eta0, params.eta_d, params.u_d, params.omega_d, params.current, others
+    )
+
+
+def by_hand(problem: RHCProblem, z: np.ndarray, params: ProblemParameters,
+            options: SafePSOOptions) -> float:  # fmt: skip
+    """The search objective computed in numpy from the predicted poses."""
+    s = problem.settings
+    p = problem.pack(params)
+    poses = problem.trajectory(z, p)
+    margin = options.margin_steps * s.dt * s.u_max
+    reach = options.starboard_range * s.d_safe
+    clearance = starboard = 0.0
+    for m in range(1, s.horizon + 1):
+        x, y, psi = poses[m]
+        for other in params.others:
+            dx, dy = other[m] - (x, y)
+            d = math.sqrt(dx * dx + dy * dy + 1e-12)  # as the objective (finite gradient at 0)
+            clearance += (max(0.0, s.d_safe + margin - d) / margin) ** 2
+            port = (math.cos(psi) * dy - math.sin(psi) * dx) / d
+            starboard += max(0.0, -port) * max(0.0, reach - d) / reach
+    extra = options.clearance_weight * clearance + options.starboard_weight * starboard
+    return problem.evaluate_cost(z, p) + s.dt * s.collision_penalty * extra
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        SafePSOOptions(),
+        SafePSOOptions(margin_steps=2.5, clearance_weight=0.3),
+        SafePSOOptions(starboard_weight=0.7, starboard_range=2.0),
+        SafePSOOptions(clearance_weight=0.0),
+    ],
+)
+def test_the_search_objective_is_the_one_cost_plus_the_terms_by_hand(
+    problem: RHCProblem, options: SafePSOOptions
+) -> None:
+    rng = np.random.default_rng(4)
+    objective = safe_objective(problem, options)
+    for where in [(1.5, 0.8), (2.0, -0.6), (0.9, 0.0), (30.0, 30.0)]:
+        params = parked(problem, where)
+        p = problem.pack(params)
+        for _ in range(5):
+            z = rng.uniform(problem.lower, problem.upper)
+            expected = by_hand(problem, z, params, options)
+            assert float(objective(z, p)) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_with_both_weights_zero_it_searches_on_the_one_cost(problem: RHCProblem) -> None:
+    options = SafePSOOptions(clearance_weight=0.0, starboard_weight=0.0)
+    objective = safe_objective(problem, options)
+    params = parked(problem, (1.2, 0.3))
+    p = problem.pack(params)
+    z = problem.join(np.column_stack([np.full(problem.horizon, 1.0), np.zeros(problem.horizon)]))
+    assert float(objective(z, p)) == problem.evaluate_cost(z, p)
+
+
+def test_a_deeper_intrusion_costs_more_where_the_step_penalty_cannot_tell(
+    problem: RHCProblem,
+) -> None:
+    """A neighbour that rides beside the plan at a constant gap y₀ < d_safe: every step
+    is close, so the one cost charges M·δt·P whatever y₀ is; the graded term adds
+    M·δt·P·((d_safe + δ − y₀)/δ)², more for the deeper gap."""
+    M, s = problem.horizon, problem.settings
+    z = problem.join(np.column_stack([np.full(M, 1.0), np.full(M, 0.1)]))
+    base = straight_params(problem)
+    path = problem.trajectory(z, problem.pack(base))[:, :2]
+    objective = safe_objective(problem, SafePSOOptions())
+    margin = s.dt * s.u_max
+    extra = {}
+    for gap in (0.9, 1.2):
+        others = base.others.copy()
+        others[0] = path + np.array([0.0, gap])
+        params = ProblemParameters(
+            base.eta0, base.eta_d, base.u_d, base.omega_d, base.current, others
+        )
+        p = problem.pack(params)
+        assert float(problem.collision_count(z, p)) == M
+        extra[gap] = float(objective(z, p)) - problem.evaluate_cost(z, p)
+        expected = M * s.dt * s.collision_penalty * ((s.d_safe + margin - gap) / margin) ** 2
+        assert extra[gap] == pytest.approx(expected, rel=1e-9)
+    assert extra[0.9] > extra[1.2] > 0
+
+
+def test_safe_pso_reports_the_one_cost_and_keeps_clear_of_a_parked_neighbour(
+    problem: RHCProblem,
+) -> None:
+    params = parked(problem, (2.2, 0.0))
+    solver = solvers.make("safe-pso", problem, particles=40, generations=40)
+    result = solver.solve(params, None, np.random.default_rng(3), diagnostics=True)
+    p = problem.pack(params)
+    assert result.cost == pytest.approx(problem.evaluate_cost(result.z, p), rel=1e-12)
+    assert result.diagnostics is not None and result.diagnostics.close_steps == 0
+    margin = problem.settings.dt * problem.settings.u_max
+    assert result.diagnostics.slack > 0.5 * margin  # kept clear of d_safe, not on it
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("margin_steps", 0, r"margin_steps: must be in \(0, 10\] steps"),
+        ("margin_steps", 11, r"margin_steps: must be in \(0, 10\] steps"),
+        ("clearance_weight", -1, r"clearance_weight: must be ≥ 0"),
+        ("starboard_weight", -0.1, r"starboard_weight: must be ≥ 0"),
+        ("starboard_range", 0.5, r"starboard_range: must be in \[1, 10\]"),
+    ],
+)
+def test_bad_options_are_one_line_at_load_time(key: str, value: float, message: str) -> None:
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario("paper-square", **{"solver.name": "safe-pso", f"solver.{key}": value})
+    result = run_cli(
+        "run", "paper-square", "--solver", "safe-pso", "--set", f"solver.{key}={value}"
+    )
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_short_paper_run_with_safe_pso(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    scenario = load_scenario("paper-square", duration=4.0)
+    run = simulate(scenario, solver="safe-pso", seed=1)
+    assert np.isfinite(run.costs).all() and not run.fallbacks.any()
