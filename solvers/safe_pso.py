@@ -17,8 +17,9 @@ repair) and changes what it searches on, each ingredient an option that the
   only of where it said it would be; and the term grows with depth, so of two close
   particles the less deep one ranks better and the swarm is pulled apart from the
   neighbour rather than onto d_safe;
-- **warm start** (``warm_start``, on): the shifted previous plan joins the swarm, so the
-  avoidance planned at one step is the one flown at the next;
+- **keep the plan** (``keep_plan``, on): the shifted previous plan joins the swarm (a
+  warm start, whatever the scenario's ``warm_start`` says), so the avoidance planned at
+  one step is the one flown at the next;
 - **passing preference** (``starboard_weight``, ``starboard_range``; off by default): a
   neighbour predicted on the vehicle's starboard side within ``starboard_range``·d_safe
   costs up to ``starboard_weight``·δt·P per step (scaled by how near it is), the
@@ -33,16 +34,19 @@ backend's.
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 
 from rhc_toolbox.config.options import SafePSOOptions
 from rhc_toolbox.control.problem import RHCProblem
-from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions
+from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions, ranking
 
 
 def safe_objective(problem: RHCProblem, options: SafePSOOptions) -> ca.Function:
-    """(z, p) → J_search: the one cost plus the graded clearance and passing terms (see
-    the module docstring); equal to ``problem.cost`` when both weights are 0."""
+    """(z, p) → J_search: the one cost (its tracking part with ``objective =
+    "tracking"``) plus the graded clearance and passing terms (see the module
+    docstring); equal to ``problem.cost`` when both weights are 0."""
     sym, s = problem.symbols, problem.settings
     M, n_o, dt, P = s.horizon, s.n_others, s.dt, s.collision_penalty
     margin = options.margin_steps * dt * s.u_max
@@ -60,7 +64,8 @@ def safe_objective(problem: RHCProblem, options: SafePSOOptions) -> ca.Function:
             if options.starboard_weight:
                 port = (ca.cos(psi) * offset[1] - ca.sin(psi) * offset[0]) / distance
                 starboard += ca.fmax(0, -port) * ca.fmax(0, reach - distance) / reach
-    J = problem.cost(sym.z, sym.p) + dt * P * (
+    base = ranking(problem, options, with_count=False)  # the one cost (or its tracking part)
+    J = base(sym.z, sym.p) + dt * P * (
         options.clearance_weight * clearance + options.starboard_weight * starboard
     )
     return ca.Function("safe_cost", [sym.z, sym.p], [J], ["z", "p"], ["J"], {"cse": True})
@@ -74,4 +79,7 @@ class SafePSOSolver(SwarmBackend):
 
     def __init__(self, problem: RHCProblem, options: SafePSOOptions | None = None) -> None:
         opts = options or SafePSOOptions()
-        super().__init__(problem, opts, SwarmFunctions(Mode.PLAIN, safe_objective(problem, opts)))
+        # the swarm core warm-starts on ``warm_start``: keep_plan turns it on as well
+        core = dataclasses.replace(opts, warm_start=opts.warm_start or opts.keep_plan)
+        super().__init__(problem, core, SwarmFunctions(Mode.PLAIN, safe_objective(problem, opts)))
+        self.safe_options = opts

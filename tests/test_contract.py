@@ -67,7 +67,7 @@ def test_warm_start_is_respected_when_asked_for(name: str, problem: RHCProblem) 
     assert result.cost <= problem.evaluate_cost(warm, p) + 1e-9
 
 
-@pytest.mark.parametrize("name", sorted(SWARMS))
+@pytest.mark.parametrize("name", sorted(SWARMS - {"safe-pso"}))
 def test_swarms_start_from_random_particles_by_default(name: str, problem: RHCProblem) -> None:
     """Paper-faithful: without warm_start the given plan does not enter the swarm."""
     params = straight_params(problem)
@@ -78,6 +78,23 @@ def test_swarms_start_from_random_particles_by_default(name: str, problem: RHCPr
     cold = backend.solve(params, None, np.random.default_rng(0))
     given = backend.solve(params, warm, np.random.default_rng(0))
     np.testing.assert_array_equal(given.inputs, cold.inputs)
+
+
+def test_safe_pso_keeps_the_plan_by_default_and_only_when_told(problem: RHCProblem) -> None:
+    """safe-pso (beyond the paper) warm-starts by default (``keep_plan``), whatever
+    ``warm_start`` says; with both off the given plan does not enter the swarm."""
+    params = straight_params(problem)
+    M = problem.horizon
+    warm = problem.join(np.column_stack([np.full(M, 0.9), np.zeros(M)]))
+    runs = {}
+    for keep in (True, False):
+        backend = solvers.make("safe-pso", problem, particles=4, generations=1, keep_plan=keep)
+        cold = backend.solve(params, None, np.random.default_rng(0))
+        given = backend.solve(params, warm, np.random.default_rng(0))
+        runs[keep] = np.array_equal(given.inputs, cold.inputs)
+        if keep:  # the plan is a particle (others far: the search objective is the one cost)
+            assert given.cost <= problem.evaluate_cost(warm, problem.pack(params)) + 1e-9
+    assert runs == {True: False, False: True}
 
 
 def test_non_finite_parameters_give_a_failed_status(

@@ -24,7 +24,10 @@ from rhc_toolbox.solvers.swarm import SwarmBackend, uniform_particles
 from tests.helpers import straight_params
 
 SMALL = {"particles": 16, "generations": 12}
-SWARMS = [spec.name for spec in registry.BACKENDS if spec.stochastic]
+SWARMS = [spec.name for spec in registry.BACKENDS if spec.stochastic and spec.name != "safe-pso"]
+"""The swarms whose search objective is the one cost (or, with ``objective =
+"tracking"``, its tracking part); safe-pso adds terms of its own, checked against numbers
+by hand in ``tests/test_safe_pso.py``."""
 N_PARTICLES = SMALL["particles"]
 
 

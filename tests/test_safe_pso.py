@@ -141,3 +141,34 @@ def test_a_short_paper_run_with_safe_pso(tmp_path) -> None:  # type: ignore[no-u
     scenario = load_scenario("paper-square", duration=4.0)
     run = simulate(scenario, solver="safe-pso", seed=1)
     assert np.isfinite(run.costs).all() and not run.fallbacks.any()
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_swarm_ranks_its_particles_by_that_objective(
+    problem: RHCProblem, compiled: bool
+) -> None:
+    """In the compiled driver (lane code) and on the virtual machine alike, what the
+    swarm ranks a particle by is :func:`safe_objective` of it."""
+    options = SafePSOOptions(particles=16, generations=2, starboard_weight=0.5, compiled=compiled)
+    solver = solvers.make("safe-pso", problem, options)
+    objective = safe_objective(problem, options)
+    rng = np.random.default_rng(8)
+    params = parked(problem, (1.6, 0.4))
+    p = problem.pack(params)
+    X = rng.uniform(problem.lower, problem.upper, (16, problem.n_z))
+    costs, ranked = solver.particle_costs(X, p)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(ranked, X)  # no repair
+    expected = [float(objective(z, p)) for z in X]
+    np.testing.assert_allclose(costs, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_the_tracking_objective_leaves_out_the_step_penalty_only(problem: RHCProblem) -> None:
+    params = parked(problem, (1.2, 0.3))
+    p = problem.pack(params)
+    z = problem.join(np.column_stack([np.full(problem.horizon, 1.0), np.zeros(problem.horizon)]))
+    s = problem.settings
+    shared = float(safe_objective(problem, SafePSOOptions())(z, p))
+    tracking = float(safe_objective(problem, SafePSOOptions(objective="tracking"))(z, p))
+    steps = float(problem.collision_count(z, p))
+    assert steps > 0
+    assert shared - tracking == pytest.approx(s.dt * s.collision_penalty * steps, rel=1e-12)

@@ -234,9 +234,12 @@ class SafePSOOptions(PSOOptions):
 
     Attributes
     ----------
-    warm_start
-        On by default here: the shifted previous plan joins the swarm, so the avoidance
-        planned at one step is the one flown at the next.
+    keep_plan
+        The shifted previous plan joins the swarm (as ``warm_start`` does), so the
+        avoidance planned at one step is the one flown at the next. safe-pso's own
+        switch, on by default, so that a scenario that sets the paper's protocol for its
+        methods (``warm_start = false``, as ``paper-square`` does) does not turn it off;
+        safe-pso warm-starts when either is true.
     margin_steps
         The search's clearance margin beyond d_safe, in units of δt·u_max (how far a
         neighbour can move off its broadcast in one step): 1 means d_safe + δt·u_max.
@@ -252,7 +255,7 @@ class SafePSOOptions(PSOOptions):
         Range of that preference, in multiples of d_safe.
     """
 
-    warm_start: bool = True
+    keep_plan: bool = True
     margin_steps: float = 1.0
     clearance_weight: float = 1.0
     starboard_weight: float = 0.0
