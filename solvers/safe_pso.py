@@ -38,7 +38,7 @@ import dataclasses
 
 import casadi as ca
 
-from rhc_toolbox.config.options import SafePSOOptions
+from rhc_toolbox.config.options import CLEARANCE_PRIORITY, SafePSOOptions
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions, ranking
 
@@ -65,9 +65,8 @@ def safe_objective(problem: RHCProblem, options: SafePSOOptions) -> ca.Function:
                 port = (ca.cos(psi) * offset[1] - ca.sin(psi) * offset[0]) / distance
                 starboard += ca.fmax(0, -port) * ca.fmax(0, reach - distance) / reach
     base = ranking(problem, options, with_count=False)  # the one cost (or its tracking part)
-    J = base(sym.z, sym.p) + dt * P * (
-        options.clearance_weight * clearance + options.starboard_weight * starboard
-    )
+    weight = options.clearance_weight * (CLEARANCE_PRIORITY if options.clearance_first else 1.0)
+    J = base(sym.z, sym.p) + dt * P * (weight * clearance + options.starboard_weight * starboard)
     return ca.Function("safe_cost", [sym.z, sym.p], [J], ["z", "p"], ["J"], {"cse": True})
 
 

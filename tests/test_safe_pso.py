@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rhc_toolbox import ScenarioError, load_scenario, simulate, solvers
-from rhc_toolbox.config.options import SafePSOOptions
+from rhc_toolbox.config.options import CLEARANCE_PRIORITY, SafePSOOptions
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.safe_pso import safe_objective
 from tests.helpers import run_cli, straight_params
@@ -42,7 +42,8 @@ def by_hand(problem: RHCProblem, z: np.ndarray, params: ProblemParameters,
             clearance += (max(0.0, s.d_safe + margin - d) / margin) ** 2
             port = (math.cos(psi) * dy - math.sin(psi) * dx) / d
             starboard += max(0.0, -port) * max(0.0, reach - d) / reach
-    extra = options.clearance_weight * clearance + options.starboard_weight * starboard
+    weight = options.clearance_weight * (CLEARANCE_PRIORITY if options.clearance_first else 1.0)
+    extra = weight * clearance + options.starboard_weight * starboard
     return problem.evaluate_cost(z, p) + s.dt * s.collision_penalty * extra
 
 
@@ -51,6 +52,7 @@ def by_hand(problem: RHCProblem, z: np.ndarray, params: ProblemParameters,
     [
         SafePSOOptions(),
         SafePSOOptions(margin_steps=2.5, clearance_weight=0.3),
+        SafePSOOptions(clearance_first=False),
         SafePSOOptions(starboard_weight=0.7, starboard_range=2.0),
         SafePSOOptions(clearance_weight=0.0),
     ],
@@ -100,7 +102,13 @@ def test_a_deeper_intrusion_costs_more_where_the_step_penalty_cannot_tell(
         p = problem.pack(params)
         assert float(problem.collision_count(z, p)) == M
         extra[gap] = float(objective(z, p)) - problem.evaluate_cost(z, p)
-        expected = M * s.dt * s.collision_penalty * ((s.d_safe + margin - gap) / margin) ** 2
+        expected = (
+            CLEARANCE_PRIORITY
+            * M
+            * s.dt
+            * s.collision_penalty
+            * ((s.d_safe + margin - gap) / margin) ** 2
+        )
         assert extra[gap] == pytest.approx(expected, rel=1e-9)
     assert extra[0.9] > extra[1.2] > 0
 
@@ -172,3 +180,26 @@ def test_the_tracking_objective_leaves_out_the_step_penalty_only(problem: RHCPro
     steps = float(problem.collision_count(z, p))
     assert steps > 0
     assert shared - tracking == pytest.approx(s.dt * s.collision_penalty * steps, rel=1e-12)
+
+
+def test_clearance_first_ranks_any_clear_plan_above_any_intruding_one(problem: RHCProblem) -> None:
+    """With ``clearance_first`` a plan that keeps the margin beats one that intrudes by
+    1 cm at one step, however much better the intruder tracks; without it, the better
+    tracker may win."""
+    M, s = problem.horizon, problem.settings
+    base = straight_params(problem)
+    z_track = problem.join(np.column_stack([np.full(M, 0.6), np.zeros(M)]))  # tracks well
+    z_stop = problem.join(np.zeros((M, 2)))  # stands still: tracks badly
+    path = problem.trajectory(z_track, problem.pack(base))[:, :2]
+    margin = s.dt * s.u_max
+    others = base.others.copy()
+    others[0] = path[M] + np.array([0.0, s.d_safe + margin - 0.01])  # 1 cm into the margin at M
+    params = ProblemParameters(base.eta0, base.eta_d, base.u_d, base.omega_d, base.current, others)
+    p = problem.pack(params)
+    stop_path = problem.trajectory(z_stop, p)[:, :2]
+    assert np.linalg.norm(stop_path - others[0][None, :], axis=1).min() > s.d_safe + margin
+    assert problem.evaluate_cost(z_track, p) < problem.evaluate_cost(z_stop, p)
+    first = safe_objective(problem, SafePSOOptions())
+    weighed = safe_objective(problem, SafePSOOptions(clearance_first=False))
+    assert float(first(z_stop, p)) < float(first(z_track, p))
+    assert float(weighed(z_track, p)) < float(weighed(z_stop, p))

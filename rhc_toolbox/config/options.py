@@ -224,6 +224,11 @@ class SMCPSOOptions(PSOOptions):
         )
 
 
+CLEARANCE_PRIORITY = 1e4
+"""The factor that puts safe-pso's graded clearance first (``clearance_first``): one unit
+of it then costs 10⁴·δt·P, above any tracking-cost difference of the bundled scenarios
+(their costs at a pattern switch are of order 10³)."""
+
 MAX_MARGIN_STEPS = 10.0
 """Largest ``margin_steps`` of :class:`SafePSOOptions` (a margin of 10 δt·u_max steps)."""
 
@@ -247,6 +252,12 @@ class SafePSOOptions(PSOOptions):
         Weight of the graded clearance term, relative to the step penalty: a predicted
         step that intrudes the full margin into d_safe + margin costs
         ``clearance_weight``·δt·P on top of the one cost (0: off).
+    clearance_first
+        Rank by the graded clearance first: its weight is multiplied by
+        :data:`CLEARANCE_PRIORITY`, far above any difference of tracking cost, so a plan
+        that keeps the margin always ranks above one that does not and, when none does,
+        the shallowest intrusion wins — safety is never traded for tracking (false: the
+        graded term is weighed against the cost with ``clearance_weight`` alone).
     starboard_weight
         Weight (relative to δt·P) of the passing preference of COLREG rules 14–15: a
         neighbour predicted on the starboard side within ``starboard_range``·d_safe
@@ -258,6 +269,7 @@ class SafePSOOptions(PSOOptions):
     keep_plan: bool = True
     margin_steps: float = 1.0
     clearance_weight: float = 1.0
+    clearance_first: bool = True
     starboard_weight: float = 0.0
     starboard_range: float = 3.0
 

@@ -34,6 +34,7 @@ METHODS: dict[str, tuple[str, str]] = {
     "pso (shared)": ("pso", "shared"),
     "rhpso": ("rhpso", "shared"),
     "smc-pso": ("smc-pso", "shared"),
+    "safe-pso (beyond the paper)": ("safe-pso", "shared"),
 }
 """The methods of the paper's comparison by their report label: (``solver.name``,
 ``solver.objective``). The paper's conventional PSO does not take collisions into
