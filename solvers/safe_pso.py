@@ -17,6 +17,15 @@ repair) and changes what it searches on, each ingredient an option that the
   only of where it said it would be; and the term grows with depth, so of two close
   particles the less deep one ranks better and the swarm is pulled apart from the
   neighbour rather than onto d_safe;
+- **deepest intrusion first** (``clearance_first``, on): the plan's largest intrusion
+  into d_c over its steps and neighbours, squared, is weighted by
+  ``CLEARANCE_PRIORITY``·M on top, far above any tracking-cost difference: a plan that
+  keeps the margin always ranks above one that does not, and among intruders the one
+  whose worst step is shallowest. Without it, at a pattern switch, where the desired
+  positions jump metres away and the tracking cost is of order 10³, the swarm traded
+  clearance for tracking (an 8-vehicle run collided); with the sum alone ranked first
+  it traded a long shallow intrusion for a brief deep one (two stopped vehicles
+  drifting together both drove off at once, 0.85 m apart);
 - **keep the plan** (``keep_plan``, on): the shifted previous plan joins the swarm (a
   warm start, whatever the scenario's ``warm_start`` says), so the avoidance planned at
   one step is the one flown at the next;
@@ -53,6 +62,7 @@ def safe_objective(problem: RHCProblem, options: SafePSOOptions) -> ca.Function:
     clear_to = s.d_safe + margin
     reach = options.starboard_range * s.d_safe
     clearance: ca.SX = ca.SX(0)
+    deepest: ca.SX = ca.SX(0)
     starboard: ca.SX = ca.SX(0)
     for m in range(1, M + 1):
         position, psi = sym.etas[m][:2], sym.etas[m][2]
@@ -60,13 +70,17 @@ def safe_objective(problem: RHCProblem, options: SafePSOOptions) -> ca.Function:
             offset = sym.other(i, m) - position
             distance = ca.sqrt(ca.sumsqr(offset) + 1e-12)
             if options.clearance_weight:
-                clearance += (ca.fmax(0, clear_to - distance) / margin) ** 2
+                depth = ca.fmax(0, clear_to - distance) / margin
+                clearance += depth**2
+                deepest = ca.fmax(deepest, depth)
             if options.starboard_weight:
                 port = (ca.cos(psi) * offset[1] - ca.sin(psi) * offset[0]) / distance
                 starboard += ca.fmax(0, -port) * ca.fmax(0, reach - distance) / reach
     base = ranking(problem, options, with_count=False)  # the one cost (or its tracking part)
-    weight = options.clearance_weight * (CLEARANCE_PRIORITY if options.clearance_first else 1.0)
-    J = base(sym.z, sym.p) + dt * P * (weight * clearance + options.starboard_weight * starboard)
+    first = CLEARANCE_PRIORITY * M * deepest**2 if options.clearance_first else 0
+    J = base(sym.z, sym.p) + dt * P * (
+        options.clearance_weight * (first + clearance) + options.starboard_weight * starboard
+    )
     return ca.Function("safe_cost", [sym.z, sym.p], [J], ["z", "p"], ["J"], {"cse": True})
 
 

@@ -33,17 +33,19 @@ def by_hand(problem: RHCProblem, z: np.ndarray, params: ProblemParameters,
     poses = problem.trajectory(z, p)
     margin = options.margin_steps * s.dt * s.u_max
     reach = options.starboard_range * s.d_safe
-    clearance = starboard = 0.0
+    clearance = starboard = deepest = 0.0
     for m in range(1, s.horizon + 1):
         x, y, psi = poses[m]
         for other in params.others:
             dx, dy = other[m] - (x, y)
             d = math.sqrt(dx * dx + dy * dy + 1e-12)  # as the objective (finite gradient at 0)
-            clearance += (max(0.0, s.d_safe + margin - d) / margin) ** 2
+            depth = max(0.0, s.d_safe + margin - d) / margin
+            clearance += depth**2
+            deepest = max(deepest, depth)
             port = (math.cos(psi) * dy - math.sin(psi) * dx) / d
             starboard += max(0.0, -port) * max(0.0, reach - d) / reach
-    weight = options.clearance_weight * (CLEARANCE_PRIORITY if options.clearance_first else 1.0)
-    extra = weight * clearance + options.starboard_weight * starboard
+    first = CLEARANCE_PRIORITY * s.horizon * deepest**2 if options.clearance_first else 0.0
+    extra = options.clearance_weight * (first + clearance) + options.starboard_weight * starboard
     return problem.evaluate_cost(z, p) + s.dt * s.collision_penalty * extra
 
 
@@ -102,13 +104,8 @@ def test_a_deeper_intrusion_costs_more_where_the_step_penalty_cannot_tell(
         p = problem.pack(params)
         assert float(problem.collision_count(z, p)) == M
         extra[gap] = float(objective(z, p)) - problem.evaluate_cost(z, p)
-        expected = (
-            CLEARANCE_PRIORITY
-            * M
-            * s.dt
-            * s.collision_penalty
-            * ((s.d_safe + margin - gap) / margin) ** 2
-        )
+        depth = (s.d_safe + margin - gap) / margin  # the same at every step
+        expected = (CLEARANCE_PRIORITY + 1) * M * s.dt * s.collision_penalty * depth**2
         assert extra[gap] == pytest.approx(expected, rel=1e-9)
     assert extra[0.9] > extra[1.2] > 0
 
@@ -203,3 +200,30 @@ def test_clearance_first_ranks_any_clear_plan_above_any_intruding_one(problem: R
     weighed = safe_objective(problem, SafePSOOptions(clearance_first=False))
     assert float(first(z_stop, p)) < float(first(z_track, p))
     assert float(weighed(z_track, p)) < float(weighed(z_stop, p))
+
+
+def test_clearance_first_prefers_a_long_shallow_intrusion_to_a_brief_deep_one(
+    problem: RHCProblem,
+) -> None:
+    """The deepest step ranks first: a plan 0.2 m inside the margin at every step beats
+    one that dips 0.5 m inside it at one step and is clear elsewhere, although its
+    summed squares are larger (10·0.25 = 2.5 against 1.56 in units of δ²)."""
+    M, s = problem.horizon, problem.settings
+    base = straight_params(problem)
+    z = problem.join(np.column_stack([np.full(M, 1.0), np.zeros(M)]))
+    path = problem.trajectory(z, problem.pack(base))[:, :2]
+    margin = s.dt * s.u_max
+    clear_to = s.d_safe + margin
+    objective = safe_objective(problem, SafePSOOptions())
+    values = {}
+    for name, gaps in {
+        "shallow": np.full(M + 1, clear_to - 0.2 * margin),
+        "deep": np.r_[np.full(M, clear_to + 1.0), clear_to - 0.5 * margin],
+    }.items():
+        others = base.others.copy()
+        others[0] = path + np.column_stack([np.zeros(M + 1), gaps])
+        params = ProblemParameters(
+            base.eta0, base.eta_d, base.u_d, base.omega_d, base.current, others
+        )
+        values[name] = float(objective(z, problem.pack(params)))
+    assert values["shallow"] < values["deep"]

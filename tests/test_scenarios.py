@@ -49,7 +49,7 @@ def test_paper_scenario_matches_design(paper: Scenario) -> None:
     assert [(e.start, e.pattern) for e in f.schedule] == [(0.0, "P1"), (80.0, "P2"), (120.0, "P3")]
     assert f.graph.mu == (1, 1, 1, 1) and f.graph.neighbors == ((), (1,), (1,), (2,))
     assert paper.current.speed == 0.4 and paper.current.direction_deg == 45.0
-    assert bundled() == ("paper-square", "swarm16-gyre")
+    assert bundled() == ("crossing", "paper-square", "swarm16-gyre")
 
 
 def test_overrides_reach_nested_fields() -> None:
@@ -149,3 +149,20 @@ def test_malformed_toml_is_a_scenario_error(tmp_path: Path) -> None:
 def test_override_through_a_leaf_is_an_error() -> None:
     with pytest.raises(ScenarioError, match="not a table"):
         load_scenario("paper-square", **{"duration.x": 1})
+
+
+def test_the_crossing_scenario_swaps_two_groups_head_on() -> None:
+    """crossing (issue 22): six USVs, and at each switch group A (1–3) takes group B's
+    slots and B takes A's, so every vehicle's new slot lies across the other group."""
+    crossing = load_scenario("crossing")
+    f = crossing.formation
+    assert crossing.vehicles.count == 6
+    assert [(e.start, e.pattern) for e in f.schedule] == [
+        (0.0, "A-ahead"),
+        (40.0, "B-ahead"),
+        (90.0, "A-ahead"),
+    ]
+    a, b = f.patterns["A-ahead"], f.patterns["B-ahead"]
+    assert a[:3] == b[3:] and a[3:] == b[:3]
+    for j in range(6):  # each move crosses the line between the groups (y = 0)
+        assert a[j][1] * b[j][1] < 0 and a[j][0] != b[j][0]

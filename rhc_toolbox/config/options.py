@@ -225,9 +225,9 @@ class SMCPSOOptions(PSOOptions):
 
 
 CLEARANCE_PRIORITY = 1e4
-"""The factor that puts safe-pso's graded clearance first (``clearance_first``): one unit
-of it then costs 10⁴·δt·P, above any tracking-cost difference of the bundled scenarios
-(their costs at a pattern switch are of order 10³)."""
+"""The factor that puts safe-pso's deepest intrusion first (``clearance_first``): a
+full-margin intrusion then costs 10⁴·M·δt·P, above any tracking-cost difference of the
+bundled scenarios (their costs at a pattern switch are of order 10³)."""
 
 MAX_MARGIN_STEPS = 10.0
 """Largest ``margin_steps`` of :class:`SafePSOOptions` (a margin of 10 δt·u_max steps)."""
@@ -253,11 +253,13 @@ class SafePSOOptions(PSOOptions):
         step that intrudes the full margin into d_safe + margin costs
         ``clearance_weight``·δt·P on top of the one cost (0: off).
     clearance_first
-        Rank by the graded clearance first: its weight is multiplied by
-        :data:`CLEARANCE_PRIORITY`, far above any difference of tracking cost, so a plan
-        that keeps the margin always ranks above one that does not and, when none does,
-        the shallowest intrusion wins — safety is never traded for tracking (false: the
-        graded term is weighed against the cost with ``clearance_weight`` alone).
+        Rank by the deepest intrusion first: the plan's largest intrusion into
+        d_safe + margin over its steps and neighbours, squared, is weighted by
+        :data:`CLEARANCE_PRIORITY`·M, far above any difference of tracking cost, so a
+        plan that keeps the margin always ranks above one that does not and, when none
+        does, the one whose worst step is shallowest wins — safety is never traded for
+        tracking, nor a brief deep intrusion for a long shallow one (false: only the
+        graded sum, weighed against the cost).
     starboard_weight
         Weight (relative to δt·P) of the passing preference of COLREG rules 14–15: a
         neighbour predicted on the starboard side within ``starboard_range``·d_safe
