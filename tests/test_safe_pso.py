@@ -227,3 +227,13 @@ def test_clearance_first_prefers_a_long_shallow_intrusion_to_a_brief_deep_one(
         )
         values[name] = float(objective(z, problem.pack(params)))
     assert values["shallow"] < values["deep"]
+
+
+def test_the_safe_ablation_study_runs_quick(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from rhc_toolbox.experiments.study import run_study
+
+    result = run_study("safe-ablation", tmp_path, quick=True, progress=False)
+    assert result.failed == 0 and all(c.complete for c in result.cells)
+    assert result.spec.paired and len(result.cells) == 8
+    rows = [line for line in (tmp_path / "table.md").read_text().splitlines() if line[:2] == "| "]
+    assert len(rows) == 1 + 8  # the header and one row per cell
