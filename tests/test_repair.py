@@ -59,18 +59,22 @@ def min_distance_to_others(problem: RHCProblem, z: np.ndarray, params: ProblemPa
     return float(min(np.linalg.norm(traj - o[1:], axis=1).min() for o in params.others))
 
 
+PARTICLE_AND_NEIGHBOUR = {
+    "u": st.lists(st.floats(0.0, 2.0), min_size=10, max_size=10),
+    "w": st.lists(st.floats(-np.pi / 2, np.pi / 2), min_size=10, max_size=10),
+    "ox": st.floats(0.0, 3.0),
+    "oy": st.floats(-1.0, 1.0),
+}
+"""A particle's speeds and yaw rates, and where the other vehicle stands."""
+
+
 @pytest.fixture(scope="module")
 def smc(two_others: RHCProblem) -> SMCPSOSolver:
     return SMCPSOSolver(two_others, SMCPSOOptions(particles=8))
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    u=st.lists(st.floats(0.0, 2.0), min_size=10, max_size=10),
-    w=st.lists(st.floats(-np.pi / 2, np.pi / 2), min_size=10, max_size=10),
-    ox=st.floats(0.0, 3.0),
-    oy=st.floats(-1.0, 1.0),
-)
+@given(**PARTICLE_AND_NEIGHBOUR)
 def test_repair_invariants(
     smc: SMCPSOSolver, u: list[float], w: list[float], ox: float, oy: float
 ) -> None:
@@ -156,12 +160,7 @@ def test_rhpso_heading_repair_zeroes_terminal_heading_error(two_others: RHCProbl
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    u=st.lists(st.floats(0.0, 2.0), min_size=10, max_size=10),
-    w=st.lists(st.floats(-np.pi / 2, np.pi / 2), min_size=10, max_size=10),
-    ox=st.floats(0.0, 3.0),
-    oy=st.floats(-1.0, 1.0),
-)
+@given(**PARTICLE_AND_NEIGHBOUR)
 def test_repair_reports_the_intrusion_depth_and_first_close_step_of_the_particle(
     smc: SMCPSOSolver, u: list[float], w: list[float], ox: float, oy: float
 ) -> None:
