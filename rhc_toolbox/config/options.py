@@ -299,6 +299,66 @@ class SafePSOOptions(PSOOptions):
         )
 
 
+@dataclass(frozen=True)
+class MPPIOptions:
+    """Options of the MPPI backend (model predictive path integral control, Williams et
+    al. 2017; beyond the paper, issue 23).
+
+    Attributes
+    ----------
+    particles
+        Input sequences sampled per iteration (the paper's budget: 50). Named as the
+        swarms' key, so a scenario's budget (``particles × generations``) is MPPI's too.
+    generations
+        Sampling iterations per solve (the paper's budget: 50); the solve evaluates
+        particles × generations sequences (+ 2: the nominal before and after), as a
+        swarm of as many particles and generations.
+    temperature
+        λ of the weights exp(−(J − J_min)/λ), relative to the standard deviation of the
+        iteration's sampled costs (scale-free: the same value serves costs of 10 and of
+        10³), > 0.
+    noise
+        Standard deviation of the Gaussian perturbations, as a fraction of each input's
+        range (u_max − u_min, 2 ω_max), in (0, 1].
+    warm_start
+        Start from the shifted previous plan instead of the terminal controller of
+        Eq. 19 held over the horizon.
+    compiled
+        Evaluate the samples with the swarms' compiled lane code (else the CasADi
+        virtual machine).
+    objective
+        ``"shared"`` (the one cost) or ``"tracking"`` (its tracking part), as for the
+        swarms.
+    """
+
+    particles: int = 50
+    generations: int = 50
+    temperature: float = 0.5
+    noise: float = 0.2
+    warm_start: bool = False
+    compiled: bool = True
+    objective: str = "shared"
+
+    def __post_init__(self) -> None:
+        check(
+            self.objective in SWARM_OBJECTIVES,
+            "objective",
+            f"must be 'shared' or 'tracking' (got {self.objective!r})",
+        )
+        check(
+            2 <= self.particles <= MAX_PARTICLES,
+            "particles",
+            f"must be an integer in 2..{MAX_PARTICLES} (got {self.particles})",
+        )
+        check(
+            1 <= self.generations <= MAX_GENERATIONS,
+            "generations",
+            f"must be an integer in 1..{MAX_GENERATIONS} (got {self.generations})",
+        )
+        check(self.temperature > 0, "temperature", f"must be > 0 (got {self.temperature})")
+        check(0 < self.noise <= 1, "noise", f"must be in (0, 1] (got {self.noise})")
+
+
 LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
 """IPOPT's linear solvers; CasADi's wheels ship ``mumps`` (the others need HSL/Pardiso)."""
 

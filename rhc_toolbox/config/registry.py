@@ -23,6 +23,7 @@ from rhc_toolbox.config.convert import from_mapping
 from rhc_toolbox.config.options import (
     IpoptOptions,
     KalmanOptions,
+    MPPIOptions,
     NoCurrentOptions,
     ObserverOptions,
     PSOOptions,
@@ -107,6 +108,13 @@ BACKENDS: tuple[Spec, ...] = (
         "rhc_toolbox.solvers.safe_pso:SafePSOSolver",
         True,
         "beyond the paper: graded clearance with a one-step margin, warm start",
+    ),
+    Spec(
+        "mppi",
+        MPPIOptions,
+        "rhc_toolbox.solvers.mppi:MPPISolver",
+        True,
+        "beyond the paper: MPPI (Williams et al. 2017) on the swarms' compiled cost",
     ),
     Spec(
         "ipopt",
