@@ -359,6 +359,77 @@ class MPPIOptions:
         check(0 < self.noise <= 1, "noise", f"must be in (0, 1] (got {self.noise})")
 
 
+@dataclass(frozen=True)
+class CEMOptions:
+    """Options of the cross-entropy method backend (CEM; with ``colored_noise`` and
+    ``keep_elites`` the sample-efficient iCEM of Pinneri et al. 2020; beyond the paper,
+    issue 23).
+
+    Attributes
+    ----------
+    particles, generations
+        Samples per iteration and iterations (the swarms' keys and budget, 50 × 50).
+    elite_fraction
+        Share of each iteration's samples that refit the distribution, in (0, 1].
+    noise
+        Initial standard deviation of every input, as a fraction of its range, in (0, 1].
+    smoothing
+        α of the refit: mean ← α·mean + (1 − α)·elite mean (and so the standard
+        deviation), in [0, 1).
+    colored_noise
+        β of the samples' noise over the horizon: 0 is white (CEM); iCEM's coloured
+        noise has power spectrum 1/f^β (β ≈ 2–3: smoother input sequences), in [0, 5].
+    keep_elites
+        Share of the elites carried into the next iteration's samples (iCEM keeps 0.3),
+        in [0, 1].
+    warm_start, compiled, objective
+        As for MPPI.
+    """
+
+    particles: int = 50
+    generations: int = 50
+    elite_fraction: float = 0.1
+    noise: float = 0.3
+    smoothing: float = 0.1
+    colored_noise: float = 0.0
+    keep_elites: float = 0.0
+    warm_start: bool = False
+    compiled: bool = True
+    objective: str = "shared"
+
+    def __post_init__(self) -> None:
+        check(
+            self.objective in SWARM_OBJECTIVES,
+            "objective",
+            f"must be 'shared' or 'tracking' (got {self.objective!r})",
+        )
+        check(
+            2 <= self.particles <= MAX_PARTICLES,
+            "particles",
+            f"must be an integer in 2..{MAX_PARTICLES} (got {self.particles})",
+        )
+        check(
+            1 <= self.generations <= MAX_GENERATIONS,
+            "generations",
+            f"must be an integer in 1..{MAX_GENERATIONS} (got {self.generations})",
+        )
+        check(
+            0 < self.elite_fraction <= 1,
+            "elite_fraction",
+            f"must be in (0, 1] (got {self.elite_fraction})",
+        )
+        check(0 < self.noise <= 1, "noise", f"must be in (0, 1] (got {self.noise})")
+        check(0 <= self.smoothing < 1, "smoothing", f"must be in [0, 1) (got {self.smoothing})")
+        check(
+            0 <= self.colored_noise <= 5,
+            "colored_noise",
+            f"must be in [0, 5] (got {self.colored_noise})",
+        )
+        check(
+            0 <= self.keep_elites <= 1, "keep_elites", f"must be in [0, 1] (got {self.keep_elites})"
+        )
+
+
 LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
 """IPOPT's linear solvers; CasADi's wheels ship ``mumps`` (the others need HSL/Pardiso)."""
 

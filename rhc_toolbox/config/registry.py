@@ -21,6 +21,7 @@ from typing import Any
 
 from rhc_toolbox.config.convert import from_mapping
 from rhc_toolbox.config.options import (
+    CEMOptions,
     IpoptOptions,
     KalmanOptions,
     MPPIOptions,
@@ -115,6 +116,13 @@ BACKENDS: tuple[Spec, ...] = (
         "rhc_toolbox.solvers.mppi:MPPISolver",
         True,
         "beyond the paper: MPPI (Williams et al. 2017) on the swarms' compiled cost",
+    ),
+    Spec(
+        "cem",
+        CEMOptions,
+        "rhc_toolbox.solvers.cem:CEMSolver",
+        True,
+        "beyond the paper: cross-entropy method (iCEM with colored_noise, keep_elites)",
     ),
     Spec(
         "ipopt",
