@@ -67,6 +67,26 @@ SWARM_OBJECTIVES = ("shared", "tracking")
 """What a swarm may rank particles by (:attr:`PSOOptions.objective`)."""
 
 
+def check_budget(objective: str, particles: int, generations: int) -> None:
+    """The checks every swarm and sampling backend makes of its search objective and its
+    budget (``particles`` × ``generations``), each a one-line error naming the field."""
+    check(
+        objective in SWARM_OBJECTIVES,
+        "objective",
+        f"must be 'shared' or 'tracking' (got {objective!r})",
+    )
+    check(
+        2 <= particles <= MAX_PARTICLES,
+        "particles",
+        f"must be an integer in 2..{MAX_PARTICLES} (got {particles})",
+    )
+    check(
+        1 <= generations <= MAX_GENERATIONS,
+        "generations",
+        f"must be an integer in 1..{MAX_GENERATIONS} (got {generations})",
+    )
+
+
 @dataclass(frozen=True)
 class PSOOptions:
     """Options of the global-best PSO of Eq. 13 (Kennedy & Eberhart 1995).
@@ -116,21 +136,7 @@ class PSOOptions:
     objective: str = "shared"
 
     def __post_init__(self) -> None:
-        check(
-            self.objective in SWARM_OBJECTIVES,
-            "objective",
-            f"must be 'shared' or 'tracking' (got {self.objective!r})",
-        )
-        check(
-            2 <= self.particles <= MAX_PARTICLES,
-            "particles",
-            f"must be an integer in 2..{MAX_PARTICLES} (got {self.particles})",
-        )
-        check(
-            1 <= self.generations <= MAX_GENERATIONS,
-            "generations",
-            f"must be an integer in 1..{MAX_GENERATIONS} (got {self.generations})",
-        )
+        check_budget(self.objective, self.particles, self.generations)
         check(self.c1 >= 0, "c1", f"must be ≥ 0 (got {self.c1})")
         check(self.c2 >= 0, "c2", f"must be ≥ 0 (got {self.c2})")
         for name in ("w_start", "w_end"):
@@ -340,21 +346,7 @@ class MPPIOptions:
     objective: str = "shared"
 
     def __post_init__(self) -> None:
-        check(
-            self.objective in SWARM_OBJECTIVES,
-            "objective",
-            f"must be 'shared' or 'tracking' (got {self.objective!r})",
-        )
-        check(
-            2 <= self.particles <= MAX_PARTICLES,
-            "particles",
-            f"must be an integer in 2..{MAX_PARTICLES} (got {self.particles})",
-        )
-        check(
-            1 <= self.generations <= MAX_GENERATIONS,
-            "generations",
-            f"must be an integer in 1..{MAX_GENERATIONS} (got {self.generations})",
-        )
+        check_budget(self.objective, self.particles, self.generations)
         check(self.temperature > 0, "temperature", f"must be > 0 (got {self.temperature})")
         check(0 < self.noise <= 1, "noise", f"must be in (0, 1] (got {self.noise})")
 
@@ -398,21 +390,7 @@ class CEMOptions:
     objective: str = "shared"
 
     def __post_init__(self) -> None:
-        check(
-            self.objective in SWARM_OBJECTIVES,
-            "objective",
-            f"must be 'shared' or 'tracking' (got {self.objective!r})",
-        )
-        check(
-            2 <= self.particles <= MAX_PARTICLES,
-            "particles",
-            f"must be an integer in 2..{MAX_PARTICLES} (got {self.particles})",
-        )
-        check(
-            1 <= self.generations <= MAX_GENERATIONS,
-            "generations",
-            f"must be an integer in 1..{MAX_GENERATIONS} (got {self.generations})",
-        )
+        check_budget(self.objective, self.particles, self.generations)
         check(
             0 < self.elite_fraction <= 1,
             "elite_fraction",
