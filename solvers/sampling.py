@@ -12,6 +12,7 @@ before and after, the swarms' budget.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any, Protocol
@@ -120,16 +121,7 @@ class SamplingBackend(SwarmBackend):
         wall = time.perf_counter() - start
         found = None if history is None else SolveDiagnostics.of_plan(problem, best, p, history)
         result = self._result(problem.split(best), cost, wall, Clock(), found)
-        return SolveResult(
-            inputs=result.inputs,
-            cost=result.cost,
-            status=result.status,
-            iterations=o.generations,
-            evaluations=o.particles * o.generations + 2,
-            wall_time_s=result.wall_time_s,
-            components_ms=result.components_ms,
-            diagnostics=result.diagnostics,
-        )
+        return dataclasses.replace(result, evaluations=o.particles * o.generations + 2)
 
     def solve_fleet(self, jobs: Sequence[FleetJob]) -> list[SolveResult]:
         """One :meth:`solve` per vehicle (the compiled fleet call is the swarms')."""
