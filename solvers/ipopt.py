@@ -1,6 +1,8 @@
-"""IPOPT reference backend: ``casadi.nlpsol('ipopt')`` on the shared symbolic problem.
+"""IPOPT reference backend: ``casadi.nlpsol('ipopt')`` on the shared symbolic problem,
+and its multiple-shooting variant ``ipopt-ms``.
 
-Built once per problem structure from the problem's own Functions (no rewritten model):
+Built once per problem structure from the problem's own Functions (no rewritten model;
+:mod:`rhc_toolbox.control.transcription`):
 
 - objective: the smooth tracking cost of Eq. 10 (the collision indicator h is not
   differentiable; collisions enter as constraints instead), plus the soft
@@ -12,8 +14,11 @@ Built once per problem structure from the problem's own Functions (no rewritten 
   ``terminal_region = "hard"`` Eq. 22 (y_e(T) = 0, x_e(T) ≥ 0);
 - bounds: Eq. 12b–c on the decision vector of Eq. 17.
 
-Warm start: the caller's shifted previous plan (the simulator passes one) or, without
-one, the terminal controller of Eq. 19 held over the horizon. With
+``ipopt`` solves the single-shooting NLP (z of Eq. 17 alone); ``ipopt-ms`` the
+multiple-shooting one (poses as variables, tied by the Euler step): the same solver and
+options, so the two rows show what the transcription alone changes.
+
+Warm start: as every gradient backend (:mod:`rhc_toolbox.solvers.nlp`). With
 ``warm_start_duals`` the multipliers come along: after each successful solve the
 solver remembers its shifted multipliers under the shifted solution, and a later solve
 whose primal warm start is exactly that shifted solution (the next step of the same
@@ -25,16 +30,13 @@ from CasADi, non-finite output) is ``FAILED``. The simulator then applies its fa
 
 from __future__ import annotations
 
-import time
-from collections import OrderedDict
 from collections.abc import Mapping
-
-import casadi as ca
-import numpy as np
+from typing import Any
 
 from rhc_toolbox.config.options import IpoptOptions
-from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
-from rhc_toolbox.solvers.base import FloatArray, SolveDiagnostics, SolveResult, SolveStatus
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.solvers.base import SolveStatus
+from rhc_toolbox.solvers.nlp import NLPBackend
 
 STATUS: Mapping[str, SolveStatus] = {
     "Solve_Succeeded": SolveStatus.SUCCESS,
@@ -51,45 +53,18 @@ STATUS: Mapping[str, SolveStatus] = {
 """IPOPT return status → toolbox status; anything else is ``FAILED``."""
 
 
-class IpoptSolver:
+class IpoptSolver(NLPBackend):
     """The gradient reference: IPOPT with collision constraints (see module doc)."""
 
     name = "ipopt"
-    DUAL_MEMORY = 64
-    """How many vehicles' shifted multipliers are remembered (oldest dropped first)."""
+    plugin = "ipopt"
+    STATUS = STATUS
 
     def __init__(self, problem: RHCProblem, options: IpoptOptions | None = None) -> None:
-        self.problem = problem
-        self.options = options or IpoptOptions()
-        self.builds = 0
-        self._last_history: FloatArray = np.zeros(0)
-        self._keep_history = False
-        self.dual_warm_starts = 0
-        self._duals: OrderedDict[bytes, tuple[FloatArray, FloatArray]] = OrderedDict()
-        self._build()
+        super().__init__(problem, options or IpoptOptions())
 
-    def reset(self) -> None:
-        """Forget remembered multipliers: the next run starts as if on a fresh solver."""
-        self._duals.clear()
-
-    def _build(self) -> None:
-        o, s = self.options, self.problem.settings
-        sym = self.problem.symbols
-        z, p = sym.z, sym.p
-        f = self.problem.tracking_cost(z, p)
-        residual = self.problem.terminal_residuals(z, p)  # [y_e(T), x_e(T)]
-        g = [self.problem.collision_margins(z, p)]
-        clearance = (s.d_safe + o.collision_margin) ** 2 - s.d_safe**2
-        lbg = [np.full(s.n_others * s.horizon, clearance)]
-        ubg = [np.full(s.n_others * s.horizon, np.inf)]
-        if o.terminal_region == "soft":
-            f = f + o.terminal_weight * (residual[0] ** 2 + ca.fmin(0, residual[1]) ** 2)
-        elif o.terminal_region == "hard":
-            g.append(residual)
-            lbg.append(np.array([0.0, 0.0]))
-            ubg.append(np.array([0.0, np.inf]))
-        self._lbg = np.concatenate(lbg)
-        self._ubg = np.concatenate(ubg)
+    def plugin_options(self) -> dict[str, Any]:
+        o = self.options
         ipopt: dict[str, str | int | float] = {
             "max_iter": o.max_iter,
             "tol": o.tol,
@@ -100,101 +75,14 @@ class IpoptSolver:
         }
         if o.warm_start_duals:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-3})
-        self._solver = ca.nlpsol(
-            "rhc_ipopt",
-            "ipopt",
-            {"x": z, "p": p, "f": f, "g": ca.vertcat(*g)},
-            {"ipopt": ipopt, "print_time": False, "error_on_fail": False},
-        )
-        self.builds += 1
+        return {"ipopt": ipopt}
 
-    def _run(self, args: dict[str, ca.DM]) -> tuple[SolveStatus, int, int, FloatArray]:
-        """Call IPOPT: (status, iterations, objective evaluations, primal solution)."""
-        self._last_history = np.zeros(0)
-        try:
-            out = self._solver(**args)
-        except RuntimeError:
-            return SolveStatus.FAILED, 0, 0, np.asarray(args["x0"], dtype=float).ravel()
-        stats = self._solver.stats()
-        if self._keep_history:
-            self._last_history = np.asarray(
-                stats.get("iterations", {}).get("obj", []), dtype=np.float64
-            )
-        status = STATUS.get(str(stats.get("return_status")), SolveStatus.FAILED)
-        iterations = int(stats.get("iter_count", 0))
-        evaluations = int(stats.get("n_call_nlp_f", iterations + 1))
-        z = np.asarray(out["x"], dtype=float).ravel()
-        if status.ok and self.options.warm_start_duals:
-            self._remember_duals(z, out["lam_x"], out["lam_g"])
-        return status, iterations, evaluations, z
+    def _status(self, stats: Mapping[str, Any], iterations: int) -> SolveStatus:
+        return STATUS.get(str(stats.get("return_status")), SolveStatus.FAILED)
 
-    def _remember_duals(self, z: FloatArray, lam_x: ca.DM, lam_g: ca.DM) -> None:
-        """Store the shifted multipliers under the shifted (clipped) solution."""
-        problem, n_o = self.problem, self.problem.settings.n_others
-        M = problem.horizon
-        g = np.asarray(lam_g, dtype=float).ravel()
-        margins = g[: M * n_o].reshape(M, n_o)
-        shifted_g = np.concatenate([margins[1:].ravel(), margins[-1:].ravel(), g[M * n_o :]])
-        key = problem.shift(problem.clip(z)).tobytes()
-        self._duals[key] = (problem.shift(np.asarray(lam_x, dtype=float).ravel()), shifted_g)
-        while len(self._duals) > self.DUAL_MEMORY:
-            self._duals.popitem(last=False)
 
-    def solve(
-        self,
-        params: ProblemParameters,
-        warm_start: FloatArray | None = None,
-        rng: np.random.Generator | None = None,
-        *,
-        diagnostics: bool = False,
-    ) -> SolveResult:
-        """One IPOPT solve from the warm start (``rng`` is unused: IPOPT is deterministic).
+class MultipleShootingIpoptSolver(IpoptSolver):
+    """``ipopt-ms``: IPOPT on the multiple-shooting transcription (see module doc)."""
 
-        With ``diagnostics`` the result carries
-        :class:`~rhc_toolbox.solvers.base.SolveDiagnostics`: IPOPT's objective (the
-        smooth tracking cost it minimises) at iterations 0..n from the solver's stats
-        (``iterations`` → ``obj``; empty when IPOPT was not called) and the clearance of
-        the returned plan.
-        """
-        start = time.perf_counter()
-        problem = self.problem
-        p = problem.pack(params)
-        x0 = problem.clip(np.asarray(warm_start, dtype=float)) if warm_start is not None else None
-        if x0 is None or not np.isfinite(x0).all():
-            x0 = problem.terminal_plan(params)  # finite by construction
-        args: dict[str, ca.DM] = {
-            "x0": ca.DM(x0),
-            "p": ca.DM(p),
-            "lbx": ca.DM(problem.lower),
-            "ubx": ca.DM(problem.upper),
-            "lbg": ca.DM(self._lbg),
-            "ubg": ca.DM(self._ubg),
-        }
-        duals = self._duals.get(np.asarray(x0, dtype=float).tobytes())
-        if self.options.warm_start_duals and duals is not None:
-            args.update({"lam_x0": ca.DM(duals[0]), "lam_g0": ca.DM(duals[1])})
-            self.dual_warm_starts += 1
-        self._last_history, self._keep_history = np.zeros(0), diagnostics
-        if np.isfinite(p).all():
-            status, iterations, evaluations, z = self._run(args)
-        else:  # IPOPT would only report NaNs from deep inside; say it here, do not call it
-            status, iterations, evaluations, z = SolveStatus.NUMERICAL_ERROR, 0, 0, x0
-        if not np.isfinite(z).all():
-            status = SolveStatus.NUMERICAL_ERROR if status.ok else status
-            z = x0
-        z = problem.clip(z)
-        cost = problem.evaluate_cost(z, p)
-        if status.ok and not np.isfinite(cost):
-            status = SolveStatus.NUMERICAL_ERROR
-        wall = time.perf_counter() - start
-        return SolveResult(
-            inputs=problem.split(z),
-            cost=cost,
-            status=status,
-            iterations=iterations,
-            evaluations=evaluations,
-            wall_time_s=wall,
-            diagnostics=(
-                SolveDiagnostics.of_plan(problem, z, p, self._last_history) if diagnostics else None
-            ),
-        )
+    name = "ipopt-ms"
+    transcription = "multiple"

@@ -34,7 +34,9 @@ def test_result_contract(backend: solvers.Solver, problem: RHCProblem, close: bo
     if backend.name in SWARMS or not close:
         assert result.status.ok
     else:  # the others sit on the vehicle: the hard collision constraints cannot hold
-        assert result.status is solvers.SolveStatus.INFEASIBLE
+        assert not result.status.ok  # no gradient backend may claim a plan
+        if backend.name.startswith("ipopt") or backend.name == "uno":  # they can tell
+            assert result.status is solvers.SolveStatus.INFEASIBLE
     if backend.name in SWARMS:
         assert result.iterations == SMALL["generations"]
         assert result.evaluations >= SMALL["particles"] * SMALL["generations"]

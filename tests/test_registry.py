@@ -19,13 +19,18 @@ import pytest
 from rhc_toolbox import compare_solvers, load_scenario, simulate, solvers
 from rhc_toolbox.cli import main
 from rhc_toolbox.config import registry
-from rhc_toolbox.config.options import LINEAR_SOLVERS, SWARM_OBJECTIVES
+from rhc_toolbox.config.options import HESSIANS, LINEAR_SOLVERS, QP_SOLVERS, SWARM_OBJECTIVES
 from rhc_toolbox.errors import ScenarioError
 
 NO_ALTERNATIVE = {"linear_solver"}
 """Keys with no other value that works here: CasADi's wheels ship only MUMPS."""
 
-CHOICES = {"terminal_region": ("off", "soft", "hard"), "objective": SWARM_OBJECTIVES}
+CHOICES = {
+    "terminal_region": ("off", "soft", "hard"),
+    "objective": SWARM_OBJECTIVES,
+    "qpsol": QP_SOLVERS,
+    "hessian": HESSIANS,
+}
 """The allowed values of each string option."""
 
 
@@ -109,13 +114,17 @@ def test_compare_solvers_cli_builds_ipopt_with_max_iter(tmp_path: Path) -> None:
     assert options["ipopt"]["max_iter"] == 50
 
 
+GRADIENT = {"ipopt", "ipopt-ms", "sqp", "fatrop", "uno"}
+"""The deterministic backends: CasADi's NLP solvers."""
+
+
 def test_make_and_lookup_read_the_registry() -> None:
     assert solvers.available() == BACKENDS
     with pytest.raises(ScenarioError, match="available: " + ", ".join(BACKENDS)):
         solvers.spec("nope")
     for spec in registry.BACKENDS:
         assert spec.description and callable(spec.load())
-        assert spec.stochastic == (spec.name != "ipopt")
+        assert spec.stochastic == (spec.name not in GRADIENT)
 
 
 def test_a_typo_in_the_solver_table_is_an_error() -> None:

@@ -15,6 +15,7 @@ with ``related`` (see :func:`rhc_toolbox.config.scenario.parse_named_table`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -84,6 +85,50 @@ def check_budget(objective: str, particles: int, generations: int) -> None:
         1 <= generations <= MAX_GENERATIONS,
         "generations",
         f"must be an integer in 1..{MAX_GENERATIONS} (got {generations})",
+    )
+
+
+class NLPOptionsLike(Protocol):
+    """What :func:`check_nlp` reads of a gradient backend's options."""
+
+    @property
+    def max_iter(self) -> int: ...
+    @property
+    def tol(self) -> float: ...
+    @property
+    def terminal_region(self) -> str: ...
+    @property
+    def terminal_weight(self) -> float: ...
+    @property
+    def collision_margin(self) -> float: ...
+
+
+def check_nlp(options: NLPOptionsLike) -> None:
+    """The checks every gradient backend makes of the options they share (iteration
+    limit, tolerance, a time limit where it has one, the terminal region of Eq. 22 and
+    the collision margin), each a one-line error naming the field."""
+    check(
+        1 <= options.max_iter <= MAX_IPOPT_ITERATIONS,
+        "max_iter",
+        f"must be an integer in 1..{MAX_IPOPT_ITERATIONS} (got {options.max_iter})",
+    )
+    check(options.tol > 0, "tol", f"must be > 0 (got {options.tol})")
+    limit = getattr(options, "max_cpu_time", 1.0)
+    check(limit > 0, "max_cpu_time", f"must be > 0 s (got {limit})")
+    check(
+        options.terminal_region in ("off", "soft", "hard"),
+        "terminal_region",
+        f"must be 'off', 'soft' or 'hard' (got {options.terminal_region!r})",
+    )
+    check(
+        0 <= options.collision_margin <= 1,
+        "collision_margin",
+        f"must be in [0, 1] m (got {options.collision_margin})",
+    )
+    check(
+        options.terminal_weight >= 0,
+        "terminal_weight",
+        f"must be ≥ 0 (got {options.terminal_weight})",
     )
 
 
@@ -453,13 +498,7 @@ class IpoptOptions:
     warm_start_duals: bool = True
 
     def __post_init__(self) -> None:
-        check(
-            1 <= self.max_iter <= MAX_IPOPT_ITERATIONS,
-            "max_iter",
-            f"must be an integer in 1..{MAX_IPOPT_ITERATIONS} (got {self.max_iter})",
-        )
-        check(self.tol > 0, "tol", f"must be > 0 (got {self.tol})")
-        check(self.max_cpu_time > 0, "max_cpu_time", f"must be > 0 s (got {self.max_cpu_time})")
+        check_nlp(self)
         check(
             0 <= self.print_level <= 12, "print_level", f"must be in 0..12 (got {self.print_level})"
         )
@@ -468,21 +507,108 @@ class IpoptOptions:
             "linear_solver",
             f"must be one of {', '.join(LINEAR_SOLVERS)} (got {self.linear_solver!r})",
         )
+
+
+QP_SOLVERS = ("qpoases", "qrqp")
+"""QP solvers of CasADi's wheel that ``sqp`` may use (both ship with casadi 3.8)."""
+HESSIANS = ("exact", "limited-memory")
+
+
+@dataclass(frozen=True)
+class SQPOptions:
+    """Options of the ``sqp`` backend: CasADi's ``sqpmethod`` (line-search SQP) on the
+    single-shooting NLP of ``ipopt`` (beyond the paper; issue 23).
+
+    Attributes
+    ----------
+    max_iter, tol, max_cpu_time
+        SQP iterations, the primal and dual tolerances (``tol_pr``, ``tol_du``) and a
+        time limit per solve (s), enforced between iterations (sqpmethod has none of its
+        own; the iteration callback stops it, status ``time_limit``).
+    qpsol
+        The QP solver of each iteration: ``qpoases`` (default) or ``qrqp``. Measured on
+        20 paper snapshots, qrqp on the exact, indefinite Hessian ends 11 of 20 solves
+        with a too-small step and takes a median 144 ms; qpOASES solves all 20 in a
+        median 0.4 ms, to IPOPT's optimum.
+    hessian
+        ``exact`` (the Lagrangian's Hessian) or ``limited-memory`` (BFGS).
+    terminal_region, terminal_weight, collision_margin
+        As for ``ipopt``.
+    """
+
+    max_iter: int = 100
+    tol: float = 1e-6
+    max_cpu_time: float = 0.2
+    qpsol: str = "qpoases"
+    hessian: str = "exact"
+    terminal_region: str = "off"
+    terminal_weight: float = 10.0
+    collision_margin: float = 1e-3
+
+    def __post_init__(self) -> None:
+        check_nlp(self)
         check(
-            self.terminal_region in ("off", "soft", "hard"),
-            "terminal_region",
-            f"must be 'off', 'soft' or 'hard' (got {self.terminal_region!r})",
+            self.qpsol in QP_SOLVERS,
+            "qpsol",
+            f"must be one of {', '.join(QP_SOLVERS)} (got {self.qpsol!r})",
         )
         check(
-            0 <= self.collision_margin <= 1,
-            "collision_margin",
-            f"must be in [0, 1] m (got {self.collision_margin})",
+            self.hessian in HESSIANS,
+            "hessian",
+            f"must be one of {', '.join(HESSIANS)} (got {self.hessian!r})",
         )
-        check(
-            self.terminal_weight >= 0,
-            "terminal_weight",
-            f"must be ≥ 0 (got {self.terminal_weight})",
-        )
+
+
+@dataclass(frozen=True)
+class FatropOptions:
+    """Options of the ``fatrop`` backend: the structure-exploiting interior point of
+    CasADi's fatrop plugin on the multiple-shooting NLP (beyond the paper; issue 23).
+
+    fatrop has no time limit, so none is declared: a time budget becomes an iteration
+    limit (``compare-solvers --budget time=MS``).
+
+    Attributes
+    ----------
+    max_iter, tol
+        fatrop's iteration limit and tolerance.
+    terminal_region, terminal_weight, collision_margin
+        As for ``ipopt``.
+    """
+
+    max_iter: int = 100
+    tol: float = 1e-6
+    terminal_region: str = "off"
+    terminal_weight: float = 10.0
+    collision_margin: float = 1e-3
+
+    def __post_init__(self) -> None:
+        check_nlp(self)
+
+
+@dataclass(frozen=True)
+class UnoOptions:
+    """Options of the ``uno`` backend: CasADi's Uno plugin (a unified SQP / interior
+    point framework; its default preset) on the single-shooting NLP (beyond the paper;
+    issue 23).
+
+    Attributes
+    ----------
+    max_iter, tol, max_cpu_time
+        Uno's ``max_iterations``, its primal and dual tolerances and its
+        ``time_limit`` (s).
+    terminal_region, terminal_weight, collision_margin
+        As for ``ipopt``.
+    """
+
+    max_iter: int = 100
+    tol: float = 1e-6
+    max_cpu_time: float = 0.2
+    terminal_region: str = "off"
+    terminal_weight: float = 10.0
+    collision_margin: float = 1e-3
+
+    def __post_init__(self) -> None:
+        check_nlp(self)
 
 
 @dataclass(frozen=True)

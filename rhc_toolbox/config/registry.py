@@ -22,6 +22,7 @@ from typing import Any
 from rhc_toolbox.config.convert import from_mapping
 from rhc_toolbox.config.options import (
     CEMOptions,
+    FatropOptions,
     IpoptOptions,
     KalmanOptions,
     MPPIOptions,
@@ -31,7 +32,9 @@ from rhc_toolbox.config.options import (
     RHPSOOptions,
     SafePSOOptions,
     SMCPSOOptions,
+    SQPOptions,
     TruthOptions,
+    UnoOptions,
 )
 from rhc_toolbox.errors import ScenarioError
 
@@ -130,6 +133,34 @@ BACKENDS: tuple[Spec, ...] = (
         "rhc_toolbox.solvers.ipopt:IpoptSolver",
         False,
         "gradient reference: casadi.nlpsol('ipopt'), collisions as smooth constraints",
+    ),
+    Spec(
+        "ipopt-ms",
+        IpoptOptions,
+        "rhc_toolbox.solvers.ipopt:MultipleShootingIpoptSolver",
+        False,
+        "beyond the paper: ipopt on the multiple-shooting transcription (poses as variables)",
+    ),
+    Spec(
+        "sqp",
+        SQPOptions,
+        "rhc_toolbox.solvers.sqp:SQPSolver",
+        False,
+        "beyond the paper: casadi.nlpsol('sqpmethod'), qpOASES (or qrqp) QPs",
+    ),
+    Spec(
+        "fatrop",
+        FatropOptions,
+        "rhc_toolbox.solvers.fatrop:FatropSolver",
+        False,
+        "beyond the paper: fatrop (structure-exploiting interior point), multiple shooting",
+    ),
+    Spec(
+        "uno",
+        UnoOptions,
+        "rhc_toolbox.solvers.uno:UnoSolver",
+        False,
+        "beyond the paper: casadi.nlpsol('uno'), Uno's default preset",
     ),
 )
 """The registered RHC backends, in the order they are listed and compared."""

@@ -18,7 +18,9 @@ rollout over M Euler steps and the cost terms of Eq. 10 as separate
 - ``tracking_and_count``: (tracking_cost, collision_count) from one rollout (the swarms'
   objective with ``objective = "tracking"``, the paper's conventional PSO);
 - ``collision_margins``: |p^m − o_i^m|² − d_safe² for m = 1..M (smooth, for IPOPT);
-- ``terminal_residuals``: [y_e^M, x_e^M] of the terminal region Ω (Eq. 22).
+- ``terminal_residuals``: [y_e^M, x_e^M] of the terminal region Ω (Eq. 22);
+- ``poses``: the tracking cost, margins and terminal residuals on *free* poses (for a
+  multiple-shooting transcription), from the same code as the rest.
 
 ``z`` is the decision vector of Eq. 17, ``[u_0..u_{M−1}, ω_0..ω_{M−1}]``; ``p`` packs a
 :class:`ProblemParameters`. Backends get everything from this object; it knows no
@@ -147,6 +149,28 @@ class ProblemSymbols:
         """Broadcast position (2 × 1) of other vehicle ``i`` at step ``m``."""
         M = len(self.etas) - 1
         return self.others[:, i * (M + 1) + m]
+
+
+@dataclass(frozen=True)
+class PoseFunctions:
+    """Eq. 10's terms as Functions of free poses ``eta`` (3 × (M+1), column m is η^m),
+    inputs ``z`` and parameters ``p``: what a multiple-shooting transcription needs.
+    At the rollout's poses each equals the problem's Function of the same name without
+    the ``_poses`` suffix.
+
+    Attributes
+    ----------
+    tracking_cost
+        (γ/2)|η_e^M|² + Σ_m δt(η_e^mᵀQη_e^m + u_e^mᵀRu_e^m) on the given poses.
+    collision_margins
+        |p^m − o_i^m|² − d_safe² for m = 1..M (m-major), p^m from the given poses.
+    terminal_residuals
+        [y_e^M, x_e^M] on the given poses.
+    """
+
+    tracking_cost: ca.Function
+    collision_margins: ca.Function
+    terminal_residuals: ca.Function
 
 
 class RHCProblem:
@@ -288,18 +312,19 @@ class RHCProblem:
         others = ca.reshape(others, 2, n_o * (M + 1))
         return eta0, eta_d, u_d, omega_d, current, others
 
-    def _build(self) -> None:
+    def _terms(
+        self, etas: list[ca.SX], z: ca.SX, p: ca.SX
+    ) -> tuple[ca.SX, list[ca.SX], list[ca.SX], list[ca.SX], list[ca.SX]]:
+        """The terms of Eq. 10 on poses η^0..η^M (expressions), for inputs ``z``:
+        (tracking cost, body-frame errors, input errors, indicators h^m, margins).
+
+        Written once: on the rollout's poses (single shooting, every Function below) and
+        on free pose symbols (the multiple-shooting Functions of :attr:`poses`)."""
         s = self.settings
         M, n_o, dt = s.horizon, s.n_others, s.dt
-        z = ca.SX.sym("z", self.n_z)
-        p = ca.SX.sym("p", self.n_p)
-        eta0, eta_d, u_d, omega_d, current, others = self._unpack(p)
+        _, eta_d, u_d, omega_d, current, others = self._unpack(p)
         Q = ca.diag(ca.DM(s.Q))
         R = ca.diag(ca.DM(s.R))
-
-        etas = [eta0]
-        for m in range(M):
-            etas.append(model.euler_step(etas[-1], ca.vertcat(z[m], z[M + m]), current, dt))
         errors = [model.body_error(etas[m], eta_d[:, m]) for m in range(M + 1)]
         running = 0
         input_errors = []
@@ -319,6 +344,19 @@ class RHCProblem:
             close = ca.if_else(ca.mmin(ca.vertcat(*dist2)) < d2, 1, 0) if dist2 else ca.SX(0)
             indicator.append(close)
             margins.extend(d - d2 for d in dist2)
+        return tracking, errors, input_errors, indicator, margins
+
+    def _build(self) -> None:
+        s = self.settings
+        M, dt = s.horizon, s.dt
+        z = ca.SX.sym("z", self.n_z)
+        p = ca.SX.sym("p", self.n_p)
+        eta0, eta_d, u_d, omega_d, current, others = self._unpack(p)
+
+        etas = [eta0]
+        for m in range(M):
+            etas.append(model.euler_step(etas[-1], ca.vertcat(z[m], z[M + m]), current, dt))
+        tracking, errors, input_errors, indicator, margins = self._terms(etas, z, p)
         h = ca.vertcat(*indicator)
         count = ca.sum1(h)
         cost = tracking + dt * s.collision_penalty * count
@@ -352,6 +390,24 @@ class RHCProblem:
         )
         self.terminal_residuals = ca.Function(
             "terminal_residuals", args, [ca.vertcat(errors[M][1], errors[M][0])], names, ["r"]
+        )
+
+    @functools.cached_property
+    def poses(self) -> PoseFunctions:
+        """The cost terms on free poses, for a multiple-shooting transcription (built on
+        first use from the same :meth:`_terms` as the single-shooting Functions)."""
+        M = self.horizon
+        X = ca.SX.sym("eta", 3, M + 1)
+        z, p = self.symbols.z, self.symbols.p
+        etas = [X[:, m] for m in range(M + 1)]
+        tracking, errors, _, _, margins = self._terms(etas, z, p)
+        args, names = [X, z, p], ["eta", "z", "p"]
+        g = ca.vertcat(*margins) if margins else ca.SX(0, 1)
+        residual = ca.vertcat(errors[M][1], errors[M][0])
+        return PoseFunctions(
+            ca.Function("tracking_cost_poses", args, [tracking], names, ["J"], {"cse": True}),
+            ca.Function("collision_margins_poses", args, [g], names, ["g"]),
+            ca.Function("terminal_residuals_poses", args, [residual], names, ["r"]),
         )
 
     # -- numerical helpers ----------------------------------------------------------

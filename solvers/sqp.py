@@ -1,0 +1,54 @@
+"""``sqp``: CasADi's line-search SQP method (``nlpsol('sqpmethod')``) on the
+single-shooting NLP that ``ipopt`` solves (beyond the paper; issue 23).
+
+Each iteration solves a QP (``qpsol``, qpOASES by default) on the exact Hessian of the
+Lagrangian or a limited-memory BFGS approximation. sqpmethod has no time limit; the
+frame's iteration callback stops it once ``max_cpu_time`` has passed (status
+``time_limit``) and records its objective per iteration for the diagnostics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from rhc_toolbox.config.options import SQPOptions
+from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.solvers.base import SolveStatus
+from rhc_toolbox.solvers.nlp import NLPBackend
+
+QP_QUIET: Mapping[str, Mapping[str, Any]] = {
+    "qpoases": {"printLevel": "none", "error_on_fail": False},
+    "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False},
+}
+"""Options that keep each QP solver silent and let the SQP method handle its failures."""
+
+
+class SQPSolver(NLPBackend):
+    """sqpmethod with a QP solver of CasADi's wheel (see the module doc)."""
+
+    name = "sqp"
+    plugin = "sqpmethod"
+    RECORD_ITERATIONS = True
+    STATUS: Mapping[str, SolveStatus] = {
+        "Solve_Succeeded": SolveStatus.SUCCESS,
+        "Maximum_Iterations_Exceeded": SolveStatus.MAX_ITERATIONS,
+        "User_Requested_Stop": SolveStatus.TIME_LIMIT,
+    }
+
+    def __init__(self, problem: RHCProblem, options: SQPOptions | None = None) -> None:
+        super().__init__(problem, options or SQPOptions())
+
+    def plugin_options(self) -> dict[str, Any]:
+        o = self.options
+        return {
+            "qpsol": o.qpsol,
+            "qpsol_options": dict(QP_QUIET[o.qpsol]),
+            "hessian_approximation": o.hessian,
+            "max_iter": o.max_iter,
+            "tol_pr": o.tol,
+            "tol_du": o.tol,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+        }
