@@ -9,6 +9,8 @@ white, or with ``colored_noise`` = β coloured over the horizon with power spect
 share of the previous elites in place of as many samples, scores them, takes the best
 ``elite_fraction`` as elites and refits μ and σ to them with ``smoothing`` α:
 μ ← α μ + (1 − α) mean(elites), σ likewise with their standard deviation.
+Compiled, the loop runs in C (``sampling_driver.c``); coloured noise is then drawn here
+(it needs an FFT) and handed to it, white noise is drawn in C.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class CEMSolver(SamplingBackend):
     """CEM / iCEM on the swarms' compiled objective (see the module doc)."""
 
     name = "cem"
+    METHOD = 1
 
     def __init__(self, problem: RHCProblem, options: CEMOptions | None = None) -> None:
         opts = options or CEMOptions()
@@ -50,23 +53,34 @@ class CEMSolver(SamplingBackend):
         self.cem_options = opts
         self._elites = max(1, round(opts.elite_fraction * opts.particles))
 
+    def sigma0(self) -> FloatArray:
+        sigma: FloatArray = self.cem_options.noise * (self.problem.upper - self.problem.lower)
+        return sigma
+
+    def c_parameters(self) -> tuple[float, int, float, int]:
+        o = self.cem_options
+        return 0.0, self._elites, o.smoothing, round(o.keep_elites * self._elites)
+
+    def drawn_in_c(self) -> bool:
+        return self.cem_options.colored_noise == 0  # coloured noise is drawn in numpy (FFT)
+
+    def unit_noise(self, rng: np.random.Generator) -> FloatArray:
+        o, M = self.cem_options, self.problem.horizon
+        return np.concatenate(
+            [colored_noise(o.colored_noise, (o.particles, M), rng) for _ in range(2)], axis=1
+        )  # [u_0..u_{M−1}, ω_0..ω_{M−1}]: each input coloured over its own steps
+
     def start(self, nominal: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        problem = self.problem
-        sigma = self.cem_options.noise * (problem.upper - problem.lower)
-        return nominal, sigma, np.zeros((0, problem.n_z))
+        return nominal, self.sigma0(), np.zeros((0, self.problem.n_z))
 
     def mean(self, state: Any) -> FloatArray:
         return np.asarray(state[0])
 
     def iterate(
-        self, state: Any, p: FloatArray, rng: np.random.Generator
+        self, state: Any, p: FloatArray, noise: FloatArray
     ) -> tuple[Any, FloatArray, FloatArray]:
         problem, o = self.problem, self.cem_options
         mu, sigma, kept = state
-        M = problem.horizon
-        noise = np.concatenate(
-            [colored_noise(o.colored_noise, (o.particles, M), rng) for _ in range(2)], axis=1
-        )  # [u_0..u_{M−1}, ω_0..ω_{M−1}]: each input coloured over its own steps
         samples = np.clip(mu + sigma * noise, problem.lower, problem.upper)
         n_keep = min(kept.shape[0], round(o.keep_elites * self._elites))
         if n_keep:

@@ -1,13 +1,12 @@
 """MPPI: model predictive path integral control (Williams et al. 2017), on the one
 problem (beyond the paper; issue 23).
 
-In the frame of :mod:`rhc_toolbox.solvers.sampling`, one iteration samples
-``particles`` Gaussian perturbations ε of the nominal U (standard deviation ``noise`` ×
-each input's range), clips U + ε to Eq. 12b–c, scores them, weighs them by
-w ∝ exp(−(J − J_min)/λ) with λ = ``temperature`` × the standard deviation of the
-iteration's costs (scale-free), and moves U to the weighted mean of the clipped samples.
-The loop runs in Python around one compiled evaluation per iteration, so a solve costs
-several times a swarm's (the issue's ≤ 1.2× needs the loop in C, not done yet).
+In the frame of :mod:`rhc_toolbox.solvers.sampling`, one iteration perturbs the nominal
+U by Gaussian noise ε (standard deviation ``noise`` × each input's range), clips U + ε
+to Eq. 12b–c, scores the samples, weighs them by w ∝ exp(−(J − J_min)/λ) with
+λ = ``temperature`` × the standard deviation of the iteration's finite costs
+(scale-free; 1 when they are all equal) and moves U to the weighted mean of the clipped
+samples (clipped again). Compiled, the loop runs in C (``sampling_driver.c``).
 """
 
 from __future__ import annotations
@@ -26,12 +25,19 @@ class MPPISolver(SamplingBackend):
     """MPPI on the swarms' compiled objective (see the module doc)."""
 
     name = "mppi"
+    METHOD = 0
 
     def __init__(self, problem: RHCProblem, options: MPPIOptions | None = None) -> None:
         opts = options or MPPIOptions()
         super().__init__(problem, opts)
         self.mppi_options = opts
-        self._sigma = opts.noise * (problem.upper - problem.lower)
+        self._sigma: FloatArray = opts.noise * (problem.upper - problem.lower)
+
+    def sigma0(self) -> FloatArray:
+        return self._sigma
+
+    def c_parameters(self) -> tuple[float, int, float, int]:
+        return self.mppi_options.temperature, 0, 0.0, 0
 
     def start(self, nominal: FloatArray) -> FloatArray:
         return nominal
@@ -40,11 +46,10 @@ class MPPISolver(SamplingBackend):
         return np.asarray(state)
 
     def iterate(
-        self, state: Any, p: FloatArray, rng: np.random.Generator
+        self, state: Any, p: FloatArray, noise: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         problem, o = self.problem, self.mppi_options
-        noise = self._sigma * rng.standard_normal((o.particles, problem.n_z))
-        samples = np.clip(state + noise, problem.lower, problem.upper)
+        samples = np.clip(state + self._sigma * noise, problem.lower, problem.upper)
         costs = self.costs(samples, p)
         finite = np.isfinite(costs)
         if not finite.any():

@@ -27,7 +27,7 @@ import os
 import sys
 import time
 from collections import OrderedDict
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import casadi as ca
@@ -75,7 +75,7 @@ def quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
-class IterationRecorder(ca.Callback):  # type: ignore[misc]
+class IterationRecorder(ca.Callback):
     """An ``iteration_callback``: records the objective after every iteration and stops
     the solve (returns 1) once ``deadline`` (``time.perf_counter()`` s) has passed."""
 
@@ -103,7 +103,7 @@ class IterationRecorder(ca.Callback):  # type: ignore[misc]
         n = self._sizes.get(str(ca.nlpsol_out(i)), 0)
         return ca.Sparsity.dense(n, 1) if n else ca.Sparsity(0, 0)
 
-    def eval(self, arg: list[ca.DM]) -> list[int]:
+    def eval(self, arg: Sequence[ca.DM]) -> list[int]:
         self.objective.append(float(arg[ca.nlpsol_out().index("f")]))
         self.stopped = time.perf_counter() > self.deadline
         return [int(self.stopped)]
@@ -199,7 +199,9 @@ class NLPBackend:
             return int(inner["eval_obj_count"])
         return iterations + 1
 
-    def _history(self, stats: Mapping[str, Any], x0: FloatArray, x: FloatArray, p: FloatArray) -> FloatArray:  # fmt: skip
+    def _history(
+        self, stats: Mapping[str, Any], x0: FloatArray, x: FloatArray, p: FloatArray
+    ) -> FloatArray:
         """The objective per iteration (see the module doc)."""
         if self._recorder is not None:
             start = float(self._objective(x0, p))

@@ -19,7 +19,12 @@ from rhc_toolbox.solvers.nlp import NLPBackend
 
 QP_QUIET: Mapping[str, Mapping[str, Any]] = {
     "qpoases": {"printLevel": "none", "error_on_fail": False},
-    "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False},
+    "qrqp": {
+        "print_iter": False,
+        "print_header": False,
+        "print_info": False,
+        "error_on_fail": False,
+    },
 }
 """Options that keep each QP solver silent and let the SQP method handle its failures."""
 

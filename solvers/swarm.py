@@ -463,7 +463,9 @@ def function_sizes(function: ca.Function, prefix: str) -> list[str]:
     return lines
 
 
-def _driver_source(functions: SwarmFunctions) -> str:
+def _driver_source(functions: SwarmFunctions, drivers: Sequence[str] = ("swarm_driver.c",)) -> str:
+    """The C appended to the generated functions: their sizes and names as defines, then
+    the ``drivers`` (C files shipped in :mod:`rhc_toolbox.solvers`), in order."""
     cost = functions.cost
     defines = [
         status_defines(),
@@ -485,8 +487,8 @@ def _driver_source(functions: SwarmFunctions) -> str:
         defines.append(f"#define RHC_SMC {functions.initialise.name()}")
         defines.append(f"#define RHC_SMC_OUT {functions.initialise.nnz_out(0)}")
         defines += function_sizes(functions.initialise, "RHC_SMC_SIZES")
-    driver = resources.files("rhc_toolbox.solvers").joinpath("swarm_driver.c").read_text("utf-8")
-    return "\n".join([*defines, driver])
+    root = resources.files("rhc_toolbox.solvers")
+    return "\n".join([*defines, *(root.joinpath(name).read_text("utf-8") for name in drivers)])
 
 
 class SwarmBackend:
@@ -503,6 +505,8 @@ class SwarmBackend:
 
     name = "swarm"
     use_repair = True
+    DRIVERS: tuple[str, ...] = ("swarm_driver.c",)
+    """The C loops compiled with the backend's functions (:func:`_driver_source`)."""
 
     def __init__(self, problem: RHCProblem, options: PSOOptions, functions: SwarmFunctions) -> None:
         self.problem = problem
@@ -519,7 +523,7 @@ class SwarmBackend:
             compile_library(
                 [*own, *(map_particles(f, k) for f, k in batches)],
                 f"rhc_{self.name.replace('-', '_')}",
-                _driver_source(functions),
+                _driver_source(functions, self.DRIVERS),
                 what=f"the {self.name} solver (horizon {problem.horizon}, "
                 f"{problem.settings.n_others} other vehicles, {n} particles)",
             )

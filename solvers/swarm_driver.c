@@ -93,11 +93,15 @@ static uint64_t rhc_splitmix(uint64_t* x) {
 
 static uint64_t rhc_rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
 
-static double rhc_uniform(rhc_rng* r) { /* xoshiro256**, 53-bit uniform in [0, 1) */
+static uint64_t rhc_next(rhc_rng* r) { /* xoshiro256**: the next 64 random bits */
   uint64_t* s = r->s;
   uint64_t out = rhc_rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
   s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3]; s[2] ^= t; s[3] = rhc_rotl(s[3], 45);
-  return (double)(out >> 11) * 0x1.0p-53;
+  return out;
+}
+
+static double rhc_uniform(rhc_rng* r) { /* 53-bit uniform in [0, 1) */
+  return (double)(rhc_next(r) >> 11) * 0x1.0p-53;
 }
 
 static void rhc_seed(rhc_rng* r, unsigned long long seed) {

@@ -184,11 +184,15 @@ def test_histories_start_at_the_warm_start_and_end_at_the_answer(
     history = result.diagnostics.history
     p = problem.pack(params)
     assert history.size >= 2
-    assert history[0] == pytest.approx(float(problem.tracking_cost(problem.terminal_plan(params), p)))
+    assert history[0] == pytest.approx(
+        float(problem.tracking_cost(problem.terminal_plan(params), p))
+    )
     assert history[-1] == pytest.approx(float(problem.tracking_cost(result.z, p)), rel=1e-6)
 
 
-def test_building_sqp_prints_nothing(problem: RHCProblem, capfd: pytest.CaptureFixture[str]) -> None:
+def test_building_sqp_prints_nothing(
+    problem: RHCProblem, capfd: pytest.CaptureFixture[str]
+) -> None:
     solvers.make("sqp", problem).solve(straight_params(problem))
     out, _ = capfd.readouterr()
     assert "qpOASES" not in out and out == ""

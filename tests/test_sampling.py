@@ -4,13 +4,17 @@ shared contract covers them through the registry (tests/test_contract.py)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from scipy import stats
 
 from rhc_toolbox import ScenarioError, load_scenario, solvers
 from rhc_toolbox.config.options import CEMOptions, MPPIOptions
-from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.cem import colored_noise
+from rhc_toolbox.solvers.sampling import SamplingBackend
 from tests.helpers import straight_params
 
 SAMPLERS = {
@@ -96,3 +100,86 @@ def test_bad_sampling_options_are_refused_naming_the_field(
 ) -> None:
     with pytest.raises(ScenarioError, match=message):
         options(**{key: value})
+
+
+def parked_params(problem: RHCProblem) -> ProblemParameters:
+    """A neighbour parked by the straight path's end: the one cost is not smooth."""
+    params = straight_params(problem)
+    others = params.others.copy()
+    others[0] = [2.5, 0.3]
+    return dataclasses.replace(params, others=others)
+
+
+@pytest.mark.parametrize("profile", SAMPLERS)
+@pytest.mark.parametrize("warm", [False, True])
+def test_the_c_loop_is_the_numpy_loop_given_the_same_normals(
+    problem: RHCProblem, profile: str, warm: bool
+) -> None:
+    """rhc_sample_run against SamplingBackend.search, operation for operation: the same
+    plan, search objective and history from the same unit normals (up to the order of
+    the weighted sums), here with a collision term in the cost."""
+    name = "mppi" if profile == "mppi" else "cem"
+    backend = solvers.make(name, problem, particles=12, generations=9, **SAMPLERS[profile])
+    assert isinstance(backend, SamplingBackend) and backend.compiled
+    params = parked_params(problem)
+    p = problem.pack(params)
+    rng = np.random.default_rng(4)
+    nominal = problem.terminal_plan(params)
+    if warm:
+        nominal = problem.clip(nominal + 0.3 * rng.standard_normal(nominal.size))
+    noise = np.stack([backend.unit_noise(rng) for _ in range(9)])
+    draws = iter(noise)
+    best, cost, history = backend.search(nominal, p, lambda: next(draws), diagnostics=True)
+    c_best, c_cost, c_history = backend.compiled_search(nominal, p, 0, noise, diagnostics=True)
+    np.testing.assert_allclose(c_best, best, rtol=0, atol=1e-12)
+    assert c_cost == pytest.approx(cost, rel=1e-12, abs=1e-12)
+    assert c_history is not None and history is not None
+    np.testing.assert_allclose(c_history, history, rtol=1e-12, atol=1e-12)
+    assert np.all(np.diff(history) <= 0)  # the best so far never rises
+
+
+def test_the_c_loops_normals_are_standard_normal(problem: RHCProblem) -> None:
+    """The Ziggurat's draws: mean 0, variance 1, no skew or excess kurtosis, the tail
+    beyond its base layer (r ≈ 3.44) as often as a normal's, and a Kolmogorov–Smirnov
+    test that does not reject; different seeds, different draws."""
+    backend = solvers.make("mppi", problem)
+    assert isinstance(backend, SamplingBackend)
+    x = backend.compiled_normals(3, 400_000)
+    se = 1 / np.sqrt(x.size)
+    assert abs(x.mean()) < 5 * se
+    assert abs(x.var() - 1) < 5 * np.sqrt(2) * se
+    assert abs(stats.skew(x)) < 5 * np.sqrt(6) * se
+    assert abs(stats.kurtosis(x)) < 5 * np.sqrt(24) * se
+    for a in (1.0, 2.0, 3.0, 3.442619855899):
+        expected = 2 * stats.norm.sf(a)
+        assert abs((np.abs(x) > a).mean() - expected) < 5 * np.sqrt(expected / x.size)
+    assert stats.kstest(x, "norm").pvalue > 1e-3
+    assert not np.array_equal(x[:100], backend.compiled_normals(4, 100))
+    np.testing.assert_array_equal(x[:100], backend.compiled_normals(3, 100))
+
+
+def test_the_c_loop_refuses_normals_of_the_wrong_shape(problem: RHCProblem) -> None:
+    backend = solvers.make("cem", problem, particles=8, generations=3)
+    assert isinstance(backend, SamplingBackend)
+    params = straight_params(problem)
+    p, nominal = problem.pack(params), problem.terminal_plan(params)
+    with pytest.raises(ValueError, match="noise"):
+        backend.compiled_search(nominal, p, 0, np.zeros((2, 8, problem.n_z)))
+    with pytest.raises(ValueError, match="p"):
+        backend.compiled_search(nominal, p[:-1], 0)
+
+
+@pytest.mark.parametrize("name", ["mppi", "cem"])
+def test_compiled_and_numpy_solves_find_plans_of_equal_quality(
+    problem: RHCProblem, name: str
+) -> None:
+    """Different random streams (C's and numpy's), the same method: over 8 seeds the
+    median costs agree within 10 % on the smooth problem."""
+    params = straight_params(problem)
+    costs = {}
+    for compiled in (True, False):
+        backend = solvers.make(name, problem, compiled=compiled)
+        costs[compiled] = np.median(
+            [backend.solve(params, None, np.random.default_rng(s)).cost for s in range(8)]
+        )
+    assert costs[True] == pytest.approx(costs[False], rel=0.1)

@@ -375,8 +375,10 @@ class MPPIOptions:
         Start from the shifted previous plan instead of the terminal controller of
         Eq. 19 held over the horizon.
     compiled
-        Evaluate the samples with the swarms' compiled lane code (else the CasADi
-        virtual machine).
+        Run the whole loop in compiled C (``sampling_driver.c``: the samples scored
+        by the swarms' lane code, its normals drawn by a Ziggurat from a stream seeded
+        by the caller's generator); else the same loop in numpy on the CasADi virtual
+        machine.
     objective
         ``"shared"`` (the one cost) or ``"tracking"`` (its tracking part), as for the
         swarms.

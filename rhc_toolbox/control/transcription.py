@@ -208,4 +208,3 @@ def transcribe(
         shift_x=_shift(x_labels),
         shift_g=_shift(g_labels) if g_labels else np.zeros(0, dtype=np.int64),
     )
-
