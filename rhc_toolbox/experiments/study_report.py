@@ -14,7 +14,8 @@ the figures' titles say so too.
 Reports by kind: ``table`` (Table 1, ablations, estimators), ``timeseries`` (Fig. 8:
 mean e(t) with a 10–90 % band over runs), ``timing`` (Fig. 9: per-vehicle solve time
 and components vs M), ``scaling`` (wall time per control step vs N with linear growth
-for comparison, ``scaling.md``), ``paper`` (the included studies, Figs. 6, 7 and 10 from the best
+for comparison, ``scaling.md``), ``backends`` (per backend: collisions, steady error,
+solve times, fallbacks and the wobble of the applied inputs, ``backends.md``), ``paper`` (the included studies, Figs. 6, 7 and 10 from the best
 runs, and ``report.md`` beside the paper's published numbers).
 """
 
@@ -92,6 +93,10 @@ def cell_row(cell_runs: CellRuns) -> dict[str, Any]:
     row["collision_events"] = sum(len(s["collision_events"]) for s in summaries)
     rmse = [s["current_rmse"]["mean"] for s in summaries if isinstance(s.get("current_rmse"), dict)]
     row["current_rmse"] = float(np.mean(rmse)) if rmse else math.nan
+    row["fallbacks"] = sum(int(s.get("fallbacks", 0)) for s in summaries)
+    for key in ("u", "omega"):  # runs stored before input_variation existed have none
+        values = [s["input_variation"][key] for s in summaries if "input_variation" in s]
+        row[f"input_variation_{key}"] = float(np.mean(values)) if values else math.nan
     return row
 
 
@@ -215,6 +220,12 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
         out["figure"] = folder / f"{study.name}.png"
         fig = timing_figure(timing)
         save_png(mark_titles(fig, QUICK) if result.quick else fig, out["figure"], dpi=120)
+    elif study.report == "backends":
+        out["figure"] = folder / f"{study.name}.png"
+        table = backends_markdown(rows, timing)
+        atomic_write(folder / "backends.md", lambda f: f.write(f"{heading}\n\n{table}\n".encode()))
+        name = f"{study.name}: every backend{QUICK if result.quick else ''}"
+        save_png(backends_figure(rows, timing, name), out["figure"], dpi=120)
     elif study.report == "scaling":
         out["figure"] = folder / f"{study.name}.png"
         scaling = scaling_markdown(rows, timing)
@@ -224,6 +235,54 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
         fig = plot_scaling(n, [t["step_wall_ms"] for t in timing], title=name)
         save_png(fig, out["figure"], dpi=120)
     return out
+
+
+def backends_markdown(rows: Sequence[dict[str, Any]], timing: Sequence[dict[str, Any]]) -> str:
+    """The backends table (issue 23): per backend its collisions, steady error, solve
+    times, fallbacks and the wobble of its applied inputs."""
+    head = ["solver", "runs", "N_co / N_total", "events", "steady_error [95 % CI]"]
+    head += ["solve median (ms)", "solve p95 (ms)", "fallbacks", "Σ|Δu| (m/s)", "Σ|Δω| (rad/s)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    times = {t["cell"]: t for t in timing}
+    for r in rows:
+        t = times[r["cell"]]
+        cells = [
+            str(t["solver"]),
+            f"{r['runs']}",
+            f"{r['N_co']} / {r['N_total']}",
+            str(r["collision_events"]),
+            interval(r["steady_error"], r["steady_low"], r["steady_high"]),
+            format_value(t["solve_median_ms"], 2),
+            format_value(t["solve_p95_ms"], 2),
+            str(r["fallbacks"]),
+            format_value(r["input_variation_u"], 1),
+            format_value(r["input_variation_omega"], 1),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def backends_figure(
+    rows: Sequence[dict[str, Any]], timing: Sequence[dict[str, Any]], title: str
+) -> Figure:
+    """Per backend: collision events over the runs beside the median solve time (p95 as
+    a whisker, log scale)."""
+    fig = Figure(figsize=(10.0, 4.0), layout="constrained")
+    ax_events, ax_time = fig.subplots(1, 2)
+    times = {t["cell"]: t for t in timing}
+    names = [str(times[r["cell"]]["solver"]) for r in rows]
+    x = np.arange(len(rows))
+    ax_events.bar(x, [r["collision_events"] for r in rows], color="tab:red")
+    ax_events.set_ylabel("collision events (all runs)")
+    median = np.array([times[r["cell"]]["solve_median_ms"] for r in rows])
+    p95 = np.array([times[r["cell"]]["solve_p95_ms"] for r in rows])
+    ax_time.errorbar(x, median, yerr=[np.zeros_like(median), p95 - median], fmt="o", capsize=3)
+    ax_time.set_yscale("log")
+    ax_time.set_ylabel("per-vehicle solve time (ms): median, p95")
+    for ax in (ax_events, ax_time):
+        ax.set_xticks(x, names, rotation=45, ha="right")
+    fig.suptitle(title)
+    return fig
 
 
 def scaling_markdown(rows: Sequence[dict[str, Any]], timing: Sequence[dict[str, Any]]) -> str:

@@ -7,7 +7,7 @@ times ``runs`` seeds per cell::
     base = "paper-square"          # a bundled scenario or a TOML path
     runs = 30
     seed = 2020                    # root of every run's seed (SeedSequence)
-    report = "table"               # table | timeseries | timing | scaling | paper | mechanism
+    report = "table"               # table | timeseries | timing | scaling | backends | paper | mechanism
     paired = false                 # true: run i of every cell has the same seed
     diagnostics = false            # true: record the solvers' diagnostics in every run
     [set]                          # fixed overrides of every cell
@@ -50,7 +50,7 @@ from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.scenarios import load_scenario, read_named_toml
 
-REPORTS = ("table", "timeseries", "timing", "scaling", "paper", "mechanism")
+REPORTS = ("table", "timeseries", "timing", "scaling", "backends", "paper", "mechanism")
 _KEYS = (
     "name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers",
     "paired", "diagnostics",

@@ -172,3 +172,18 @@ def current_rmse(estimate: FloatArray, true: FloatArray) -> FloatArray:
     total = np.where(finite, squared, 0.0).sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.asarray(np.sqrt(total / counts), dtype=float)
+
+
+def input_variation(inputs: FloatArray) -> dict[str, float]:
+    """The wobble of the applied inputs: Σ_k |u_{k+1} − u_k| and Σ_k |ω_{k+1} − ω_k| over a
+    run's control steps, per vehicle, averaged over the vehicles (m/s and rad/s).
+
+    ``inputs`` is (steps, N, 2) with columns [u, ω]; fewer than two steps vary by 0.
+    """
+    inputs = np.asarray(inputs, dtype=float)
+    if inputs.ndim != 3 or inputs.shape[2] != 2:
+        raise ValueError(f"inputs: expected shape (steps, N, 2), got {inputs.shape}")
+    if inputs.shape[0] < 2 or inputs.shape[1] == 0:
+        return {"u": 0.0, "omega": 0.0}
+    total = np.abs(np.diff(inputs, axis=0)).sum(axis=0)  # (N, 2)
+    return {"u": float(total[:, 0].mean()), "omega": float(total[:, 1].mean())}

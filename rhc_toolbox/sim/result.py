@@ -218,6 +218,7 @@ class SimulationResult(VehicleQuantities):
             "collisions_per_window": list(self.collisions_per_window()),
             "collision_events": [e.to_dict() for e in self.collision_events()],
             "min_distance": float(self.distances.min()) if self.distances.size else None,
+            "input_variation": metrics.input_variation(self.inputs),
             "collision_threshold": self.collision_threshold,
             "d_safe": s.controller.d_safe,
             "d_safe_formula": s.d_safe_formula,
