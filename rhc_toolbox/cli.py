@@ -19,7 +19,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from rhc_toolbox import __version__, solvers
 from rhc_toolbox.config import registry
@@ -110,7 +110,10 @@ def _cmd_summarize(args: argparse.Namespace) -> int:
 
 
 def _solver_list(text: str, flag: str) -> tuple[str, ...]:
-    """Comma-separated backend names, each checked against the registry."""
+    """Comma-separated backend names, each checked against the registry (``all``: every
+    registered backend)."""
+    if text == "all":
+        return solvers.available()
     names = tuple(n for n in text.split(",") if n)
     unknown = [n for n in names if n not in solvers.available()]
     if unknown or not names:
@@ -124,24 +127,40 @@ def _solver_list(text: str, flag: str) -> tuple[str, ...]:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    from rhc_toolbox.experiments.budget import Budget
     from rhc_toolbox.experiments.compare import compare_solvers, snapshot_steps
 
     names = _solver_list(args.solvers, "--solvers")
+    budgets = [Budget.parse(text) for text in args.budget or ()]
     source = _solver_list(args.source, "--source")[0]
     scenario = _scenario(args)
     snapshot_steps(scenario.steps, args.snapshots)  # validate before any solver is built
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-compare-{source}"
-    check_writable(out, "--out", files=COMPARE_FILES, staged=True)
+    files = (*COMPARE_FILES, *(("pareto.png",) if budgets else ()))
+    check_writable(out, "--out", files=files, staged=True)
     comparison = compare_solvers(
-        scenario, names, args.snapshots, source, scenario.seed, progress=not args.quiet
+        scenario,
+        names,
+        args.snapshots,
+        source,
+        scenario.seed,
+        progress=not args.quiet,
+        budgets=budgets,
     )
-    options = json.dumps({k: dict(v) for k, v in comparison.options.items()}, indent=2)
+    if budgets:  # {budget: {solver: options}}
+        plain: Any = {
+            b: {k: dict(v) for k, v in o.items()} for b, o in comparison.budget_options.items()
+        }
+    else:
+        plain = {k: dict(v) for k, v in comparison.options.items()}
     with staged_directory(out) as staging:
         comparison.to_csv(staging / "compare.csv")
-        (staging / "options.json").write_text(options + "\n", encoding="utf-8")
+        (staging / "options.json").write_text(json.dumps(plain, indent=2) + "\n", encoding="utf-8")
         comparison.plot().savefig(staging / "compare.png", dpi=120)
         comparison.plot_convergence(0).savefig(staging / "convergence.png", dpi=120)
-    written = [out / name for name in COMPARE_FILES]
+        if budgets:
+            comparison.plot_pareto().savefig(staging / "pareto.png", dpi=120)
+    written = [out / name for name in files]
     print(comparison.table())
     for path in written:
         print(f"wrote {path}")
@@ -272,7 +291,16 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario", nargs="?", default="paper-square", help="bundled name or TOML path"
     )
     comp.add_argument(
-        "--solvers", default=",".join(solvers.available()), help="comma-separated backends"
+        "--solvers",
+        default=",".join(solvers.available()),
+        help="comma-separated backends, or all (default: all)",
+    )
+    comp.add_argument(
+        "--budget",
+        action="append",
+        metavar="evaluations=N|time=MS",
+        help="compare at this budget per solve, converted into every backend's options "
+        "(repeat for several; with three or more, pareto.png is the Pareto figure)",
     )
     comp.add_argument("--snapshots", type=int, default=50, help="K, snapshots to compare")
     comp.add_argument("--source", default="smc-pso", help="backend of the recording run")

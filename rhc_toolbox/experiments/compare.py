@@ -11,7 +11,15 @@ internal number:
 - ``tracking_cost``: its smooth part (what IPOPT minimises);
 - ``violation_m``: how far the plan comes inside d_safe of a broadcast position
   (max(0, d_safe − min distance), m);
+- ``plan_du``, ``plan_domega``: the plan's wobble, Σ_m |u^{m+1} − u^m| and
+  Σ_m |ω^{m+1} − ω^m|;
 - iterations, cost evaluations, wall time and status.
+
+With budgets (:mod:`rhc_toolbox.experiments.budget`) every backend solves every
+snapshot once per budget, its options converted for it; rows carry the budget's label,
+the cost gaps are to the best answer of the snapshot under any budget, and
+:meth:`Comparison.plot_pareto` draws each backend's median gap against its median solve
+time, one point per budget.
 
 A snapshot has *active collision constraints* when a neighbour's broadcast position is
 within d_safe (+ ``active_tol``) of the reference solution's (IPOPT's) predicted path,
@@ -40,6 +48,12 @@ from rhc_toolbox.config import registry
 from rhc_toolbox.config.convert import SeedLike, options_of, seed_value
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
+from rhc_toolbox.experiments.budget import (
+    Budget,
+    budget_options,
+    needs_calibration,
+    per_iteration_ms,
+)
 from rhc_toolbox.files import atomic_write_csv
 from rhc_toolbox.progress import track
 from rhc_toolbox.scenarios import ScenarioLike, as_scenario
@@ -60,11 +74,14 @@ class ComparisonRow:
     time_s: float
     vehicle: int
     solver: str
+    budget: str
     status: str
     cost: float
     tracking_cost: float
     violation_m: float
     min_distance_m: float
+    plan_du: float
+    plan_domega: float
     iterations: int
     evaluations: int
     solve_ms: float
@@ -83,30 +100,55 @@ class Comparison:
     options: Mapping[str, Mapping[str, Any]] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({})
     )
-    """The options in force of every built backend, as plain data."""
+    """The options in force of every built backend, as plain data (under the last budget)."""
     histories: Mapping[int, Mapping[str, FloatArray]] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({})
     )
-    """Every backend's convergence history on every snapshot, ``{snapshot: {solver:
-    history}}`` (:attr:`SolveDiagnostics.history <rhc_toolbox.solvers.SolveDiagnostics>`)."""
+    """Every backend's convergence history on every snapshot under the last budget,
+    ``{snapshot: {solver: history}}`` (:attr:`SolveDiagnostics.history
+    <rhc_toolbox.solvers.SolveDiagnostics>`)."""
+
+    budgets: tuple[str, ...] = ("default",)
+    """The budgets' labels, in the order given (``default``: the options as they are)."""
+    budget_options: Mapping[str, Mapping[str, Mapping[str, Any]]] = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({})
+    )
+    """``{budget: {solver: options in force}}`` for every budget."""
 
     @property
     def snapshots(self) -> int:
         """Number of snapshots compared."""
         return len({r.snapshot for r in self.rows})
 
-    def by_snapshot(self) -> dict[int, dict[str, ComparisonRow]]:
-        """Rows grouped as ``{snapshot: {solver: row}}``."""
+    def _budget(self, budget: str | None) -> str:
+        if budget is None:
+            return self.budgets[-1]
+        if budget not in self.budgets:
+            raise KeyError(f"budget {budget!r} not compared ({', '.join(self.budgets)})")
+        return budget
+
+    def by_snapshot(self, budget: str | None = None) -> dict[int, dict[str, ComparisonRow]]:
+        """Rows of one budget (the last given by default) as ``{snapshot: {solver: row}}``."""
+        label = self._budget(budget)
         grouped: dict[int, dict[str, ComparisonRow]] = {}
         for r in self.rows:
-            grouped.setdefault(r.snapshot, {})[r.solver] = r
+            if r.budget == label:
+                grouped.setdefault(r.snapshot, {})[r.solver] = r
         return grouped
 
-    def ipopt_no_worse(self, tol: float = 1e-6) -> tuple[int, int]:
+    def best_costs(self) -> dict[int, float]:
+        """The best cost found on each snapshot, by any backend under any budget."""
+        best: dict[int, float] = {}
+        for r in self.rows:
+            best[r.snapshot] = min(best.get(r.snapshot, math.inf), r.cost)
+        return best
+
+    def ipopt_no_worse(self, tol: float = 1e-6, budget: str | None = None) -> tuple[int, int]:
         """(snapshots where IPOPT's cost ≤ best PSO-family cost + ``tol``, snapshots
-        without active collision constraints). Needs ``ipopt`` and a PSO backend."""
+        without active collision constraints), under one budget (the last by default).
+        Needs ``ipopt`` and a PSO backend."""
         wins = total = 0
-        for answers in self.by_snapshot().values():
+        for answers in self.by_snapshot(budget).values():
             swarm = [r.cost for name, r in answers.items() if name in SWARM_FAMILY]
             if "ipopt" not in answers or not swarm:
                 continue
@@ -116,53 +158,93 @@ class Comparison:
             wins += answers["ipopt"].cost <= min(swarm) + tol
         return wins, total
 
-    def solver_summary(self) -> list[dict[str, float | str | int]]:
-        """Per backend: median relative cost gap to the per-snapshot best, worst
-        violation, median iterations and solve time, ok count."""
-        best = {
-            k: min(r.cost for r in answers.values()) for k, answers in self.by_snapshot().items()
-        }
+    def solver_summary(self, budget: str | None = None) -> list[dict[str, float | str | int]]:
+        """Per backend under one budget (the last by default): median relative cost gap
+        to the per-snapshot best (:meth:`best_costs`), worst violation, median
+        iterations, evaluations, solve time and plan wobble, ok count."""
+        label = self._budget(budget)
+        best = self.best_costs()
         out: list[dict[str, float | str | int]] = []
         for name in self.solvers:
-            rows = [r for r in self.rows if r.solver == name]
+            rows = [r for r in self.rows if r.solver == name and r.budget == label]
             gaps = [(r.cost - best[r.snapshot]) / max(abs(best[r.snapshot]), 1e-12) for r in rows]
             out.append(
                 {
                     "solver": name,
+                    "budget": label,
                     "median_cost_gap": statistics.median(gaps),
                     "best_on": sum(r.cost <= best[r.snapshot] + 1e-9 for r in rows),
                     "max_violation_m": max(r.violation_m for r in rows),
                     "median_iterations": statistics.median(r.iterations for r in rows),
                     "median_evaluations": statistics.median(r.evaluations for r in rows),
                     "median_solve_ms": statistics.median(r.solve_ms for r in rows),
+                    "median_plan_du": statistics.median(r.plan_du for r in rows),
+                    "median_plan_domega": statistics.median(r.plan_domega for r in rows),
                     "ok": sum(solvers.SolveStatus(r.status).ok for r in rows),
                 }
             )
         return out
 
     def table(self) -> str:
-        """A short markdown table plus the headline IPOPT figure."""
-        lines = [
-            "| solver | median cost gap to best | best on | max violation (m) "
-            "| median iterations | median evaluations | median solve (ms) | ok |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
+        """A short markdown table per budget plus the headline IPOPT figure."""
+        lines: list[str] = []
         n = self.snapshots
-        for s in self.solver_summary():
-            lines.append(
-                f"| {s['solver']} | {100 * float(s['median_cost_gap']):.2f} % "
-                f"| {s['best_on']}/{n} | {float(s['max_violation_m']):.3f} "
-                f"| {s['median_iterations']:g} | {s['median_evaluations']:g} "
-                f"| {float(s['median_solve_ms']):.2f} | {s['ok']}/{n} |"
-            )
+        for label in self.budgets:
+            if len(self.budgets) > 1 or label != "default":
+                lines += ["", f"Budget {label}:", ""] if lines else [f"Budget {label}:", ""]
+            lines += [
+                "| solver | median cost gap to best | best on | max violation (m) "
+                "| median iterations | median evaluations | median solve (ms) "
+                "| plan Σ|Δu| | plan Σ|Δω| | ok |",
+                "|---|---|---|---|---|---|---|---|---|---|",
+            ]
+            for s in self.solver_summary(label):
+                lines.append(
+                    f"| {s['solver']} | {100 * float(s['median_cost_gap']):.2f} % "
+                    f"| {s['best_on']}/{n} | {float(s['max_violation_m']):.3f} "
+                    f"| {s['median_iterations']:g} | {s['median_evaluations']:g} "
+                    f"| {float(s['median_solve_ms']):.2f} | {float(s['median_plan_du']):.2f} "
+                    f"| {float(s['median_plan_domega']):.2f} | {s['ok']}/{n} |"
+                )
         wins, total = self.ipopt_no_worse()
         if total:
             lines.append("")
             lines.append(
                 f"IPOPT cost ≤ best PSO-family cost (+1e-6) on {wins}/{total} snapshots "
                 f"without active collision constraints ({100 * wins / total:.1f} %)"
+                + (f", budget {self.budgets[-1]}" if len(self.budgets) > 1 else "")
             )
         return "\n".join(lines)
+
+    def pareto(self) -> list[dict[str, float | str | int]]:
+        """One point per backend and budget: its :meth:`solver_summary` entry."""
+        return [s for label in self.budgets for s in self.solver_summary(label)]
+
+    def plot_pareto(self, floor: float = 1e-6) -> Figure:
+        """The Pareto figure: median relative cost gap to the best answer (floored at
+        ``floor``, log) against median solve time (log), one point per backend and
+        budget, a backend's points joined in the order of the budgets given."""
+        fig = Figure(figsize=(7.0, 4.8), layout="constrained")
+        ax = fig.subplots()
+        points = self.pareto()
+        markers = "os^vD<>pPX*h"
+        for k, name in enumerate(self.solvers):
+            mine = [p for p in points if p["solver"] == name]
+            x = [float(p["median_solve_ms"]) for p in mine]
+            y = [max(float(p["median_cost_gap"]), floor) for p in mine]
+            ax.plot(x, y, marker=markers[k % len(markers)], lw=0.8, label=name)
+            for p, xi, yi in zip(mine, x, y, strict=True):
+                ax.annotate(
+                    str(p["budget"]).split("=")[-1], (xi, yi), fontsize=6,
+                    xytext=(3, 3), textcoords="offset points",
+                )  # fmt: skip
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("median solve time per snapshot (ms)")
+        ax.set_ylabel(f"median cost gap to the best answer (floored at {floor:g})")
+        ax.set_title(f"{self.scenario}: cost against time at {len(self.budgets)} budgets")
+        ax.legend(fontsize=7, ncol=2)
+        return fig
 
     def to_csv(self, path: str | Path) -> Path:
         """Write every row to ``path`` atomically."""
@@ -173,7 +255,8 @@ class Comparison:
         return target
 
     def plot(self) -> Figure:
-        """Cost relative to the per-snapshot best, and solve times, per backend."""
+        """Cost relative to the per-snapshot best, and solve times, per backend (under the
+        last budget given)."""
         fig = Figure(figsize=(10.0, 4.2), layout="constrained")
         ax_cost, ax_time = fig.subplots(1, 2)
         grouped = self.by_snapshot()
@@ -197,7 +280,11 @@ class Comparison:
         ax_cost.set_ylabel("shared cost − best cost (floored at 1e-9)")
         ax_cost.set_title("Cost on identical snapshots")
         ax_cost.legend(fontsize=8)
-        times = [[r.solve_ms for r in self.rows if r.solver == name] for name in self.solvers]
+        last = self.budgets[-1]
+        times = [
+            [r.solve_ms for r in self.rows if r.solver == name and r.budget == last]
+            for name in self.solvers
+        ]
         ax_time.boxplot(times)
         ax_time.set_xticks(range(1, len(self.solvers) + 1), list(self.solvers))
         ax_time.set_yscale("log")
@@ -271,6 +358,13 @@ def record_snapshots(
     return [table[(k, i % N)] for i, k in enumerate(steps)]
 
 
+def plan_wobble(problem: RHCProblem, z: npt.ArrayLike) -> tuple[float, float]:
+    """(Σ_m |u^{m+1} − u^m|, Σ_m |ω^{m+1} − ω^m|) of plan ``z`` (2M,)."""
+    inputs = problem.split(z)
+    total = np.abs(np.diff(inputs, axis=0)).sum(axis=0)
+    return float(total[0]), float(total[1])
+
+
 def _judge(
     problem: RHCProblem, snapshot: Snapshot, z: np.ndarray
 ) -> tuple[float, float, float, float]:
@@ -296,6 +390,7 @@ def compare_solvers(
     seed: SeedLike | None = None,
     active_tol: float = 1e-2,
     progress: bool = False,
+    budgets: Sequence[Budget] = (),
 ) -> Comparison:
     """Solve the same recorded snapshots with every backend in ``solver_names``.
 
@@ -318,6 +413,9 @@ def compare_solvers(
         Distance (m) beyond d_safe within which a collision constraint counts as active.
     progress
         Show progress bars.
+    budgets
+        Budgets to compare every backend at, each converted into its options
+        (:mod:`rhc_toolbox.experiments.budget`); none: the options as they are.
 
     Returns
     -------
@@ -345,61 +443,88 @@ def compare_solvers(
     seed = scenario.seed if seed is None else seed_value(seed)
     recorded = record_snapshots(scenario, snapshots, source, seed, progress)
     problem = RHCProblem.from_scenario(scenario)
-    backends = {
-        name: solvers.make(name, problem, scenario.solver.options_for(name))
-        for name in solver_names
-    }
-    reference = backends.get("ipopt")
+    defaults = {name: scenario.solver.options_for(name) for name in solver_names}
+    plans: list[tuple[str, dict[str, Any]]] = []
+    for budget in budgets:  # every budget's options, before the long work
+        per = {
+            name: per_iteration_ms(name, problem, defaults[name], recorded, seed)
+            if needs_calibration(name, defaults[name], budget)
+            else math.nan
+            for name in solver_names
+        }
+        plans.append(
+            (
+                budget.label,
+                {
+                    name: budget_options(name, defaults[name], budget, problem, per[name])
+                    for name in solver_names
+                },
+            )
+        )
+    if not plans:
+        plans = [("default", defaults)]
     d_safe = problem.settings.d_safe
     rows: list[ComparisonRow] = []
     histories: dict[int, Mapping[str, FloatArray]] = {}
-    label = f"compare {scenario.name}"
-    for i, snap in enumerate(track(recorded, len(recorded), label, "snapshot", enabled=progress)):
-        answers = {
-            name: backend.solve(
-                snap.params, snap.warm_start, np.random.default_rng([seed, i]), diagnostics=True
-            )
-            for name, backend in backends.items()
-        }
-        histories[i] = types.MappingProxyType(
-            {
-                name: r.diagnostics.history if r.diagnostics is not None else np.zeros(0)
-                for name, r in answers.items()
-            }
-        )
-        judged = {name: _judge(problem, snap, r.z) for name, r in answers.items()}
-        if reference is not None:
-            ref = answers["ipopt"]
-            active = (not ref.status.ok) or judged["ipopt"][3] <= d_safe + active_tol
-        else:
-            active = min(j[3] for j in judged.values()) <= d_safe + active_tol
-        for name, r in answers.items():
-            cost, tracking, violation, distance = judged[name]
-            rows.append(
-                ComparisonRow(
-                    snapshot=i,
-                    step=snap.step,
-                    time_s=snap.step * scenario.controller.dt,
-                    vehicle=snap.vehicle,
-                    solver=name,
-                    status=r.status.value,
-                    cost=cost,
-                    tracking_cost=tracking,
-                    violation_m=violation,
-                    min_distance_m=distance,
-                    iterations=r.iterations,
-                    evaluations=r.evaluations,
-                    solve_ms=1e3 * r.wall_time_s,
-                    collision_active=active,
+    options: dict[str, Any] = {}
+    for label, chosen in plans:
+        backends = {name: solvers.make(name, problem, chosen[name]) for name in solver_names}
+        options[label] = {name: options_of(backend) for name, backend in backends.items()}
+        histories = {}
+        title = f"compare {scenario.name}" + ("" if label == "default" else f" ({label})")
+        for i, snap in enumerate(
+            track(recorded, len(recorded), title, "snapshot", enabled=progress)
+        ):
+            answers = {
+                name: backend.solve(
+                    snap.params, snap.warm_start, np.random.default_rng([seed, i]), diagnostics=True
                 )
+                for name, backend in backends.items()
+            }
+            histories[i] = types.MappingProxyType(
+                {
+                    name: r.diagnostics.history if r.diagnostics is not None else np.zeros(0)
+                    for name, r in answers.items()
+                }
             )
-    options = {name: options_of(backend) for name, backend in backends.items()}
+            judged = {name: _judge(problem, snap, r.z) for name, r in answers.items()}
+            if "ipopt" in answers:
+                ref = answers["ipopt"]
+                active = (not ref.status.ok) or judged["ipopt"][3] <= d_safe + active_tol
+            else:
+                active = min(j[3] for j in judged.values()) <= d_safe + active_tol
+            for name, r in answers.items():
+                cost, tracking, violation, distance = judged[name]
+                du, domega = plan_wobble(problem, r.z)
+                rows.append(
+                    ComparisonRow(
+                        snapshot=i,
+                        step=snap.step,
+                        time_s=snap.step * scenario.controller.dt,
+                        vehicle=snap.vehicle,
+                        solver=name,
+                        budget=label,
+                        status=r.status.value,
+                        cost=cost,
+                        tracking_cost=tracking,
+                        violation_m=violation,
+                        min_distance_m=distance,
+                        plan_du=du,
+                        plan_domega=domega,
+                        iterations=r.iterations,
+                        evaluations=r.evaluations,
+                        solve_ms=1e3 * r.wall_time_s,
+                        collision_active=active,
+                    )
+                )
     return Comparison(
         scenario.name,
         source,
         seed,
         tuple(solver_names),
         tuple(rows),
-        types.MappingProxyType(options),
+        types.MappingProxyType(options[plans[-1][0]]),
         types.MappingProxyType(histories),
+        tuple(label for label, _ in plans),
+        types.MappingProxyType(options),
     )

@@ -15,8 +15,9 @@ Reports by kind: ``table`` (Table 1, ablations, estimators), ``timeseries`` (Fig
 mean e(t) with a 10–90 % band over runs), ``timing`` (Fig. 9: per-vehicle solve time
 and components vs M), ``scaling`` (wall time per control step vs N with linear growth
 for comparison, ``scaling.md``), ``backends`` (per backend: collisions, steady error,
-solve times, fallbacks and the wobble of the applied inputs, ``backends.md``), ``paper`` (the included studies, Figs. 6, 7 and 10 from the best
-runs, and ``report.md`` beside the paper's published numbers).
+solve times, fallbacks and the wobble of the applied inputs, ``backends.md``),
+``paper`` (the included studies, Figs. 6, 7 and 10 from the best runs, and
+``report.md`` beside the paper's published numbers).
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ times ``runs`` seeds per cell::
     base = "paper-square"          # a bundled scenario or a TOML path
     runs = 30
     seed = 2020                    # root of every run's seed (SeedSequence)
-    report = "table"               # table | timeseries | timing | scaling | backends | paper | mechanism
+    report = "table"               # table | timeseries | timing | scaling | backends | paper
+                                   #   | mechanism
     paired = false                 # true: run i of every cell has the same seed
     diagnostics = false            # true: record the solvers' diagnostics in every run
     [set]                          # fixed overrides of every cell
