@@ -20,7 +20,7 @@ loops give the same plan (:meth:`SamplingBackend.search` and
 from __future__ import annotations
 
 import ctypes
-import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
@@ -191,23 +191,56 @@ class SamplingBackend(SwarmBackend):
             )
         problem, o = self.problem, self.sampling_options
         where, d, n, L = f"{self.name}.compiled_search", problem.n_z, o.particles, o.generations
-        sigma0 = np.ascontiguousarray(self.sigma0(), dtype=np.float64)
         nominal = np.ascontiguousarray(nominal, dtype=np.float64)
-        best, best_cost = np.zeros(d), np.zeros(1)
+        c_pointer(where, "p", p, (problem.n_p,))
+        c_pointer(where, "nominal", nominal, (d,))
+        if noise is not None:
+            c_pointer(where, "noise", noise, (L, n, d))
+        return self._c_search(nominal, p, seed, noise, diagnostics)
+
+    def _c_search(
+        self,
+        nominal: FloatArray,
+        p: FloatArray,
+        seed: int,
+        noise: FloatArray | None,
+        diagnostics: bool,
+    ) -> Search:
+        """:meth:`compiled_search` on arrays already known to be C-contiguous float64 of
+        their shapes (the solve's own, or checked there)."""
+        problem, o = self.problem, self.sampling_options
+        L = o.generations
+        best, best_cost = np.zeros(problem.n_z), np.zeros(1)
         history = np.zeros(L + 1) if diagnostics else None
-        temperature, elites, smoothing, keep = self.c_parameters()
+        temperature, elites, smoothing, keep = self._c_parameters
+        lower, upper, sigma0 = self._c_constants
         status = self._sample_run(
-            self.METHOD, n, d, problem.n_p, L,
-            c_pointer(where, "lower", problem.lower, (d,)),
-            c_pointer(where, "upper", problem.upper, (d,)),
-            c_pointer(where, "sigma0", sigma0, (d,)), c_pointer(where, "p", p, (problem.n_p,)),
-            seed, None if noise is None else c_pointer(where, "noise", noise, (L, n, d)),
-            0 if noise is None else noise.size, c_pointer(where, "nominal", nominal, (d,)),
-            temperature, elites, smoothing, keep, best.ctypes.data, best_cost.ctypes.data,
-            None if history is None else history.ctypes.data, 0 if history is None else L + 1,
+            self.METHOD, o.particles, problem.n_z, problem.n_p, L,
+            lower.ctypes.data, upper.ctypes.data, sigma0.ctypes.data, p.ctypes.data, seed,
+            None if noise is None else noise.ctypes.data, 0 if noise is None else noise.size,
+            nominal.ctypes.data, temperature, elites, smoothing, keep, best.ctypes.data,
+            best_cost.ctypes.data, None if history is None else history.ctypes.data,
+            0 if history is None else L + 1,
         )  # fmt: skip
         check_status("rhc_sample_run", status)
         return best, float(best_cost[0]), history
+
+    @functools.cached_property
+    def _c_parameters(self) -> tuple[float, int, float, int]:
+        """:meth:`c_parameters`, once."""
+        return self.c_parameters()
+
+    @functools.cached_property
+    def _c_constants(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The bounds and σ₀, C-contiguous float64 (d,), held for every call."""
+        problem, where = self.problem, f"{self.name}.compiled_search"
+        lower, upper, sigma0 = (
+            np.ascontiguousarray(a, dtype=np.float64)
+            for a in (problem.lower, problem.upper, self.sigma0())
+        )
+        for name, a in (("lower", lower), ("upper", upper), ("sigma0", sigma0)):
+            c_pointer(where, name, a, (problem.n_z,))
+        return lower, upper, sigma0
 
     def solve(
         self,
@@ -238,14 +271,14 @@ class SamplingBackend(SwarmBackend):
             noise = None
             if not self.drawn_in_c():
                 noise = np.stack([self.unit_noise(rng) for _ in range(o.generations)])
-            best, _, history = self.compiled_search(nominal, p, seed, noise, diagnostics)
+            best, _, history = self._c_search(nominal, p, seed, noise, diagnostics)
         else:
             best, _, history = self.search(nominal, p, lambda: self.unit_noise(rng), diagnostics)
         cost = problem.evaluate_cost(best, p)
         wall = time.perf_counter() - start
         found = None if history is None else SolveDiagnostics.of_plan(problem, best, p, history)
-        result = self._result(problem.split(best), cost, wall, Clock(), found)
-        return dataclasses.replace(result, evaluations=o.particles * o.generations + 2)
+        evaluations = o.particles * o.generations + 2
+        return self._result(problem.split(best), cost, wall, Clock(), found, evaluations)
 
     def solve_fleet(self, jobs: Sequence[FleetJob]) -> list[SolveResult]:
         """One :meth:`solve` per vehicle (the compiled fleet call is the swarms')."""

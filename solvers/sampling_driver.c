@@ -35,14 +35,12 @@ static void rhc_ziggurat_init(rhc_ziggurat* z) {
   }
 }
 
-/* One standard normal from one 64-bit draw: a layer i (its low 7 bits) and a signed
- * 53-bit integer h (its high bits), z = h·w[i]; accepted at once when |h| < k[i] (inside
- * the layer's rectangle), else by the usual tests (the tail beyond r by Marsaglia's
- * exponential method). */
-static double rhc_ziggurat_normal(const rhc_ziggurat* z, rhc_rng* rng) {
+/* The Ziggurat's slow path for the draw `bits` that missed its layer's rectangle: the
+ * tail beyond r (Marsaglia's exponential method) for the base layer, the wedge test
+ * otherwise; on a rejection, new draws, each tested in full. */
+static double rhc_ziggurat_slow(const rhc_ziggurat* z, rhc_rng* rng, uint64_t bits) {
   const double r = z->x[1];
   for (;;) {
-    uint64_t bits = rhc_next(rng);
     int i = (int)(bits & (RHC_ZIG_LAYERS - 1));
     int64_t h = (int64_t)bits >> 11;
     double x = (double)h * z->w[i];
@@ -56,7 +54,19 @@ static double rhc_ziggurat_normal(const rhc_ziggurat* z, rhc_rng* rng) {
       return h > 0 ? r + a : -(r + a);
     }
     if (z->f[i + 1] + rhc_uniform(rng) * (z->f[i] - z->f[i + 1]) < exp(-0.5 * x * x)) return x;
+    bits = rhc_next(rng);
   }
+}
+
+/* One standard normal from one 64-bit draw: a layer i (its low 7 bits) and a signed
+ * 53-bit integer h (its high bits), z = h·w[i], accepted at once when |h| < k[i]
+ * (inside the layer's rectangle, about 99 % of draws), else rhc_ziggurat_slow. */
+static inline double rhc_ziggurat_normal(const rhc_ziggurat* z, rhc_rng* rng) {
+  uint64_t bits = rhc_next(rng);
+  int i = (int)(bits & (RHC_ZIG_LAYERS - 1));
+  int64_t h = (int64_t)bits >> 11;
+  if ((h < 0 ? -h : h) < z->k[i]) return (double)h * z->w[i];
+  return rhc_ziggurat_slow(z, rng, bits);
 }
 
 /* Whether J is a finite cost. */
@@ -169,10 +179,13 @@ CASADI_SYMBOL_EXPORT int rhc_sample_run(int method, int n, int d, int np_, int L
           w[i] = J[i] < INFINITY ? exp(-(J[i] - low) / lam) : 0.0;
           total += w[i];
         }
+        for (j = 0; j < d; ++j) tmp[j] = 0.0;
+        for (i = 0; i < n; ++i) {
+          const double* restrict Si = S + (size_t)i * d;
+          for (j = 0; j < d; ++j) tmp[j] += w[i] * Si[j];
+        }
         for (j = 0; j < d; ++j) {
-          double acc = 0.0, x;
-          for (i = 0; i < n; ++i) acc += w[i] * S[(size_t)i * d + (size_t)j];
-          x = acc / total;
+          double x = tmp[j] / total;
           mu[j] = x < lower[j] ? lower[j] : (x > upper[j] ? upper[j] : x);
         }
       }

@@ -886,10 +886,12 @@ class SwarmBackend:
         wall: float,
         clock: Clock,
         diagnostics: SolveDiagnostics | None = None,
+        evaluations: int | None = None,
     ) -> SolveResult:
         """The result of one solve: ``inputs`` (M × 2) with their shared ``cost``, the
         component times of ``clock`` (ms) and ``optimisation`` as the rest of ``wall``
-        (measured before the diagnostics were computed), and ``diagnostics``."""
+        (measured before the diagnostics were computed), ``diagnostics`` and the cost
+        evaluations (a swarm's (L + 1)·particles unless given)."""
         components = {k: 1e3 * v for k, v in clock.items()}
         if components:
             components["optimisation"] = 1e3 * wall - sum(components.values())
@@ -899,7 +901,7 @@ class SwarmBackend:
             cost=cost,
             status=SolveStatus.SUCCESS if np.isfinite(cost) else SolveStatus.NUMERICAL_ERROR,
             iterations=L,
-            evaluations=(L + 1) * self.options.particles,
+            evaluations=(L + 1) * self.options.particles if evaluations is None else evaluations,
             wall_time_s=wall,
             components_ms=types.MappingProxyType(components),
             diagnostics=diagnostics,

@@ -86,3 +86,23 @@ def test_bench_bad_arguments(
 ) -> None:
     assert main(["bench", "--quick", *args]) == 2
     assert words in capsys.readouterr().err
+
+
+def test_bench_times_every_family_on_the_same_snapshots(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    args = ["bench", "--quick", "--json", "--horizons", "10", "--solvers", "pso,mppi,cem,sqp,ipopt"]
+    assert main(args) == 0
+    family = json.loads(capsys.readouterr().out)["backends"]
+    assert family["snapshots"] == 5 and family["rounds"] == 1 and family["horizon"] == 10
+    rows = {r["solver"]: r for r in family["rows"]}
+    assert list(rows) == ["pso", "mppi", "cem", "sqp", "ipopt"]
+    assert rows["pso"]["evaluations"] == 51 * 50  # the paper's budget, both families
+    assert rows["mppi"]["evaluations"] == rows["cem"]["evaluations"] == 50 * 50 + 2
+    for r in rows.values():  # samples × horizon per second of solve
+        assert r["rollout_steps_per_s"] == pytest.approx(
+            r["evaluations"] * 10 / (r["median_ms"] / 1e3)
+        )
+        assert r["vs_pso"] == pytest.approx(r["median_ms"] / rows["pso"]["median_ms"])
+    assert rows["ipopt"]["vs_ipopt"] == 1.0 and rows["sqp"]["vs_ipopt"] > 0
+    assert rows["mppi"]["vs_ipopt"] is None  # only the gradient backends beside ipopt

@@ -431,14 +431,18 @@ class RHCProblem:
         Used as IPOPT's cold start and as the simulator's fallback; zeros where the
         controller is not finite (e.g. a NaN current estimate).
         """
-        s = self.settings
-        control = model.terminal_control_function(s.K_x, s.K_psi)
-        first = np.asarray(
-            control(params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current)
-        ).ravel()
+        first = self._terminal_call(
+            params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current
+        )[0].ravel()
         first = np.where(np.isfinite(first), first, 0.0)
         M = self.horizon
         return self.clip(np.concatenate([np.full(M, first[0]), np.full(M, first[1])]))
+
+    @functools.cached_property
+    def _terminal_call(self) -> BufferedFunction:
+        """Eq. 19's Function, built once, on bound buffers."""
+        s = self.settings
+        return BufferedFunction(model.terminal_control_function(s.K_x, s.K_psi))
 
     def clip(self, z: FloatArray) -> FloatArray:
         """Project decision vectors onto the input bounds of Eq. 12b–c."""

@@ -24,6 +24,10 @@ closed-loop run (:func:`with_limit`), so a shared machine's load moves both alik
 percent, ``paired`` (:func:`bench_paired`) also times pso and smc-pso alternately on the
 same snapshots of the paper run, interleaved with their limit loops: the steadier
 smc-pso/pso and solve/limit ratios.
+
+**Every backend** (:func:`bench_backends`): all backends timed alternately on the same
+snapshots, with the rollout steps each samples per second and its time relative to pso
+(and, for the gradient backends, to ipopt) in the same run.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ import casadi as ca
 import numpy as np
 
 from rhc_toolbox import solvers
+from rhc_toolbox.config import registry
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control.cbuffers import c_pointer, check_status, status_defines
 from rhc_toolbox.control.codegen import compile_library, find_compiler
@@ -258,6 +263,58 @@ def bench_paired(scenario: Scenario, snapshots: int, rounds: int) -> dict[str, A
     }
 
 
+def bench_backends(
+    scenario: Scenario, snapshots: int, rounds: int, backends: Sequence[str] = DEFAULT_BACKENDS
+) -> dict[str, Any]:
+    """Every backend timed on the same snapshots, interleaved (issue 23).
+
+    ``snapshots`` problems are recorded from one closed-loop smc-pso run; each of
+    ``rounds`` rounds solves all of them with each backend in turn (the order reversed
+    every other round), so a shared machine's load falls on all alike. Per backend: the
+    median solve time, the median cost evaluations per solve and the sampled rollout
+    steps per second (evaluations × M / solve time: every evaluation rolls the model out
+    over the horizon; for a gradient backend its objective evaluations, which also carry
+    derivatives), and the solve time relative to pso's and, for the gradient backends,
+    to ipopt's, both measured in this run.
+    """
+    from rhc_toolbox.experiments.compare import record_snapshots
+
+    snaps = record_snapshots(scenario, snapshots, source="smc-pso", seed=scenario.seed)
+    problem = RHCProblem.from_scenario(scenario)
+    built = {
+        name: solvers.make(name, problem, scenario.solver.options_for(name)) for name in backends
+    }
+    seconds: dict[str, list[float]] = {name: [] for name in backends}
+    evaluations: dict[str, list[int]] = {name: [] for name in backends}
+    for round_ in range(rounds):
+        order = list(backends) if round_ % 2 == 0 else list(backends)[::-1]
+        for name in order:
+            for i, snap in enumerate(snaps):
+                rng = np.random.default_rng([round_, i])
+                result = built[name].solve(snap.params, snap.warm_start, rng)
+                seconds[name].append(result.wall_time_s)
+                evaluations[name].append(result.evaluations)
+    M = problem.horizon
+    rows = []
+    for name in backends:
+        median_s = statistics.median(seconds[name])
+        evals = statistics.median(evaluations[name])
+        rows.append(
+            {
+                "solver": name,
+                "median_ms": 1e3 * median_s,
+                "evaluations": evals,
+                "rollout_steps_per_s": evals * M / median_s,
+            }
+        )
+    base = {r["solver"]: r["median_ms"] for r in rows}
+    for r in rows:
+        r["vs_pso"] = r["median_ms"] / base["pso"] if "pso" in base else None
+        gradient = not registry.backend(r["solver"]).stochastic
+        r["vs_ipopt"] = r["median_ms"] / base["ipopt"] if gradient and "ipopt" in base else None
+    return {"snapshots": len(snaps), "rounds": rounds, "horizon": M, "rows": rows}
+
+
 def machine_info() -> dict[str, Any]:
     """What the numbers were measured on."""
     cpu = platform.processor() or platform.machine()
@@ -441,6 +498,7 @@ def run_bench(
         "memory": bench_memory(scenario, "smc-pso", 100 if quick else 10_000),
         "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
         "paired": bench_paired(scenario, 10 if quick else 50, 2 if quick else 20),
+        "backends": bench_backends(scenario, 5 if quick else 50, 1 if quick else 10, backends),
     }
     for row in results:
         if row["horizon"] == 30:
@@ -495,6 +553,24 @@ def format_table(report: dict[str, Any]) -> str:
             f"paired on {paired['snapshots']} snapshots x {paired['rounds']} rounds: {parts}; "
             f"smc-pso/pso {paired['smc_pso_vs_pso']:.2f}"
         )
+    family = report.get("backends")
+    if family:
+        lines += [
+            "",
+            f"every backend on the same {family['snapshots']} snapshots x {family['rounds']} "
+            f"rounds (M = {family['horizon']}):",
+            "",
+            "| solver | median solve (ms) | evaluations | rollout steps/s | × pso | × ipopt |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in family["rows"]:
+            lines.append(
+                f"| {r['solver']} | {r['median_ms']:.2f} | {r['evaluations']:g} "
+                f"| {r['rollout_steps_per_s'] / 1e6:.2f} M "
+                f"| {'—' if r['vs_pso'] is None else format(r['vs_pso'], '.2f')} "
+                f"| {'—' if r['vs_ipopt'] is None else format(r['vs_ipopt'], '.2f')} |"
+            )
+        lines.append("")
     mem = report["memory"]
     lines.append(f"memory growth over {mem['solves']} smc-pso solves: {mem['growth_mb']:.1f} MB")
     if report["pyswarms"]:
