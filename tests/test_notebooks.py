@@ -27,6 +27,7 @@ def test_the_promised_notebooks_exist() -> None:
         "02_solver_swap.ipynb",
         "03_stability_gains.ipynb",
         "05_why_smc_pso_collides.ipynb",
+        "06_solver_families.ipynb",
     } <= names
 
 
