@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rhc_toolbox import solvers
+from rhc_toolbox import load_scenario, simulate, solvers
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.control.transcription import transcribe
 from rhc_toolbox.solvers import SolveStatus
@@ -196,3 +196,14 @@ def test_building_sqp_prints_nothing(
     solvers.make("sqp", problem).solve(straight_params(problem))
     out, _ = capfd.readouterr()
     assert "qpOASES" not in out and out == ""
+
+
+@pytest.mark.parametrize("name", OTHERS)
+def test_an_iteration_limit_falls_back_in_closed_loop(name: str) -> None:
+    """A solve that stops at its limit is not applied: the run goes on, on the fallback
+    plan, and records each fallback."""
+    scenario = load_scenario("paper-square", duration=1.0, **{"solver.max_iter": 1})
+    result = simulate(scenario, solver=name, seed=0)
+    assert result.fallbacks.sum() > 0
+    assert np.isfinite(result.states).all()
+    assert result.summary()["fallbacks"] == int(result.fallbacks.sum())
