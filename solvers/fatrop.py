@@ -18,7 +18,7 @@ from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.solvers.nlp import NLPBackend
 
 
-class FatropSolver(NLPBackend):
+class FatropSolver(NLPBackend[FatropOptions]):
     """fatrop on the multiple-shooting transcription (see the module doc)."""
 
     name = "fatrop"

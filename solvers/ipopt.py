@@ -53,7 +53,7 @@ STATUS: Mapping[str, SolveStatus] = {
 """IPOPT return status → toolbox status; anything else is ``FAILED``."""
 
 
-class IpoptSolver(NLPBackend):
+class IpoptSolver(NLPBackend[IpoptOptions]):
     """The gradient reference: IPOPT with collision constraints (see module doc)."""
 
     name = "ipopt"

@@ -28,11 +28,12 @@ import sys
 import time
 from collections import OrderedDict
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import casadi as ca
 import numpy as np
 
+from rhc_toolbox.config.options import NLPOptions
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.control.transcription import Transcription, transcribe
 from rhc_toolbox.solvers.base import FloatArray, SolveDiagnostics, SolveResult, SolveStatus
@@ -115,8 +116,12 @@ class IterationRecorder(ca.Callback):
         self.deadline = time.perf_counter() + limit_s
 
 
-class NLPBackend:
-    """Common frame of the gradient backends (see the module doc)."""
+OptionsT = TypeVar("OptionsT", bound=NLPOptions)
+
+
+class NLPBackend(Generic[OptionsT]):
+    """Common frame of the gradient backends (see the module doc), generic in the
+    backend's options class."""
 
     name = "nlp"
     plugin = ""
@@ -128,7 +133,7 @@ class NLPBackend:
     DUAL_MEMORY = 64
     """How many vehicles' shifted multipliers are remembered (oldest dropped first)."""
 
-    def __init__(self, problem: RHCProblem, options: Any) -> None:
+    def __init__(self, problem: RHCProblem, options: OptionsT) -> None:
         self.problem = problem
         self.options = options
         self.builds = 0

@@ -29,7 +29,7 @@ QP_QUIET: Mapping[str, Mapping[str, Any]] = {
 """Options that keep each QP solver silent and let the SQP method handle its failures."""
 
 
-class SQPSolver(NLPBackend):
+class SQPSolver(NLPBackend[SQPOptions]):
     """sqpmethod with a QP solver of CasADi's wheel (see the module doc)."""
 
     name = "sqp"

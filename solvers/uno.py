@@ -18,7 +18,7 @@ from rhc_toolbox.solvers.base import SolveStatus
 from rhc_toolbox.solvers.nlp import NLPBackend
 
 
-class UnoSolver(NLPBackend):
+class UnoSolver(NLPBackend[UnoOptions]):
     """Uno on the single-shooting transcription (see the module doc)."""
 
     name = "uno"

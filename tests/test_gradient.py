@@ -48,7 +48,7 @@ def test_every_gradient_backend_reaches_ipopts_optimum(
     np.testing.assert_allclose(result.z, reference.z, atol=2e-3)
 
 
-@pytest.mark.parametrize("name", OTHERS)
+@pytest.mark.parametrize("name", GRADIENT)
 def test_the_collision_constraint_holds_with_its_margin(problem: RHCProblem, name: str) -> None:
     params = parked(problem)
     solver = solvers.make(name, problem)
@@ -58,6 +58,7 @@ def test_the_collision_constraint_holds_with_its_margin(problem: RHCProblem, nam
     d = problem.settings.d_safe
     clearance = (d + solver.options.collision_margin) ** 2 - d**2
     assert clearance - 1e-6 <= margins.min() <= clearance + 1e-3  # active, and held
+    # on the boundary, yet outside d_safe: the shared cost charges no collision penalty
     assert result.cost == pytest.approx(float(problem.tracking_cost(result.z, p)), abs=1e-12)
 
 

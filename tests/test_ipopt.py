@@ -27,23 +27,6 @@ def test_ipopt_cost_is_no_worse_than_every_swarm(problem: RHCProblem) -> None:
         assert ipopt.cost <= problem.evaluate_cost(swarm.z, p) + 1e-6, name
 
 
-def test_collision_constraints_hold_at_the_solution(problem: RHCProblem) -> None:
-    params = straight_params(problem)
-    others = params.others.copy()
-    others[0] = [2.5, 0.3]  # a neighbour parked next to where the path ends: active
-    params = dataclasses.replace(params, others=others)
-    solver = solvers.make("ipopt", problem)
-    result = solver.solve(params)
-    assert result.status.ok
-    p = problem.pack(params)
-    margins = np.asarray(problem.collision_margins(result.z, p)).ravel()
-    d = problem.settings.d_safe
-    clearance = (d + solver.options.collision_margin) ** 2 - d**2
-    assert clearance - 1e-6 <= margins.min() <= clearance + 1e-3  # active, and held
-    # on the boundary, yet outside d_safe: the shared cost charges no collision penalty
-    assert result.cost == pytest.approx(float(problem.tracking_cost(result.z, p)), abs=1e-12)
-
-
 @pytest.mark.parametrize("region", ["soft", "hard"])
 def test_terminal_region_options_reduce_the_terminal_residual(
     problem: RHCProblem, region: str

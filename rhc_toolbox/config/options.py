@@ -15,7 +15,6 @@ with ``related`` (see :func:`rhc_toolbox.config.scenario.parse_named_table`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -85,50 +84,6 @@ def check_budget(objective: str, particles: int, generations: int) -> None:
         1 <= generations <= MAX_GENERATIONS,
         "generations",
         f"must be an integer in 1..{MAX_GENERATIONS} (got {generations})",
-    )
-
-
-class NLPOptionsLike(Protocol):
-    """What :func:`check_nlp` reads of a gradient backend's options."""
-
-    @property
-    def max_iter(self) -> int: ...
-    @property
-    def tol(self) -> float: ...
-    @property
-    def terminal_region(self) -> str: ...
-    @property
-    def terminal_weight(self) -> float: ...
-    @property
-    def collision_margin(self) -> float: ...
-
-
-def check_nlp(options: NLPOptionsLike) -> None:
-    """The checks every gradient backend makes of the options they share (iteration
-    limit, tolerance, a time limit where it has one, the terminal region of Eq. 22 and
-    the collision margin), each a one-line error naming the field."""
-    check(
-        1 <= options.max_iter <= MAX_IPOPT_ITERATIONS,
-        "max_iter",
-        f"must be an integer in 1..{MAX_IPOPT_ITERATIONS} (got {options.max_iter})",
-    )
-    check(options.tol > 0, "tol", f"must be > 0 (got {options.tol})")
-    limit = getattr(options, "max_cpu_time", 1.0)
-    check(limit > 0, "max_cpu_time", f"must be > 0 s (got {limit})")
-    check(
-        options.terminal_region in ("off", "soft", "hard"),
-        "terminal_region",
-        f"must be 'off', 'soft' or 'hard' (got {options.terminal_region!r})",
-    )
-    check(
-        0 <= options.collision_margin <= 1,
-        "collision_margin",
-        f"must be in [0, 1] m (got {options.collision_margin})",
-    )
-    check(
-        options.terminal_weight >= 0,
-        "terminal_weight",
-        f"must be ≥ 0 (got {options.terminal_weight})",
     )
 
 
@@ -460,21 +415,16 @@ LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
 
 
 @dataclass(frozen=True)
-class IpoptOptions:
-    """Options of the IPOPT reference backend (``casadi.nlpsol('ipopt')``).
+class NLPOptions:
+    """The options every gradient backend reads (``ipopt``, ``ipopt-ms``, ``sqp``,
+    ``fatrop``, ``uno``; the NLP of :mod:`rhc_toolbox.control.transcription`).
 
     Attributes
     ----------
     max_iter
-        IPOPT's iteration limit.
+        The solver's iteration limit.
     tol
-        IPOPT's convergence tolerance.
-    max_cpu_time
-        IPOPT's CPU-time limit per solve (s); the paper's budget is δt = 0.2 s.
-    print_level
-        IPOPT's print level, 0–12 (0: silent).
-    linear_solver
-        IPOPT's linear solver (``mumps`` ships with CasADi).
+        Its convergence tolerance.
     terminal_region
         The terminal region Ω of Eq. 22: ``off``; ``soft`` (penalty
         ``terminal_weight``·(y_e(T)² + min(0, x_e(T))²)); ``hard`` (y_e(T) = 0,
@@ -483,24 +433,66 @@ class IpoptOptions:
         Weight of the soft terminal-region penalty.
     collision_margin
         ε (m): the collision constraints ask for d_safe + ε, so that a solution on the
-        boundary stays outside d_safe despite IPOPT's constraint tolerance.
+        boundary stays outside d_safe despite the solver's constraint tolerance.
+    """
+
+    max_iter: int = 100
+    tol: float = 1e-6
+    terminal_region: str = "off"
+    terminal_weight: float = 10.0
+    collision_margin: float = 1e-3
+
+    def __post_init__(self) -> None:
+        check(
+            1 <= self.max_iter <= MAX_IPOPT_ITERATIONS,
+            "max_iter",
+            f"must be an integer in 1..{MAX_IPOPT_ITERATIONS} (got {self.max_iter})",
+        )
+        check(self.tol > 0, "tol", f"must be > 0 (got {self.tol})")
+        limit = getattr(self, "max_cpu_time", 1.0)
+        check(limit > 0, "max_cpu_time", f"must be > 0 s (got {limit})")
+        check(
+            self.terminal_region in ("off", "soft", "hard"),
+            "terminal_region",
+            f"must be 'off', 'soft' or 'hard' (got {self.terminal_region!r})",
+        )
+        check(
+            0 <= self.collision_margin <= 1,
+            "collision_margin",
+            f"must be in [0, 1] m (got {self.collision_margin})",
+        )
+        check(
+            self.terminal_weight >= 0,
+            "terminal_weight",
+            f"must be ≥ 0 (got {self.terminal_weight})",
+        )
+
+
+@dataclass(frozen=True)
+class IpoptOptions(NLPOptions):
+    """Options of the IPOPT reference backend (``casadi.nlpsol('ipopt')``; ``ipopt`` and
+    ``ipopt-ms``), beyond those of :class:`NLPOptions`.
+
+    Attributes
+    ----------
+    max_cpu_time
+        IPOPT's CPU-time limit per solve (s); the paper's budget is δt = 0.2 s.
+    print_level
+        IPOPT's print level, 0–12 (0: silent).
+    linear_solver
+        IPOPT's linear solver (``mumps`` ships with CasADi).
     warm_start_duals
         Also warm-start the multipliers from the same vehicle's previous solve (shifted).
         On the paper run it lowers the median IPOPT solve from 3.2 to 2.6 ms.
     """
 
-    max_iter: int = 100
-    tol: float = 1e-6
     max_cpu_time: float = 0.2
     print_level: int = 0
     linear_solver: str = "mumps"
-    terminal_region: str = "off"
-    terminal_weight: float = 10.0
-    collision_margin: float = 1e-3
     warm_start_duals: bool = True
 
     def __post_init__(self) -> None:
-        check_nlp(self)
+        super().__post_init__()
         check(
             0 <= self.print_level <= 12, "print_level", f"must be in 0..12 (got {self.print_level})"
         )
@@ -517,16 +509,16 @@ HESSIANS = ("exact", "limited-memory")
 
 
 @dataclass(frozen=True)
-class SQPOptions:
+class SQPOptions(NLPOptions):
     """Options of the ``sqp`` backend: CasADi's ``sqpmethod`` (line-search SQP) on the
     single-shooting NLP of ``ipopt`` (beyond the paper; issue 23).
 
     Attributes
     ----------
-    max_iter, tol, max_cpu_time
-        SQP iterations, the primal and dual tolerances (``tol_pr``, ``tol_du``) and a
-        time limit per solve (s), enforced between iterations (sqpmethod has none of its
-        own; the iteration callback stops it, status ``time_limit``).
+    max_cpu_time
+        A time limit per solve (s), enforced between iterations (sqpmethod has none of
+        its own; the iteration callback stops it, status ``time_limit``); ``tol`` is
+        both its primal and dual tolerance (``tol_pr``, ``tol_du``).
     qpsol
         The QP solver of each iteration: ``qpoases`` (default) or ``qrqp``. Measured on
         20 paper snapshots, qrqp on the exact, indefinite Hessian ends 11 of 20 solves
@@ -534,21 +526,14 @@ class SQPOptions:
         median 0.4 ms, to IPOPT's optimum.
     hessian
         ``exact`` (the Lagrangian's Hessian) or ``limited-memory`` (BFGS).
-    terminal_region, terminal_weight, collision_margin
-        As for ``ipopt``.
     """
 
-    max_iter: int = 100
-    tol: float = 1e-6
     max_cpu_time: float = 0.2
     qpsol: str = "qpoases"
     hessian: str = "exact"
-    terminal_region: str = "off"
-    terminal_weight: float = 10.0
-    collision_margin: float = 1e-3
 
     def __post_init__(self) -> None:
-        check_nlp(self)
+        super().__post_init__()
         check(
             self.qpsol in QP_SOLVERS,
             "qpsol",
@@ -562,55 +547,29 @@ class SQPOptions:
 
 
 @dataclass(frozen=True)
-class FatropOptions:
+class FatropOptions(NLPOptions):
     """Options of the ``fatrop`` backend: the structure-exploiting interior point of
     CasADi's fatrop plugin on the multiple-shooting NLP (beyond the paper; issue 23).
 
-    fatrop has no time limit, so none is declared: a time budget becomes an iteration
-    limit (``compare-solvers --budget time=MS``).
-
-    Attributes
-    ----------
-    max_iter, tol
-        fatrop's iteration limit and tolerance.
-    terminal_region, terminal_weight, collision_margin
-        As for ``ipopt``.
+    Those of :class:`NLPOptions` only: fatrop has no time limit, so none is declared (a
+    time budget becomes an iteration limit, ``compare-solvers --budget time=MS``).
     """
-
-    max_iter: int = 100
-    tol: float = 1e-6
-    terminal_region: str = "off"
-    terminal_weight: float = 10.0
-    collision_margin: float = 1e-3
-
-    def __post_init__(self) -> None:
-        check_nlp(self)
 
 
 @dataclass(frozen=True)
-class UnoOptions:
+class UnoOptions(NLPOptions):
     """Options of the ``uno`` backend: CasADi's Uno plugin (a unified SQP / interior
     point framework; its default preset) on the single-shooting NLP (beyond the paper;
     issue 23).
 
     Attributes
     ----------
-    max_iter, tol, max_cpu_time
-        Uno's ``max_iterations``, its primal and dual tolerances and its
-        ``time_limit`` (s).
-    terminal_region, terminal_weight, collision_margin
-        As for ``ipopt``.
+    max_cpu_time
+        Uno's ``time_limit`` (s); ``max_iter`` is its ``max_iterations`` and ``tol``
+        its primal and dual tolerance.
     """
 
-    max_iter: int = 100
-    tol: float = 1e-6
     max_cpu_time: float = 0.2
-    terminal_region: str = "off"
-    terminal_weight: float = 10.0
-    collision_margin: float = 1e-3
-
-    def __post_init__(self) -> None:
-        check_nlp(self)
 
 
 @dataclass(frozen=True)

@@ -295,7 +295,7 @@ def bench_backends(
                 seconds[name].append(result.wall_time_s)
                 evaluations[name].append(result.evaluations)
     M = problem.horizon
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in backends:
         median_s = statistics.median(seconds[name])
         evals = statistics.median(evaluations[name])
