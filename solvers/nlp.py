@@ -132,6 +132,12 @@ class NLPBackend(Generic[OptionsT]):
     """Attach an :class:`IterationRecorder` (history and time limit)."""
     DUAL_MEMORY = 64
     """How many vehicles' shifted multipliers are remembered (oldest dropped first)."""
+    FRESH_AFTER_FAILURE = False
+    """Rebuild the plugin after a failed solve and at :meth:`reset`: for a plugin that
+    keeps state between calls (sqp's QP solver hot-starts from its last working set)."""
+    QUIET_SOLVES = False
+    """Run every call of the plugin under :func:`quiet_stdout`: for a plugin that prints
+    from C whatever its print level (a rebuilt qpOASES reports its QPs' errors)."""
 
     def __init__(self, problem: RHCProblem, options: OptionsT) -> None:
         self.problem = problem
@@ -163,8 +169,11 @@ class NLPBackend(Generic[OptionsT]):
         raise NotImplementedError
 
     def reset(self) -> None:
-        """Forget remembered multipliers: the next run starts as if on a fresh solver."""
+        """Forget remembered multipliers (and, with :attr:`FRESH_AFTER_FAILURE`, the
+        plugin's own state): the next run starts as if on a fresh solver."""
         self._duals.clear()
+        if self.FRESH_AFTER_FAILURE:
+            self._build()
 
     def _build(self) -> None:
         nlp = self.nlp
@@ -248,7 +257,11 @@ class NLPBackend(Generic[OptionsT]):
         if self._recorder is not None:
             self._recorder.arm(getattr(self.options, "max_cpu_time", float("inf")))
         try:
-            out = self._solver(**args)
+            if self.QUIET_SOLVES:
+                with quiet_stdout():
+                    out = self._solver(**args)
+            else:
+                out = self._solver(**args)
         except RuntimeError:
             return SolveStatus.FAILED, 0, 0, z0, np.zeros(0)
         stats = self._solver.stats()
@@ -259,6 +272,8 @@ class NLPBackend(Generic[OptionsT]):
         z = nlp.plan(x)
         if status.ok and self.warm_start_duals:
             self._remember_duals(z, out["lam_x"], out["lam_g"])
+        if not status.ok and self.FRESH_AFTER_FAILURE:
+            self._build()
         return status, iterations, self._evaluations(stats, iterations), z, history
 
     def solve(

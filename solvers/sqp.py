@@ -5,6 +5,16 @@ Each iteration solves a QP (``qpsol``, qpOASES by default) on the exact Hessian 
 Lagrangian or a limited-memory BFGS approximation. sqpmethod has no time limit; the
 frame's iteration callback stops it once ``max_cpu_time`` has passed (status
 ``time_limit``) and records its objective per iteration for the diagnostics.
+
+CasADi's qpOASES interface hot-starts every QP from the previous call's working set,
+state that outlives a solve: in closed loop, after one failed solve the following ones
+kept failing (``Search_Direction_Becomes_Too_Small`` after one iteration, 1,592 of a
+run's 3,200 solves when the solver had served one run before, 4 on a fresh solver). The
+backend therefore starts from a fresh plugin after every failed solve and at every
+run's start (:attr:`~rhc_toolbox.solvers.nlp.NLPBackend.FRESH_AFTER_FAILURE`), so a run
+is the same whatever the solver solved before it. A rebuilt qpOASES prints its QPs'
+errors to standard output whatever its print level, so every call runs with standard
+output sent to the null device (:func:`~rhc_toolbox.solvers.nlp.quiet_stdout`).
 """
 
 from __future__ import annotations
@@ -35,6 +45,8 @@ class SQPSolver(NLPBackend[SQPOptions]):
     name = "sqp"
     plugin = "sqpmethod"
     RECORD_ITERATIONS = True
+    FRESH_AFTER_FAILURE = True  # qpOASES hot-starts from its last working set
+    QUIET_SOLVES = True  # a rebuilt qpOASES prints its QPs' errors, whatever its level
     STATUS: Mapping[str, SolveStatus] = {
         "Solve_Succeeded": SolveStatus.SUCCESS,
         "Maximum_Iterations_Exceeded": SolveStatus.MAX_ITERATIONS,

@@ -208,3 +208,33 @@ def test_an_iteration_limit_falls_back_in_closed_loop(name: str) -> None:
     assert result.fallbacks.sum() > 0
     assert np.isfinite(result.states).all()
     assert result.summary()["fallbacks"] == int(result.fallbacks.sum())
+
+
+def test_sqp_forgets_its_qp_state_after_a_failure_and_at_a_reset(problem: RHCProblem) -> None:
+    """qpOASES hot-starts from its last working set; after a failed solve, and at a
+    run's start, sqp answers as a fresh solver does (bit for bit)."""
+    params = parked(problem)
+    fresh = solvers.make("sqp", problem).solve(params)
+    used = solvers.make("sqp", problem)
+    failed = used.solve(straight_params(problem, others_far=False))  # others on the vehicle
+    assert not failed.status.ok
+    np.testing.assert_array_equal(used.solve(params).z, fresh.z)
+    for _ in range(3):  # successful solves of other problems, then a new run
+        used.solve(straight_params(problem))
+    used.reset()
+    np.testing.assert_array_equal(used.solve(params).z, fresh.z)
+
+
+@pytest.mark.parametrize("name", GRADIENT)
+def test_a_reset_solver_answers_as_a_fresh_one(problem: RHCProblem, name: str) -> None:
+    """What the loop promises (the same seed, the same run, however many runs the loop
+    made before): after other solves, a failed one among them, and a reset, every
+    gradient backend answers bit for bit as a fresh one does."""
+    params = parked(problem)
+    fresh = solvers.make(name, problem).solve(params)
+    used = solvers.make(name, problem)
+    for other in (straight_params(problem), straight_params(problem, others_far=False)):
+        used.solve(other)
+    used.solve(params, problem.shift(fresh.z))
+    used.reset()
+    np.testing.assert_array_equal(used.solve(params).z, fresh.z)
