@@ -9,6 +9,8 @@ One symbolic RHC problem (CasADi), interchangeable backends, the paper scenario.
 
 from __future__ import annotations
 
+from importlib import metadata
+
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.errors import ScenarioError, StabilityWarning
@@ -21,7 +23,11 @@ from rhc_toolbox.sim.loop import simulate
 from rhc_toolbox.sim.result import SimulationResult
 from rhc_toolbox.stability.gains import GainReport, check_gains
 
-__version__ = "0.1.0"
+try:
+    __version__ = metadata.version("rhc-toolbox")
+    """The installed distribution's version (pyproject.toml, read through importlib.metadata)."""
+except metadata.PackageNotFoundError:  # a source tree on sys.path that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
     "Comparison",
