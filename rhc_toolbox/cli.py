@@ -242,42 +242,90 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows every option's default and keeps the example lines of an epilog.
+
+    An option whose help already says its default in words (``(default: ...)``, e.g.
+    "the scenario's") keeps that text; every other option with a default gets
+    argparse's ``(default: VALUE)``.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        unset = action.default is None or action.default is False
+        if "(default:" in text or unset or action.default == argparse.SUPPRESS:
+            return text
+        return super()._get_help_string(action)
+
+
+def _example(*lines: str) -> str:
+    """An epilog of example command lines."""
+    return "example:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+SET_HELP = (
+    "override a scenario field: KEY is a dotted path (solver.generations, "
+    "controller.Q), VALUE is read as TOML (100, 0.5, true, [0.2, 0.2, 0.02], "
+    '"text"); a value that is not valid TOML is kept as a string '
+    "(solver.name=ipopt); repeat for several fields (default: the scenario's values)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``rhc-toolbox`` argument parser."""
     parser = argparse.ArgumentParser(
         prog="rhc-toolbox",
         description="Receding-horizon formation control of USVs in ocean currents.",
+        formatter_class=HelpFormatter,
+        epilog=_example("rhc-toolbox run paper-square --solver smc-pso --out runs/paper --plot"),
     )
     parser.add_argument("--version", action="version", version=f"rhc-toolbox {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="simulate one scenario and write results")
+    run = sub.add_parser(
+        "run",
+        help="simulate one scenario and write results",
+        description="Simulate one scenario and write result.npz and summary.json.",
+        formatter_class=HelpFormatter,
+        epilog=_example(
+            "rhc-toolbox run paper-square --solver ipopt --set duration=40 --out runs/ipopt"
+        ),
+    )
     run.add_argument(
         "scenario", nargs="?", default="paper-square", help="bundled name or TOML path"
     )
-    run.add_argument("--solver", help=f"backend: {', '.join(solvers.available())}")
-    run.add_argument("--estimator", help=f"current estimator: {', '.join(available_estimators())}")
-    run.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     run.add_argument(
-        "--set",
-        action="append",
-        metavar="KEY=VALUE",
-        help="override a field, e.g. solver.generations=100",
+        "--solver",
+        help=f"backend: {', '.join(solvers.available())} (default: the scenario's solver.name)",
     )
+    run.add_argument(
+        "--estimator",
+        help=f"current estimator: {', '.join(available_estimators())} "
+        "(default: the scenario's estimator.name)",
+    )
+    run.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     run.add_argument("--out", help="output folder (default: runs/<scenario>-<solver>-seed<N>)")
-    run.add_argument("--plot", action="store_true", help="write PNG figures")
-    run.add_argument("--animate", action="store_true", help="write animation.gif")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--plot", action="store_true", help="write PNG figures (default: off)")
+    run.add_argument("--animate", action="store_true", help="write animation.gif (default: off)")
+    run.add_argument(
+        "--quiet", action="store_true", help="no progress bar (default: a progress bar on stderr)"
+    )
     run.add_argument(
         "--diagnostics",
         action="store_true",
-        help="record the solvers' diagnostics (close steps, slack, convergence histories)",
+        help="record the solvers' diagnostics (close steps, slack, convergence histories) "
+        "(default: off)",
     )
     run.set_defaults(func=_cmd_run)
 
     summ = sub.add_parser(
         "summarize",
         help="aggregate the summaries of many runs (run and study folders) into a table per cell",
+        description="Aggregate the summaries of many runs (run and study folders) into a "
+        "markdown table per cell.",
+        formatter_class=HelpFormatter,
+        epilog=_example("rhc-toolbox summarize runs/"),
     )
     summ.add_argument(
         "paths", nargs="+", help="run folders, study folders, parent folders or summary files"
@@ -285,7 +333,15 @@ def build_parser() -> argparse.ArgumentParser:
     summ.set_defaults(func=_cmd_summarize)
 
     comp = sub.add_parser(
-        "compare-solvers", help="solve the same recorded snapshots with several backends"
+        "compare-solvers",
+        help="solve the same recorded snapshots with several backends",
+        description="Solve the same recorded snapshots with several backends and compare "
+        "cost, constraint violation and solve time (at equal budgets with --budget).",
+        formatter_class=HelpFormatter,
+        epilog=_example(
+            "rhc-toolbox compare-solvers paper-square --solvers pso,smc-pso,ipopt "
+            "--snapshots 20 --budget evaluations=2500"
+        ),
     )
     comp.add_argument(
         "scenario", nargs="?", default="paper-square", help="bundled name or TOML path"
@@ -300,29 +356,36 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="evaluations=N|time=MS",
         help="compare at this budget per solve, converted into every backend's options "
-        "(repeat for several; with three or more, pareto.png is the Pareto figure)",
+        "(repeat for several; with three or more, pareto.png is the Pareto figure) "
+        "(default: each backend's own options)",
     )
     comp.add_argument("--snapshots", type=int, default=50, help="K, snapshots to compare")
     comp.add_argument("--source", default="smc-pso", help="backend of the recording run")
-    comp.add_argument("--seed", type=int, help="seed of the recording run")
     comp.add_argument(
-        "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
+        "--seed", type=int, help="seed of the recording run (default: the scenario's)"
     )
+    comp.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     comp.add_argument("--out", help="output folder (default: runs/<scenario>-compare-<source>)")
-    comp.add_argument("--quiet", action="store_true", help="no progress bars")
+    comp.add_argument(
+        "--quiet", action="store_true", help="no progress bars (default: progress bars on stderr)"
+    )
     comp.set_defaults(func=_cmd_compare)
 
     gains = sub.add_parser(
         "check-gains",
         help="check the stability conditions of Eq. 21, 24, 25 (exit 1 when one fails)",
+        description="Check the stability conditions of Eq. 21, 24, 25 for a scenario's gains "
+        "(exit 1 when one fails, naming it).",
+        formatter_class=HelpFormatter,
+        epilog=_example("rhc-toolbox check-gains paper-square --set controller.K_x=0.5 --json"),
     )
     gains.add_argument(
         "scenario", nargs="?", default="paper-square", help="bundled name or TOML path"
     )
+    gains.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     gains.add_argument(
-        "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
+        "--json", action="store_true", help="print one JSON object (default: a table)"
     )
-    gains.add_argument("--json", action="store_true", help="print one JSON object")
     gains.add_argument(
         "--samples",
         type=int,
@@ -334,29 +397,69 @@ def build_parser() -> argparse.ArgumentParser:
     )
     gains.set_defaults(func=_cmd_check_gains)
 
-    bench = sub.add_parser("bench", help="per-vehicle solve times, full-run time, memory")
+    bench = sub.add_parser(
+        "bench",
+        help="per-vehicle solve times, full-run time, memory",
+        description="Per-vehicle solve times of every backend on the same snapshots, the "
+        "full-run time and memory.",
+        formatter_class=HelpFormatter,
+        epilog=_example("rhc-toolbox bench --horizons 10,20 --solvers pso,smc-pso --json"),
+    )
     bench.add_argument("--horizons", default="10,15,20,25,30", help="comma-separated M values")
     bench.add_argument(
-        "--solvers", default=",".join(solvers.available()), help="comma-separated backends"
+        "--solvers",
+        default=",".join(solvers.available()),
+        help="comma-separated backends (default: every registered backend)",
     )
-    bench.add_argument("--json", action="store_true", help="print one JSON object")
-    bench.add_argument("--quick", action="store_true", help="10 s scenario, small counts")
+    bench.add_argument(
+        "--json", action="store_true", help="print one JSON object (default: a table)"
+    )
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="10 s scenario, small counts (default: the full paper scenario)",
+    )
     bench.set_defaults(func=_cmd_bench)
 
     study = sub.add_parser(
-        "study", help="Monte Carlo study over a grid of cells × seeds (resumable, parallel)"
+        "study",
+        help="Monte Carlo study over a grid of cells × seeds (resumable, parallel)",
+        description="Monte Carlo study over a grid of cells × seeds (resumable, parallel); "
+        "writes the runs and the study's report into --out.",
+        formatter_class=HelpFormatter,
+        epilog=_example("rhc-toolbox study fig8 --runs 3 --workers 2 --out runs/fig8"),
     )
     study.add_argument("study", help="bundled study (table1, fig8, ...) or a study TOML file")
     study.add_argument("--runs", type=int, help="runs per cell (default: the study's)")
     study.add_argument("--workers", type=int, help="local processes (default: one per core)")
-    study.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://...)")
+    study.add_argument(
+        "--scheduler",
+        help="dask.distributed scheduler address (tcp://...) (default: none, local processes)",
+    )
     study.add_argument("--out", help="study folder (default: runs/study-<name>)")
-    study.add_argument("--resume", action="store_true", help="continue: skip finished runs")
-    study.add_argument("--quick", action="store_true", help="few runs, a shortened scenario")
-    study.add_argument("--quiet", action="store_true", help="no progress bar")
+    study.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue: skip finished runs (default: off; an existing study folder is an error)",
+    )
+    study.add_argument(
+        "--quick",
+        action="store_true",
+        help="few runs, a shortened scenario (default: the study's runs and scenario)",
+    )
+    study.add_argument(
+        "--quiet", action="store_true", help="no progress bar (default: a progress bar on stderr)"
+    )
     study.set_defaults(func=_cmd_study)
 
-    lst = sub.add_parser("list", help="list bundled scenarios, studies, solvers and estimators")
+    lst = sub.add_parser(
+        "list",
+        help="list bundled scenarios, studies, solvers and estimators",
+        description="List the bundled scenarios and studies, the registered solvers and "
+        "estimators.",
+        formatter_class=HelpFormatter,
+        epilog=_example("rhc-toolbox list"),
+    )
     lst.set_defaults(func=_cmd_list)
     return parser
 
