@@ -66,7 +66,7 @@ class EstimatorSetup:
 
     @property
     def band_mean(self) -> FloatArray:
-        """The band's centre V̄ = speed·[cos, sin](direction_deg), shape (2,)."""
+        """The band's centre V̄ = speed·(cos, sin)(direction_deg), shape (2,)."""
         a = math.radians(self.current.direction_deg)
         return np.array([self.current.speed * math.cos(a), self.current.speed * math.sin(a)])
 
@@ -94,7 +94,7 @@ class StepInput:
     def water_velocity(self) -> FloatArray:
         """Mean through-water velocity over the step, (1/δt)∫R(ψ(t))[u, 0]ᵀdt, shape (2,).
 
-        With ψ(t) = ψ + ωt this is u·sinc(ωδt/2)·[cos, sin](ψ + ωδt/2), exactly the
+        With ψ(t) = ψ + ωt this is u·sinc(ωδt/2)·(cos, sin)(ψ + ωδt/2), exactly the
         displacement the kinematics of Eq. 1 give without current, divided by δt; for
         ω = 0 it is R(ψ)[u, 0]ᵀ.
         """
