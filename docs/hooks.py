@@ -738,11 +738,16 @@ def mirror_sources(target: Path = SOURCE_MIRROR) -> Path:
     return target
 
 
+def on_startup(command: str, dirty: bool) -> None:
+    """The source mirror, before any plugin reads its configuration: mkdocstrings
+    resolves its ``paths`` in its own ``on_config``, which runs before this file's."""
+    mirror_sources()
+
+
 def on_config(config: Any) -> Any:
-    """Quick mode for the notebooks, a non-interactive matplotlib, and the source mirror."""
+    """Quick mode for the notebooks and a non-interactive matplotlib."""
     os.environ.setdefault("RHC_QUICK", "1")
     os.environ.setdefault("MPLBACKEND", "Agg")
-    mirror_sources()
     return config
 
 
