@@ -69,16 +69,25 @@ nav:
   - Getting started:
       - getting-started/installation.md
       - getting-started/first-run.md
+      - getting-started/outputs.md
+      - getting-started/solver-swap.md
   - Concepts:
       - concepts/problem.md
       - concepts/backends.md
       - concepts/currents-and-estimation.md
       - concepts/stability.md
+      - concepts/formations.md
+      - concepts/studies.md
   - How-to guides:
       - how-to/scenarios.md
-      - how-to/studies.md
+      - how-to/reproduce-table1.md
       - how-to/compare-solvers.md
+      - how-to/studies.md
+      - how-to/gridded-current.md
+      - how-to/swarm16.md
       - how-to/add-backend.md
+      - how-to/add-estimator.md
+      - how-to/check-gains.md
       - User guide: guide.md
   - Reference:
       - Command line: reference/cli.md
