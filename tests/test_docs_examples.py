@@ -11,6 +11,8 @@ to run (a fragment, a sketch of an API that needs something a test cannot give) 
 from __future__ import annotations
 
 import re
+import sys
+import types
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,9 +85,13 @@ def test_example_runs(block: Block, tmp_path: Path, monkeypatch: pytest.MonkeyPa
     matplotlib.use("Agg")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.chdir(tmp_path)
-    code = compile(block.code, block.id, "exec")
+    # a module of its own, as a reader's script would be: compiled without this file's
+    # __future__ flags and registered, so @dataclass and friends work in an example
+    module = types.ModuleType("__docs_example__")
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    code = compile(block.code, block.id, "exec", dont_inherit=True)
     try:
-        exec(code, {"__name__": "__docs_example__"})
+        exec(code, module.__dict__)
     finally:
         import matplotlib.pyplot as plt
 
