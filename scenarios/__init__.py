@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, TypeAlias
 
 from rhc_toolbox.config.parse import parse_scenario
-from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.config.scenario import OPTIONAL_TABLES, Scenario
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.world.checks import check_world
 
@@ -152,7 +152,8 @@ def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> di
     """Return a copy of ``data`` with dotted-path ``overrides`` applied.
 
     ``a.b=value`` and ``a__b=value`` are equivalent. A path through a non-table is an
-    error; a new leaf key is left for validation to accept or reject.
+    error (an optional table the file leaves out, such as ``communication``, is created);
+    a new leaf key is left for validation to accept or reject.
     """
     result = copy.deepcopy(dict(data))
     for dotted, value in overrides.items():
@@ -160,6 +161,8 @@ def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> di
         node: Any = result
         for depth, part in enumerate(parts[:-1]):
             child = node.get(part)
+            if child is None and depth == 0 and part in OPTIONAL_TABLES:
+                child = node[part] = {}  # an optional table the file leaves out
             if not isinstance(child, dict):
                 where = ".".join(parts[: depth + 1])
                 raise ScenarioError(dotted, f"{where} is not a table that can be overridden")

@@ -110,7 +110,7 @@ def test_every_subcommand_has_an_example_that_parses(name: str) -> None:
 def _tables() -> list[type[Any]]:
     """Every dataclass of the scenario file: the core tables and what they nest."""
     found: list[type[Any]] = []
-    todo = list(scenario.CORE_TABLES.values())
+    todo = [*scenario.CORE_TABLES.values(), *scenario.OPTIONAL_TABLES.values()]
     while todo:
         cls = todo.pop()
         if cls in found:

@@ -17,6 +17,7 @@ from rhc_toolbox.config import layout
 from rhc_toolbox.config.convert import check, from_mapping, plain_data, seed_value
 from rhc_toolbox.config.scenario import (
     CORE_TABLES,
+    OPTIONAL_TABLES,
     TOP_LEVEL,
     EstimatorConfig,
     Scenario,
@@ -94,9 +95,10 @@ def parse_scenario(data: Mapping[str, Any]) -> Scenario:
     they hold (:func:`~rhc_toolbox.config.convert.plain_data`).
     """
     data = layout.expand(plain_data(data))
-    unknown = sorted(set(data) - set(TOP_LEVEL))
+    allowed = (*TOP_LEVEL, *OPTIONAL_TABLES)
+    unknown = sorted(set(data) - set(allowed))
     if unknown:
-        raise ScenarioError(unknown[0], f"unknown key; allowed: {', '.join(TOP_LEVEL)}")
+        raise ScenarioError(unknown[0], f"unknown key; allowed: {', '.join(allowed)}")
     for key in TOP_LEVEL:
         if key not in data:
             raise ScenarioError(key, "missing required field")
@@ -116,6 +118,11 @@ def parse_scenario(data: Mapping[str, Any]) -> Scenario:
     tables: dict[str, Any] = {
         key: from_mapping(cls, data[key], key) for key, cls in CORE_TABLES.items()
     }
+    tables.update(
+        (key, from_mapping(cls, data[key], key))
+        for key, cls in OPTIONAL_TABLES.items()
+        if key in data
+    )
     for key in ("solver", "estimator"):
         if not isinstance(data[key], Mapping):
             raise ScenarioError(key, "must be a table")

@@ -363,6 +363,82 @@ class MeasurementConfig:
             check(value >= 0, name, f"must be ≥ 0 (got {value})")
 
 
+LINK_MODELS = ("independent", "gilbert-elliott")
+"""Packet-loss models of ``[communication]``."""
+MAX_DELAY = 50
+"""The longest broadcast delay (control steps): 10 s at δt = 0.2 s, longer than any
+horizon a vehicle could use a plan over."""
+MAX_LOSS = 0.95
+"""The largest loss rate: at 1 no plan would ever arrive (the vehicles would be blind to
+each other, which ``collision_penalty = 0`` says more plainly)."""
+
+
+@dataclass(frozen=True)
+class CommunicationConfig:
+    """The ``[communication]`` table: the links over which the vehicles exchange their
+    predicted trajectories (Alg. 1's broadcasts). The default is the paper's: every
+    broadcast reaches every other vehicle at the next step, bit for bit as without it.
+
+    A broadcast sent at step s reaches a receiver at step s + 1 + ``delay`` unless it is
+    lost on that link; a vehicle uses the latest plan it has received from each other
+    vehicle, shifted by its age (steps since it was sent) and extended at constant
+    velocity. Losses are drawn per link and per broadcast from the run's own stream:
+    ``independent`` with probability ``loss``, or ``gilbert-elliott``, a two-state chain
+    per link (every broadcast in the bad state is lost) with stationary loss rate
+    ``loss`` and mean burst length ``burst`` broadcasts.
+
+    Attributes
+    ----------
+    delay
+        Broadcast delay in control steps, 0..MAX_DELAY.
+    loss
+        Share of broadcasts lost per link, in [0, MAX_LOSS].
+    model
+        ``independent`` or ``gilbert-elliott``.
+    burst
+        Mean length of a run of lost broadcasts (``gilbert-elliott``; ≥ 1, and
+        ``independent`` reads none, so it must stay 1 there).
+    """
+
+    delay: int = 0
+    loss: float = 0.0
+    model: str = "independent"
+    burst: float = 1.0
+
+    def __post_init__(self) -> None:
+        check(
+            0 <= self.delay <= MAX_DELAY,
+            "delay",
+            f"must be an integer in 0..{MAX_DELAY} control steps (got {self.delay})",
+        )
+        check(0 <= self.loss <= MAX_LOSS, "loss", f"must be in [0, {MAX_LOSS}] (got {self.loss})")
+        check(
+            self.model in LINK_MODELS,
+            "model",
+            f"must be one of {', '.join(LINK_MODELS)} (got {self.model!r})",
+        )
+        check(self.burst >= 1, "burst", f"must be ≥ 1 broadcast (got {self.burst})")
+        if self.model == "independent":
+            check(
+                self.burst == 1,
+                "burst",
+                f"applies to model = 'gilbert-elliott' only; must be 1 here (got {self.burst})",
+            )
+        elif self.loss > 0:
+            # the chain's good → bad probability loss / (burst (1 − loss)) must be ≤ 1
+            check(
+                self.loss <= self.burst / (1 + self.burst),
+                "burst",
+                f"must be ≥ loss / (1 − loss) = {self.loss / (1 - self.loss):g} for a "
+                f"gilbert-elliott chain with loss = {self.loss} (got {self.burst})",
+            )
+
+    @property
+    def perfect(self) -> bool:
+        """Every broadcast received at the next step: the paper's exchange."""
+        return self.delay == 0 and self.loss == 0
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """RHC parameters: horizon M, δt, weights of Eq. 10, gains of Eq. 19, d_safe.
@@ -558,6 +634,7 @@ class Scenario:
     metrics: MetricsConfig
     solver: SolverConfig
     estimator: EstimatorConfig
+    communication: CommunicationConfig = CommunicationConfig()
 
     @property
     def steps(self) -> int:
@@ -576,6 +653,8 @@ class Scenario:
         data["current"] = self.current.to_dict()
         data["solver"] = self.solver.to_dict()
         data["estimator"] = self.estimator.to_dict()
+        if self.communication.perfect and self.communication == CommunicationConfig():
+            del data["communication"]  # the paper's links: left out, so hashes stay
         return data
 
 
@@ -589,3 +668,5 @@ CORE_TABLES = {
     "metrics": MetricsConfig,
 }
 TOP_LEVEL = ("name", "duration", "seed", *CORE_TABLES, "solver", "estimator")
+OPTIONAL_TABLES = {"communication": CommunicationConfig}
+"""Tables a scenario may leave out (their defaults: the paper's)."""

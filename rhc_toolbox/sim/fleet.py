@@ -25,11 +25,17 @@ from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control import reach
 from rhc_toolbox.control.problem import BufferedFunction, ProblemParameters, RHCProblem
+from rhc_toolbox.sim.links import Links
 from rhc_toolbox.sim.quantities import QuantityValues, Snapshot, diagnostic_values
 from rhc_toolbox.solvers import Solver, SolveResult
 from rhc_toolbox.solvers.base import FleetJob, solve_fleet
 from rhc_toolbox.world.fields import make_field
-from rhc_toolbox.world.formation import Formation, ReferenceFrames, shift_trajectories
+from rhc_toolbox.world.formation import (
+    DesiredHorizons,
+    Formation,
+    ReferenceFrames,
+    shift_trajectories,
+)
 
 FloatArray = npt.NDArray[np.float64]
 SolverFactory = Callable[[RHCProblem], Solver]
@@ -152,6 +158,8 @@ class ControllerFleet:
             [[i for i in range(N) if i != j] for j in range(N)], dtype=np.intp
         ).reshape(N, N - 1)
         self.broadcasts = np.zeros((N, self.horizon + 1, 3))
+        comm = scenario.communication
+        self.links = None if comm.perfect else Links(comm, N)
         self.plans: list[FloatArray | None] = [None] * N
         self._plan_z = np.zeros((N, self.problem.n_z))
         self._frame_chunk: tuple[int, ReferenceFrames | None] = (0, None)
@@ -183,17 +191,25 @@ class ControllerFleet:
         else the full problem's."""
         return self.backend_for(self.collision_slots or self.problem.settings.n_others)
 
-    def reset(self, eta: FloatArray, rngs: list[np.random.Generator]) -> None:
+    def reset(
+        self,
+        eta: FloatArray,
+        rngs: list[np.random.Generator],
+        link_rng: np.random.Generator | None = None,
+    ) -> None:
         """Start a run from the true initial poses ``eta`` (N, 3), before t = 0: every
         vehicle believed to hold its pose, no plan yet; ``rngs`` are the vehicles'
-        solver streams. A backend with a ``reset()`` method (state across solves, e.g.
-        IPOPT's remembered multipliers) has it called."""
+        solver streams, ``link_rng`` the links' (with imperfect ``[communication]``). A
+        backend with a ``reset()`` method (state across solves, e.g. IPOPT's remembered
+        multipliers) has it called."""
         for backend in self._backends.values():
             reset_backend = getattr(backend, "reset", None)
             if callable(reset_backend):
                 reset_backend()
         self._rngs = rngs
         self.broadcasts = np.repeat(eta[:, None, :], self.horizon + 1, axis=1)
+        if self.links is not None:
+            self.links.reset(self.broadcasts, link_rng or np.random.default_rng(0))
         self.plans = [None] * self.n_vehicles
         self._plan_z = np.zeros((self.n_vehicles, self.problem.n_z))
         self._frame_chunk = (0, None)
@@ -227,14 +243,18 @@ class ControllerFleet:
         controller uses and its estimate V̂_c (N, 2): desired horizons, solves,
         fallbacks, then the broadcast of every new prediction."""
         N, M, problem = self.n_vehicles, self.horizon, self.problem
-        believed = believed_positions(self.broadcasts, M)
-        horizons = self.formation.desired_horizons_at(self._frames(k), self.dt, believed)
-        reachable = (
-            reach.reachable_fleet(pose, estimate, believed[:, : M + 1], problem.settings)
-            if self.collision_slots
-            else None
-        )
-        others = believed[self._others_index][:, :, : M + 1]  # (N, N−1, M+1, 2)
+        if self.links is None:  # the paper's exchange: every broadcast of step k − 1
+            believed = believed_positions(self.broadcasts, M)
+            horizons = self.formation.desired_horizons_at(self._frames(k), self.dt, believed)
+            reachable = (
+                reach.reachable_fleet(pose, estimate, believed[:, : M + 1], problem.settings)
+                if self.collision_slots
+                else None
+            )
+            others = believed[self._others_index][:, :, : M + 1]  # (N, N−1, M+1, 2)
+            plan_age = np.ones(N, dtype=np.int64)
+        else:
+            horizons, reachable, others, plan_age = self._received(k, pose, estimate)
         P, every = problem.pack_fleet(
             pose, horizons.eta_d, horizons.u_d, horizons.omega_d, estimate, others
         )
@@ -267,6 +287,8 @@ class ControllerFleet:
                 fallbacks[failed] = True
         self.plans = list(all_plans)
         self._broadcast(all_plans, pose, estimate)
+        if self.links is not None:
+            self.links.send(k, self.broadcasts)
         inputs = all_plans[:, 0].copy()
         found = [result.diagnostics for result in results]
         return Decision(
@@ -281,9 +303,42 @@ class ControllerFleet:
                 "desired_speed_peak": horizons.u_d_peak,
                 "desired_yaw_rate_peak": horizons.omega_d_peak,
                 "collision_others": collision_others,
+                "plan_age": plan_age,
                 **diagnostic_values(found),
             },
         )
+
+    def _received(
+        self, k: int, pose: FloatArray, estimate: FloatArray
+    ) -> tuple[DesiredHorizons, npt.NDArray[np.bool_] | None, FloatArray, npt.NDArray[np.int64]]:
+        """Over imperfect links: every receiver's own beliefs (:class:`Links`), so its
+        desired horizon, reachable set and collision terms come from the plans it has;
+        (horizons, reachable or None, others (N, N−1, M+1, 2), plan age (N,))."""
+        assert self.links is not None
+        N, M, settings = self.n_vehicles, self.horizon, self.problem.settings
+        beliefs, age = self.links.beliefs(k, M + 2)  # (receiver, sender, M+2, 2)
+        frames = self._frames(k)
+        per = [self.formation.desired_horizons_at(frames, self.dt, beliefs[j]) for j in range(N)]
+        horizons = DesiredHorizons(
+            *(
+                np.stack([getattr(h, f.name)[j] for j, h in enumerate(per)])
+                for f in dataclasses.fields(DesiredHorizons)
+            )
+        )
+        reachable = (
+            np.stack(
+                [
+                    reach.reachable_fleet(pose, estimate, beliefs[j][:, : M + 1], settings)[j]
+                    for j in range(N)
+                ]
+            )
+            if self.collision_slots
+            else None
+        )
+        receivers = np.arange(N)[:, None]
+        others = beliefs[receivers, self._others_index][:, :, : M + 1]
+        plan_age = np.take_along_axis(age, self._others_index, axis=1).max(axis=1, initial=1)
+        return horizons, reachable, others, plan_age.astype(np.int64)
 
     def _broadcast(self, all_plans: FloatArray, pose: FloatArray, estimate: FloatArray) -> None:
         """Every vehicle's predicted trajectory of its plan, from one mapped rollout; a

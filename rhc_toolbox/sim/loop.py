@@ -174,9 +174,10 @@ class ClosedLoop:
         """Start a run: initial poses, fresh currents, estimators and random streams.
 
         One ``SeedSequence(seed)`` spawns independent streams for the current, the
-        measurement noise and each vehicle's solver: same seed → bit-identical run,
-        however many runs this loop made before. The problem and the backend are not
-        rebuilt; a backend with a ``reset()`` method has it called.
+        measurement noise, each vehicle's solver and the links (``[communication]``):
+        same seed → bit-identical run, however many runs this loop made before. The
+        problem and the backend are not rebuilt; a backend with a ``reset()`` method has
+        it called.
 
         Returns
         -------
@@ -189,10 +190,11 @@ class ClosedLoop:
             Under ``seed``: not an integer ≥ 0.
         """
         self.seed = self.scenario.seed if seed is None else seed_value(seed)
-        streams = np.random.SeedSequence(self.seed).spawn(2 + self.n_vehicles)
-        current_rng, noise_rng, *solver_rngs = (np.random.default_rng(s) for s in streams)
+        # the links' stream is spawned last, so the others are those of a run without it
+        streams = np.random.SeedSequence(self.seed).spawn(3 + self.n_vehicles)
+        current_rng, noise_rng, *solver_rngs, link_rng = (np.random.default_rng(s) for s in streams)
         self.plant.reset(current_rng, noise_rng)
-        self.fleet.reset(self.plant.eta, solver_rngs)
+        self.fleet.reset(self.plant.eta, solver_rngs, link_rng)
         self.sensing.reset(self.measure(self.plant.eta), self.plant.current_true)
         self.k = 0
         return self.plant.eta.copy(), self.plant.current_true.copy()

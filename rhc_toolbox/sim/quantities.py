@@ -111,6 +111,10 @@ def _peak(values: npt.NDArray[Any]) -> float:
     return float(values.max(initial=0.0))
 
 
+def _age_stats(values: npt.NDArray[Any]) -> dict[str, float]:
+    return {"mean": float(values.mean()), "max": int(values.max(initial=0))}
+
+
 def _status_counts(values: npt.NDArray[Any]) -> dict[str, int]:
     return {str(v): int(c) for v, c in zip(*np.unique(values, return_counts=True), strict=True)}
 
@@ -152,6 +156,10 @@ class VehicleQuantities:
         How many other vehicles each solve held in its collision terms:
         ``controller.collision_slots`` when the reachable ones fit, else N − 1, (N,)
         (−1 in results saved before it was recorded).
+    plan_age
+        Age (control steps since it was broadcast) of the oldest other vehicle's plan
+        each solve used, (N,): 1 over the paper's perfect links, more with a delay or
+        lost broadcasts (``[communication]``); ``summary.json``: mean and max.
     close_steps
         Diagnostic (recorded with ``diagnostics=True`` only, else −1): predicted steps
         m = 1..M of the chosen plan closer than d_safe to another vehicle's broadcast,
@@ -208,6 +216,9 @@ class VehicleQuantities:
         )
     )
     collision_others: npt.NDArray[np.int_] = field(metadata=_spec(dtype="int64", fill=-1))
+    plan_age: npt.NDArray[np.int_] = field(
+        metadata=_spec(dtype="int64", fill=1, summary_key="plan_age", summarize=_age_stats)
+    )
     close_steps: npt.NDArray[np.int_] = field(
         metadata=_spec(dtype="int64", fill=-1, diagnostic=True)
     )
