@@ -33,8 +33,8 @@ REFUSED = [
     (["--set", "duration=1e7"], "at most 24 h of simulated time (got 1e+07)"),
     (
         ["--set", "duration=86400", "--set", "controller.dt=0.01"],
-        "duration: with controller.dt = 0.01 s and 4 vehicles the run would record 7.5 GiB "
-        "(limit 1 GiB): duration must be in (0, 11471.6] s (got 86400)",
+        "duration: with controller.dt = 0.01 s and 4 vehicles the run would record 7.8 GiB "
+        "(limit 1 GiB): duration must be in (0, 11092.37] s (got 86400)",
     ),
     (
         ["swarm16-gyre", "--set", "vehicles.count=65"],
@@ -88,7 +88,7 @@ def test_a_size_beyond_its_limit_is_refused_in_one_line(
 ACCEPTED = [
     ["--set", "controller.horizon=100"],
     ["--set", "duration=86400"],
-    ["--set", "duration=11471.6", "--set", "controller.dt=0.01"],  # the record's limit
+    ["--set", "duration=11092.37", "--set", "controller.dt=0.01"],  # the record's limit
     ["swarm16-gyre", "--set", "vehicles.count=64"],
     ["swarm16-gyre", "--set", "vehicles.count=12", "--set", "controller.horizon=50"],
     ["--set", "solver.particles=10000", "--set", "solver.candidates=10000"],

@@ -53,21 +53,21 @@ to 5 vehicles; the two together (M = 100, N = 64: 6500, ≈ 22 MB of C) would co
 ≈ 40 min by that fit and need tens of GB.
 """
 
-RECORD_BYTES_PER_VEHICLE_STEP = 218
+RECORD_BYTES_PER_VEHICLE_STEP = 226
 """Bytes a run records per vehicle and control step: the quantities declared in
-:mod:`rhc_toolbox.sim.quantities` (186 B) and up to four per-component solve times
+:mod:`rhc_toolbox.sim.quantities` (194 B) and up to four per-component solve times
 (32 B); a test holds it to the declaration and to a result's arrays. A run with
 diagnostics (``simulate(..., diagnostics=True)``) records 16 B more (``close_steps``,
 ``plan_slack``) and the convergence histories of one step in ten, not counted here."""
 
 MAX_RECORD_BYTES = 1 << 30
-"""The largest record of one run (1 GiB): steps × (218·N + 8·N(N − 1)/2 + 16) bytes
+"""The largest record of one run (1 GiB): steps × (226·N + 8·N(N − 1)/2 + 16) bytes
 (:func:`record_bytes`).
 
 The record lives in memory for the whole run and is copied when the result is built and
 saved: measured at :data:`MAX_DURATION` with 4 vehicles (a 0.38 GiB record), the peak
 was 0.89 GB, ≈ 2.3 times the record, so a 1 GiB record peaks near 2.5 GB. At δt = 0.2 s
-the limit admits 24 h with up to 9 vehicles, 13 h with 16 and 2 h with 64.
+the limit admits 24 h with up to 9 vehicles, 12.9 h with 16 and 1.9 h with 64.
 """
 
 
