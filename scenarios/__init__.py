@@ -4,10 +4,10 @@ Scenario files are TOML (DESIGN.md §6). Bundled ones ship as package data and a
 addressed by name (``paper-square`` ↔ ``paper_square.toml``); anything else is a path.
 Overrides use dotted paths, ``solver.generations=100``, and reach every field.
 
-A relative ``current.grid.file`` is resolved against the scenario file's folder (the
-package's scenario folder for a bundled one) when the file is loaded, so the resolved
-scenario holds an absolute path; a path given as an override is taken as it is (relative
-to the working directory).
+A relative ``current.grid.file`` (or ``forecast.grid.file``) is resolved against the
+scenario file's folder (the package's scenario folder for a bundled one) when the file
+is loaded, so the resolved scenario holds an absolute path; a path given as an override
+is taken as it is (relative to the working directory).
 """
 
 from __future__ import annotations
@@ -125,12 +125,19 @@ def _read_text(file: Traversable | Path, text: str, kind: str) -> str:
 
 
 def resolve_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
-    """``data`` with a relative ``current.grid.file`` made absolute against ``folder``."""
-    current = data.get("current")
-    grid = current.get("grid") if isinstance(current, dict) else None
-    file = grid.get("file") if isinstance(grid, dict) else None
-    if isinstance(grid, dict) and isinstance(file, str) and file and not Path(file).is_absolute():
-        grid["file"] = str(folder / file)
+    """``data`` with a relative ``current.grid.file`` (and ``forecast.grid.file``) made
+    absolute against ``folder``."""
+    for table in ("current", "forecast"):
+        section = data.get(table)
+        grid = section.get("grid") if isinstance(section, dict) else None
+        file = grid.get("file") if isinstance(grid, dict) else None
+        if (
+            isinstance(grid, dict)
+            and isinstance(file, str)
+            and file
+            and not Path(file).is_absolute()
+        ):
+            grid["file"] = str(folder / file)
     return data
 
 

@@ -20,7 +20,10 @@ hence every other waypoint stays where it was. (The paper's Alg. 3 writes the sa
 the heading of the step's *end*, which shifts its ω indices by one.) If any recomputed
 input violates Eq. 12b–c the particle keeps its inputs and is flagged; a waypoint at
 m = 1 cannot move sideways (ψ_0 is measured) and is flagged when close. A final check
-flags the particle when a repaired waypoint ends up close to a third vehicle.
+flags the particle when a repaired waypoint ends up close to a third vehicle. With a
+forecast (``[forecast]``) the drift of each segment is the predicted current at the
+segment's original start waypoint, not re-sampled at the moved one: the re-fit is then
+exact up to the forecast's change over the moved distance (at most d_safe).
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function
     """
     sym, s = problem.symbols, problem.settings
     M, dt, n_o = s.horizon, s.dt, s.n_others
-    drift = dt * sym.current
+    drift = [dt * c for c in sym.currents]  # V̂_c of each step's start pose
     d_safe = s.d_safe
     P = [eta[:2] for eta in sym.etas]
     psi = [eta[2] for eta in sym.etas]
@@ -77,11 +80,11 @@ def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function
             side = ca.vertcat(-ca.sin(psi[m]), ca.cos(psi[m]))
             direction = ca.if_else(dist > 1e-12, d / ca.fmax(dist, 1e-12), side)
             moved = P[m] - (d_safe + margin - dist) * direction
-            psi_prev, u_prev = fit(moved - P[m - 1] - drift, psi[m - 1])
+            psi_prev, u_prev = fit(moved - P[m - 1] - drift[m - 1], psi[m - 1])
             w_before = (psi_prev - psi[m - 2]) / dt
             ok = ca.logic_and(speed_ok(u_prev), rate_ok(w_before))
             if m < M:
-                psi_m, u_m = fit(P[m + 1] - moved - drift, psi[m])
+                psi_m, u_m = fit(P[m + 1] - moved - drift[m], psi[m])
                 w_at = (psi_m - psi_prev) / dt
                 w_after = (psi[m + 1] - psi_m) / dt
                 ok = ca.logic_and(ok, ca.logic_and(speed_ok(u_m), rate_ok(w_at)))

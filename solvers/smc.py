@@ -94,11 +94,11 @@ def penultimate_function(problem: RHCProblem, options: SMCPSOOptions | None = No
     eta = sym.etas[M - 1]
     err = model.body_error(eta, sym.eta_d[:, M - 1])
     control = model.terminal_control(
-        err, eta[2], sym.u_d[M - 1], sym.omega_d[M - 1], sym.current, s.K_x, s.K_psi
+        err, eta[2], sym.u_d[M - 1], sym.omega_d[M - 1], sym.currents[M - 1], s.K_x, s.K_psi
     )
     u = ca.fmin(ca.fmax(control[0], s.u_min), s.u_max)
     w = ca.fmin(ca.fmax(control[1], -s.omega_max), s.omega_max)
-    step = sym.eta_d[:2, M] - eta[:2] - dt * sym.current
+    step = sym.eta_d[:2, M] - eta[:2] - dt * sym.currents[M - 1]
     need_speed = ca.norm_2(step) / dt
     need_turn = ca.fabs(model.wrap_angle(sym.eta_d[2, M] - eta[2])) / dt
     psi_d, back = sym.eta_d[2, M], sym.u_d[M] * dt

@@ -210,7 +210,8 @@ def test_a_missing_measurement_in_the_loop_is_flagged_and_survived(short: Scenar
 
 def test_what_estimators_are_given_has_no_true_current(paper: Scenario) -> None:
     given = {f.name for cls in (EstimatorSetup, StepInput) for f in dataclasses.fields(cls)}
-    assert given == {"vehicle", "dt", "current", "measurement", "u", "omega", "heading"}
+    # drift is the forecast's velocity ([forecast]): a published field, never the truth
+    assert given == {"vehicle", "dt", "current", "measurement", "u", "omega", "heading", "drift"}
     # ``current`` is the scenario's published [current] table: no per-run draw, no state
     assert {f.name for f in dataclasses.fields(setup_for(paper).current)} == {
         "speed",

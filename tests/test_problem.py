@@ -45,12 +45,14 @@ def tiny_params(others: np.ndarray) -> ProblemParameters:
 
 
 def test_settings_are_the_scenario_tables_fields(paper: Scenario) -> None:
-    """Every setting but n_others is one field of [controller] or [vehicles], of the same
-    type, copied by from_scenario; settings compare and hash by value."""
+    """Every setting but n_others and forecast is one field of [controller] or
+    [vehicles], of the same type, copied by from_scenario; settings compare and hash by
+    value; the paper scenario has no forecast."""
     settings = ProblemSettings.from_scenario(paper)
+    assert settings.forecast is None
     tables = {ControllerConfig: paper.controller, VehiclesConfig: paper.vehicles}
     for f in dataclasses.fields(ProblemSettings):
-        if f.name == "n_others":
+        if f.name in ("n_others", "forecast"):
             continue
         sources = [(t, g) for t in tables for g in dataclasses.fields(t) if g.name == f.name]
         assert len(sources) == 1, f.name

@@ -350,6 +350,138 @@ class CurrentConfig(CurrentBand):
         return {k: v for k, v in data.items() if v is not None}
 
 
+FORECAST_KINDS = ("none", "truth", "double-gyre", "vortex", "grid")
+"""Values of ``forecast.kind``: none (the paper's prediction), the true field itself, or
+a field of its own (each with its sub-table, as under ``[current]``)."""
+MAX_FORECAST_MODES = 256
+"""The most random Fourier modes of the generated forecast error (each costs one cosine
+per predicted step and particle)."""
+
+
+@dataclass(frozen=True)
+class ForecastConfig:
+    """The ``[forecast]`` table: a forecast of the current field that the controllers'
+    prediction model samples along the predicted trajectory (issue 25, part 1).
+
+    Without it (``kind = "none"``, the default) every controller holds its estimate V̂_c
+    constant over the horizon, as the paper does. With a forecast F the prediction uses
+    V̂_c(p^m, t_k + mδt) = F(p^m, t_k + mδt) + ĉ at every predicted step m, where ĉ is
+    the vehicle's estimator's output, which then estimates the *forecast's error* (the
+    nowcast correction; ``estimator.name = "none"`` trusts the forecast alone). The
+    forecast is
+
+        F(p, t) = a · R(φ) · F₀(p, t + τ) + e(p),
+
+    F₀ the base field (``kind``: ``truth`` is the scenario's own ``[current]`` field,
+    which must then be a field kind; ``double-gyre``, ``vortex`` and ``grid`` take their
+    sub-table, e.g. a separate forecast file), ``amplitude`` a, ``rotation_deg`` φ and
+    ``time_offset`` τ its amplitude, direction and phase errors, and e a spatially
+    correlated error: ``error_modes`` random Fourier modes of a Gaussian process with
+    standard deviation ``error_speed`` per component and correlation length
+    ``error_length`` (:mod:`rhc_toolbox.world.forecast`), drawn from the run's own stream
+    for every forecast issued: once per run, or every ``refresh`` seconds when > 0 (a new
+    forecast run arrives).
+
+    Attributes
+    ----------
+    kind
+        One of :data:`FORECAST_KINDS`.
+    double_gyre, vortex, grid
+        The base field's sub-table, with the kind of the same name.
+    amplitude
+        a ≥ 0 (1: no amplitude error), at most 10.
+    rotation_deg
+        φ in [−180, 180] degrees.
+    time_offset
+        τ (s), |τ| ≤ 86400.
+    error_speed
+        Standard deviation of e per component (m/s), in [0, 10].
+    error_length
+        Correlation length of e (m), > 0.
+    error_modes
+        Random Fourier modes of e, 1..MAX_FORECAST_MODES.
+    refresh
+        Seconds between forecasts (0: one per run), ≥ 0.
+    """
+
+    kind: str = "none"
+    double_gyre: DoubleGyreConfig | None = None
+    vortex: VortexConfig | None = None
+    grid: GridConfig | None = None
+    amplitude: float = 1.0
+    rotation_deg: float = 0.0
+    time_offset: float = 0.0
+    error_speed: float = 0.0
+    error_length: float = 20.0
+    error_modes: int = 8
+    refresh: float = 0.0
+
+    def __post_init__(self) -> None:
+        check(
+            self.kind in FORECAST_KINDS,
+            "kind",
+            f"must be one of {', '.join(FORECAST_KINDS)} (got {self.kind!r})",
+        )
+        for table in ("double_gyre", "vortex", "grid"):
+            wanted = table.replace("_", "-") == self.kind
+            check(
+                (getattr(self, table) is not None) == wanted,
+                table,
+                f"required with kind = {self.kind!r}"
+                if wanted
+                else f"only allowed with kind = {table.replace('_', '-')!r} "
+                f"(kind is {self.kind!r})",
+            )
+        check(0 <= self.amplitude <= 10, "amplitude", f"must be in [0, 10] (got {self.amplitude})")
+        check(
+            -180 <= self.rotation_deg <= 180,
+            "rotation_deg",
+            f"must be in [-180, 180] degrees (got {self.rotation_deg})",
+        )
+        check(
+            abs(self.time_offset) <= 86400,
+            "time_offset",
+            f"must be in [-86400, 86400] s (got {self.time_offset})",
+        )
+        check(
+            0 <= self.error_speed <= 10,
+            "error_speed",
+            f"must be in [0, 10] m/s (got {self.error_speed})",
+        )
+        check(
+            0 < self.error_length <= 1e6,
+            "error_length",
+            f"must be in (0, 1e6] m (got {self.error_length})",
+        )
+        check(
+            1 <= self.error_modes <= MAX_FORECAST_MODES,
+            "error_modes",
+            f"must be an integer in 1..{MAX_FORECAST_MODES} (got {self.error_modes})",
+        )
+        check(self.refresh >= 0, "refresh", f"must be ≥ 0 s (got {self.refresh})")
+        if self.kind == "none":
+            changed = [
+                f.name
+                for f in dataclasses.fields(self)
+                if f.name != "kind" and getattr(self, f.name) != f.default
+            ]
+            check(
+                not changed,
+                changed[0] if changed else "kind",
+                "applies to a forecast only; set forecast.kind (truth, double-gyre, vortex "
+                "or grid) or leave the key out",
+            )
+
+    @property
+    def enabled(self) -> bool:
+        """True when the controllers predict with a forecast."""
+        return self.kind != "none"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (TOML layout) without the absent sub-tables."""
+        return {k: v for k, v in to_plain(self).items() if v is not None}
+
+
 @dataclass(frozen=True)
 class MeasurementConfig:
     """Gaussian noise on the measured pose used by controllers and estimators."""
@@ -635,6 +767,7 @@ class Scenario:
     solver: SolverConfig
     estimator: EstimatorConfig
     communication: CommunicationConfig = CommunicationConfig()
+    forecast: ForecastConfig = ForecastConfig()
 
     @property
     def steps(self) -> int:
@@ -653,8 +786,11 @@ class Scenario:
         data["current"] = self.current.to_dict()
         data["solver"] = self.solver.to_dict()
         data["estimator"] = self.estimator.to_dict()
-        if self.communication.perfect and self.communication == CommunicationConfig():
-            del data["communication"]  # the paper's links: left out, so hashes stay
+        for key, cls in OPTIONAL_TABLES.items():  # at the paper's defaults: left out,
+            if getattr(self, key) == cls():  # so the data (and hashes) stay as before
+                del data[key]
+        if "forecast" in data:
+            data["forecast"] = self.forecast.to_dict()
         return data
 
 
@@ -668,5 +804,5 @@ CORE_TABLES = {
     "metrics": MetricsConfig,
 }
 TOP_LEVEL = ("name", "duration", "seed", *CORE_TABLES, "solver", "estimator")
-OPTIONAL_TABLES = {"communication": CommunicationConfig}
+OPTIONAL_TABLES = {"communication": CommunicationConfig, "forecast": ForecastConfig}
 """Tables a scenario may leave out (their defaults: the paper's)."""

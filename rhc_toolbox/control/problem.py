@@ -38,8 +38,9 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.config.scenario import ForecastConfig, Scenario
 from rhc_toolbox.world import model
+from rhc_toolbox.world.forecast import Forecast, resolve_forecast
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -58,7 +59,10 @@ class ProblemSettings:
     ``collision_slots``, the radius or the initial poses): equal settings, which
     compare and hash by value, are interchangeable problems. ``n_others`` is the number
     of other vehicles the collision terms hold: N − 1 from a scenario,
-    ``dataclasses.replace(settings, n_others=slots)`` for a pruned problem.
+    ``dataclasses.replace(settings, n_others=slots)`` for a pruned problem. ``forecast``
+    is the scenario's ``[forecast]`` with ``kind = "truth"`` resolved to the current's
+    field (:func:`~rhc_toolbox.world.forecast.resolve_forecast`), or ``None``: the
+    paper's prediction, V̂_c held over the horizon.
     """
 
     horizon: int
@@ -74,14 +78,18 @@ class ProblemSettings:
     K_x: float
     K_psi: float
     n_others: int
+    forecast: ForecastConfig | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> ProblemSettings:
         """Per-vehicle problem settings of a scenario (n_others = N − 1)."""
         tables = (scenario.controller, scenario.vehicles)
         values = {f.name: getattr(t, f.name) for t in tables for f in dataclasses.fields(t)}
-        taken = {f.name: values[f.name] for f in dataclasses.fields(cls) if f.name != "n_others"}
-        return cls(**taken, n_others=scenario.vehicles.count - 1)
+        own = ("n_others", "forecast")
+        taken = {f.name: values[f.name] for f in dataclasses.fields(cls) if f.name not in own}
+        return cls(
+            **taken, n_others=scenario.vehicles.count - 1, forecast=resolve_forecast(scenario)
+        )
 
 
 @dataclass(frozen=True)
@@ -99,9 +107,15 @@ class ProblemParameters:
     omega_d
         Desired yaw rates at steps 0..M−1, shape (M,).
     current
-        Current estimate V̂_c = [V_x, V_y] held over the horizon, shape (2,).
+        Current estimate V̂_c = [V_x, V_y] held over the horizon, shape (2,); with a
+        forecast, the estimate ĉ of the forecast's error added to it at every step.
     others
         Other vehicles' broadcast positions at steps 0..M, shape (N−1, M+1, 2).
+    time
+        t_k (s), shape (1,): the forecast's time at step 0 (only with a forecast).
+    forecast
+        The issued forecast's error coefficients θ, shape (n_θ,) (only with a forecast;
+        :class:`~rhc_toolbox.world.forecast.Forecast`).
     """
 
     eta0: FloatArray
@@ -110,6 +124,8 @@ class ProblemParameters:
     omega_d: FloatArray
     current: FloatArray
     others: FloatArray
+    time: FloatArray | None = None
+    forecast: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -130,10 +146,14 @@ class ProblemSymbols:
     u_d, omega_d
         Desired speeds (M+1) and yaw rates (M).
     current
-        V̂_c (2 × 1).
+        V̂_c (2 × 1): the estimate (with a forecast, its correction ĉ).
     others
         Other vehicles' broadcast positions, 2 × (n_others·(M+1)); vehicle i at step m
         is column i·(M+1) + m.
+    currents
+        The predicted current at η^0..η^M (each 2 × 1): ``current`` itself at every
+        step without a forecast, F(p^m, t_k + mδt) + ĉ with one
+        (:meth:`RHCProblem.predicted_current`).
     """
 
     z: ca.SX
@@ -144,6 +164,7 @@ class ProblemSymbols:
     omega_d: ca.SX
     current: ca.SX
     others: ca.SX
+    currents: tuple[ca.SX, ...] = ()
 
     def other(self, i: int, m: int) -> ca.SX:
         """Broadcast position (2 × 1) of other vehicle ``i`` at step ``m``."""
@@ -184,6 +205,7 @@ class RHCProblem:
 
     def __init__(self, settings: ProblemSettings) -> None:
         self.settings = settings
+        self.forecast = None if settings.forecast is None else Forecast(settings.forecast)
         M = settings.horizon
         self.n_z = 2 * M
         self.n_p = self._offsets[-1]
@@ -207,7 +229,7 @@ class RHCProblem:
     def _fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
         """The :class:`ProblemParameters` fields in the order of ``p``, with their shapes."""
         M, n_o = self.horizon, self.settings.n_others
-        return (
+        fields: tuple[tuple[str, tuple[int, ...]], ...] = (
             ("eta0", (3,)),
             ("eta_d", (M + 1, 3)),
             ("u_d", (M + 1,)),
@@ -215,6 +237,9 @@ class RHCProblem:
             ("current", (2,)),
             ("others", (n_o, M + 1, 2)),
         )
+        if self.forecast is not None:
+            fields += (("time", (1,)), ("forecast", (self.forecast.n_params,)))
+        return fields
 
     @functools.cached_property
     def _offsets(self) -> tuple[int, ...]:
@@ -240,24 +265,31 @@ class RHCProblem:
         omega_d: FloatArray,
         current: FloatArray,
         others: FloatArray,
+        time: FloatArray | None = None,
+        forecast: FloatArray | None = None,
     ) -> tuple[FloatArray, list[ProblemParameters]]:
         """:meth:`pack` for K vehicles at once: the fields of :class:`ProblemParameters`
-        stacked on a first axis of length K (``others`` (K, n_others, M+1, 2)).
+        stacked on a first axis of length K (``others`` (K, n_others, M+1, 2); with a
+        forecast ``time`` (K, 1) and ``forecast`` (K, n_θ)).
 
         Returns the parameter vectors (K × n_p), row v equal to ``pack`` of vehicle v's
         parameters, and each vehicle's :class:`ProblemParameters` as read-only views of
         its row (so the two cannot disagree).
         """
         K, M, n_o = len(eta0), self.horizon, self.settings.n_others
-        parts = (eta0, eta_d, u_d, omega_d, current, others)
+        parts: tuple[FloatArray | None, ...] = (eta0, eta_d, u_d, omega_d, current, others)
+        if self.forecast is not None:
+            parts += (time, forecast)
+        given: list[FloatArray] = []
         for array, (name, shape) in zip(parts, self._fields, strict=True):
-            if np.shape(array) != (K, *shape):
-                raise ValueError(
-                    f"pack_fleet: {name}: expected shape {(K, *shape)}, got {np.shape(array)}"
-                )
-        P = np.concatenate([np.reshape(a, (K, -1)) for a in parts], axis=1)
+            if array is None or np.shape(array) != (K, *shape):
+                got = "None" if array is None else np.shape(array)
+                raise ValueError(f"pack_fleet: {name}: expected shape {(K, *shape)}, got {got}")
+            given.append(array)
+        P = np.concatenate([np.reshape(a, (K, -1)) for a in given], axis=1)
         P.flags.writeable = False
         o = self._offsets
+        extra = self.forecast is not None
         params = [
             ProblemParameters(
                 eta0=row[o[0] : o[1]],
@@ -266,19 +298,33 @@ class RHCProblem:
                 omega_d=row[o[3] : o[4]],
                 current=row[o[4] : o[5]],
                 others=row[o[5] : o[6]].reshape(n_o, M + 1, 2),
+                time=row[o[6] : o[7]] if extra else None,
+                forecast=row[o[7] : o[8]] if extra else None,
             )
             for row in P
         ]
         return P, params
 
-    def rollout_parameters(self, eta0: FloatArray, current: FloatArray) -> FloatArray:
+    def rollout_parameters(
+        self,
+        eta0: FloatArray,
+        current: FloatArray,
+        time: FloatArray | None = None,
+        forecast: FloatArray | None = None,
+    ) -> FloatArray:
         """Parameter vectors (K × n_p) for :attr:`rollout` of K vehicles: the rollout
-        reads only η⁰ and V̂_c from ``p`` (Eq. 1 from the measured pose), so the other
-        entries are left zero. ``eta0`` is (K, 3), ``current`` (K, 2)."""
-        at = self._offsets[4]  # where the current starts in p (see pack)
+        reads only η⁰ and V̂_c from ``p`` (Eq. 1 from the measured pose; with a forecast
+        also t_k (K, 1) and θ (K, n_θ)), so the other entries are left zero. ``eta0`` is
+        (K, 3), ``current`` (K, 2)."""
+        o = self._offsets  # where each field starts in p (see pack)
         P = np.zeros((len(eta0), self.n_p))
         P[:, :3] = eta0
-        P[:, at : at + 2] = current
+        P[:, o[4] : o[4] + 2] = current
+        if self.forecast is not None:
+            if time is None or forecast is None:
+                raise ValueError("rollout_parameters: a forecast problem needs time and forecast")
+            P[:, o[6] : o[7]] = np.reshape(time, (len(eta0), 1))
+            P[:, o[7] : o[8]] = np.reshape(forecast, (len(eta0), -1))
         return P
 
     def split(self, z: npt.ArrayLike) -> FloatArray:
@@ -306,11 +352,23 @@ class RHCProblem:
     def _unpack(self, p: ca.SX) -> tuple[ca.SX, ...]:
         M, n_o = self.horizon, self.settings.n_others
         o = self._offsets
-        eta0, eta_d, u_d, omega_d, current, others = (p[o[i] : o[i + 1]] for i in range(len(o) - 1))
+        eta0, eta_d, u_d, omega_d, current, others = (p[o[i] : o[i + 1]] for i in range(6))
         # row-major (M+1, 3) and (n_o, M+1, 2) blocks, read as CasADi column-major
         eta_d = ca.reshape(eta_d, 3, M + 1)
         others = ca.reshape(others, 2, n_o * (M + 1))
         return eta0, eta_d, u_d, omega_d, current, others
+
+    def predicted_current(self, xy: ca.SX, m: int, p: ca.SX) -> ca.SX:
+        """V̂_c at predicted position ``xy`` (2 × 1) of step ``m``: the estimate from ``p``
+        held over the horizon (the paper), or with a forecast
+        F(xy, t_k + mδt; θ) + ĉ (:mod:`rhc_toolbox.world.forecast`)."""
+        current = self._unpack(p)[4]
+        if self.forecast is None:
+            return current
+        o = self._offsets
+        t = p[o[6]] + m * self.settings.dt
+        predicted: ca.SX = self.forecast.expression(xy, t, p[o[7] : o[8]]) + current
+        return predicted
 
     def _terms(
         self, etas: list[ca.SX], z: ca.SX, p: ca.SX
@@ -322,13 +380,14 @@ class RHCProblem:
         on free pose symbols (the multiple-shooting Functions of :attr:`poses`)."""
         s = self.settings
         M, n_o, dt = s.horizon, s.n_others, s.dt
-        _, eta_d, u_d, omega_d, current, others = self._unpack(p)
+        _, eta_d, u_d, omega_d, _, others = self._unpack(p)
         Q = ca.diag(ca.DM(s.Q))
         R = ca.diag(ca.DM(s.R))
         errors = [model.body_error(etas[m], eta_d[:, m]) for m in range(M + 1)]
         running = 0
         input_errors = []
         for m in range(M):
+            current = self.predicted_current(etas[m][:2], m, p)
             u_e = model.control_split(
                 ca.vertcat(z[m], z[M + m]), etas[m][2], errors[m][2], u_d[m], omega_d[m], current
             )
@@ -354,14 +413,19 @@ class RHCProblem:
         eta0, eta_d, u_d, omega_d, current, others = self._unpack(p)
 
         etas = [eta0]
+        currents = []
         for m in range(M):
-            etas.append(model.euler_step(etas[-1], ca.vertcat(z[m], z[M + m]), current, dt))
+            currents.append(self.predicted_current(etas[-1][:2], m, p))
+            etas.append(model.euler_step(etas[-1], ca.vertcat(z[m], z[M + m]), currents[-1], dt))
+        currents.append(self.predicted_current(etas[-1][:2], M, p))
         tracking, errors, input_errors, indicator, margins = self._terms(etas, z, p)
         h = ca.vertcat(*indicator)
         count = ca.sum1(h)
         cost = tracking + dt * s.collision_penalty * count
 
-        self.symbols = ProblemSymbols(z, p, tuple(etas), eta_d, u_d, omega_d, current, others)
+        self.symbols = ProblemSymbols(
+            z, p, tuple(etas), eta_d, u_d, omega_d, current, others, tuple(currents)
+        )
         X = ca.horzcat(*etas)
         E = ca.horzcat(*errors)
         args, names = [z, p], ["z", "p"]
@@ -432,11 +496,20 @@ class RHCProblem:
         controller is not finite (e.g. a NaN current estimate).
         """
         first = self._terminal_call(
-            params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], params.current
+            params.eta0, params.eta_d[0], params.u_d[0], params.omega_d[0], self.current_now(params)
         )[0].ravel()
         first = np.where(np.isfinite(first), first, 0.0)
         M = self.horizon
         return self.clip(np.concatenate([np.full(M, first[0]), np.full(M, first[1])]))
+
+    def current_now(self, params: ProblemParameters) -> FloatArray:
+        """V̂_c at the measured pose η⁰ (step 0 of :meth:`predicted_current`), (2,)."""
+        if self.forecast is None:
+            return np.asarray(params.current, dtype=float)
+        if params.time is None or params.forecast is None:
+            raise ValueError("ProblemParameters: a forecast problem needs time and forecast")
+        at = self.forecast.velocity(params.eta0[None, :2], float(params.time[0]), params.forecast)
+        return np.asarray(at[0] + params.current, dtype=float)
 
     @functools.cached_property
     def _terminal_call(self) -> BufferedFunction:

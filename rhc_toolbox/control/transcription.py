@@ -180,7 +180,8 @@ def transcribe(
             add_margins(m)
     else:
         for m in range(M):
-            step = model.euler_step(X[:, m], ca.vertcat(z[m], z[M + m]), sym.current, s.dt)
+            current = problem.predicted_current(X[:2, m], m, p)
+            step = model.euler_step(X[:, m], ca.vertcat(z[m], z[M + m]), current, s.dt)
             for j in range(3):  # gap m first: fatrop's stage order
                 add(X[j, m + 1] - step[j], 0.0, 0.0, ("gap", m, j))
             if m == 0:

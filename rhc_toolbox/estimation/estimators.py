@@ -84,12 +84,16 @@ class StepInput:
         Measured heading ψ at the start of the step (rad).
     dt
         Step length δt (s).
+    drift
+        A known current over the step (m/s): the forecast's, with a ``[forecast]``
+        (the estimators then estimate what the forecast gets wrong), else zero.
     """
 
     u: float
     omega: float
     heading: float
     dt: float
+    drift: tuple[float, float] = (0.0, 0.0)
 
     def water_velocity(self) -> FloatArray:
         """Mean through-water velocity over the step, (1/δt)∫R(ψ(t))[u, 0]ᵀdt, shape (2,).
@@ -102,6 +106,15 @@ class StepInput:
         mid = self.heading + half
         scale = self.u * float(np.sinc(half / math.pi))
         return np.array([scale * math.cos(mid), scale * math.sin(mid)])
+
+    def known_velocity(self) -> FloatArray:
+        """The velocity the vehicle knows it had over the step: :meth:`water_velocity`
+        plus the known ``drift`` (exactly the former when there is none)."""
+        water = self.water_velocity()
+        if self.drift == (0.0, 0.0):
+            return water
+        known: FloatArray = water + np.asarray(self.drift, dtype=float)
+        return known
 
 
 @runtime_checkable

@@ -140,7 +140,7 @@ class KalmanCurrentEstimator:
 
     def predict(self, step: StepInput) -> None:
         """x ← F x + B [w, V̄], P ← F P Fᵀ + Q."""
-        u = np.concatenate([step.water_velocity(), self.band_mean])
+        u = np.concatenate([step.known_velocity(), self.band_mean])
         self.kf.predict(u=u, Q=self._process_noise(abs(step.u), step.dt))
 
     def update(self, z: FloatArray) -> None:

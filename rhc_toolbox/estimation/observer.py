@@ -68,7 +68,7 @@ class PaperObserver:
 
     def predict(self, step: StepInput) -> None:
         """Remember the step's through-water velocity R(ψ)[u, 0]ᵀ (V̂_c is held)."""
-        self._water = step.water_velocity()
+        self._water = step.known_velocity()
         self._dt = step.dt
 
     def update(self, z: FloatArray) -> None:

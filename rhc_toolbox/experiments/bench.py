@@ -28,11 +28,16 @@ smc-pso/pso and solve/limit ratios.
 **Every backend** (:func:`bench_backends`): all backends timed alternately on the same
 snapshots, with the rollout steps each samples per second and its time relative to pso
 (and, for the gradient backends, to ipopt) in the same run.
+
+**Forecast** (:func:`bench_forecast`): the per-solve time with a ``[forecast]`` (the
+field sampled along the predicted trajectory) against the paper's constant-current
+prediction, on the same snapshots, alternately, for smc-pso and ipopt.
 """
 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import logging
 import os
 import platform
@@ -315,6 +320,85 @@ def bench_backends(
     return {"snapshots": len(snaps), "rounds": rounds, "horizon": M, "rows": rows}
 
 
+FORECAST_CASES: dict[str, tuple[str, dict[str, Any]]] = {
+    "vortex, perfect": (
+        "paper-square",
+        {
+            "current.kind": "vortex",
+            "current.vortex": {
+                "circulation": 23.6,
+                "core_radius": 6.0,
+                "centre": [10.0, 10.0],
+                "drift": [0.02, 0.01],
+            },
+            "forecast.kind": "truth",
+        },
+    ),
+    "gyre, perfect": ("swarm16-gyre", {"forecast.kind": "truth"}),
+    "gyre, with error": (
+        "swarm16-gyre",
+        {"forecast.kind": "truth", "forecast.amplitude": 0.7, "forecast.error_speed": 0.05},
+    ),
+}
+"""The forecast bench's cases: a base scenario and the overrides that add a forecast (the
+studies' fields and error model)."""
+
+
+def bench_forecast(
+    snapshots: int,
+    rounds: int,
+    solvers_: Sequence[str] = ("smc-pso", "ipopt"),
+    cases: Sequence[str] = tuple(FORECAST_CASES),
+    duration: float | None = None,
+) -> list[dict[str, Any]]:
+    """Per case and backend: the median solve time with the forecast and without it (the
+    same snapshots, each solved by both problems alternately; without, V̂_c is the
+    forecast plus its correction at the vehicle, held over the horizon), and their ratio.
+    ``duration`` shortens the run the snapshots come from (quick mode).
+    """
+    from rhc_toolbox.experiments.compare import record_snapshots
+
+    rows: list[dict[str, Any]] = []
+    for case in cases:
+        base, overrides = FORECAST_CASES[case]
+        scenario = load_scenario(base, **overrides, **({"duration": duration} if duration else {}))
+        snaps = record_snapshots(scenario, snapshots, source="smc-pso", seed=scenario.seed)
+        with_forecast = RHCProblem.from_scenario(scenario)
+        without = RHCProblem(dataclasses.replace(with_forecast.settings, forecast=None))
+        for name in solvers_:
+            options = scenario.solver.options_for(name)
+            pair = (
+                solvers.make(name, with_forecast, options),
+                solvers.make(name, without, options),
+            )
+            seconds: tuple[list[float], list[float]] = ([], [])
+            for round_ in range(rounds):
+                for i, snap in enumerate(snaps):
+                    held = dataclasses.replace(
+                        snap.params,
+                        current=with_forecast.current_now(snap.params),
+                        time=None,
+                        forecast=None,
+                    )
+                    jobs = ((0, snap.params), (1, held))
+                    for which, params in jobs if (round_ + i) % 2 == 0 else jobs[::-1]:
+                        rng = np.random.default_rng([round_, i])
+                        result = pair[which].solve(params, snap.warm_start, rng)
+                        seconds[which].append(result.wall_time_s)
+            on, off = (1e3 * statistics.median(t) for t in seconds)
+            rows.append(
+                {
+                    "case": case,
+                    "solver": name,
+                    "forecast_ms": on,
+                    "constant_ms": off,
+                    "ratio": on / off,
+                    "solves": len(seconds[0]),
+                }
+            )
+    return rows
+
+
 def machine_info() -> dict[str, Any]:
     """What the numbers were measured on."""
     cpu = platform.processor() or platform.machine()
@@ -499,6 +583,9 @@ def run_bench(
         "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
         "paired": bench_paired(scenario, 10 if quick else 50, 2 if quick else 20),
         "backends": bench_backends(scenario, 5 if quick else 50, 1 if quick else 10, backends),
+        "forecast": bench_forecast(3, 1, cases=("vortex, perfect",), duration=4.0)
+        if quick
+        else bench_forecast(20, 5),
     }
     for row in results:
         if row["horizon"] == 30:
@@ -569,6 +656,21 @@ def format_table(report: dict[str, Any]) -> str:
                 f"| {r['rollout_steps_per_s'] / 1e6:.2f} M "
                 f"| {'—' if r['vs_pso'] is None else format(r['vs_pso'], '.2f')} "
                 f"| {'—' if r['vs_ipopt'] is None else format(r['vs_ipopt'], '.2f')} |"
+            )
+        lines.append("")
+    forecast = report.get("forecast")
+    if forecast:
+        lines += [
+            "",
+            "with a forecast sampled along the prediction vs the held current (same snapshots):",
+            "",
+            "| case | solver | forecast (ms) | held current (ms) | ratio |",
+            "|---|---|---|---|---|",
+        ]
+        for r in forecast:
+            lines.append(
+                f"| {r['case']} | {r['solver']} | {r['forecast_ms']:.2f} "
+                f"| {r['constant_ms']:.2f} | {r['ratio']:.2f} |"
             )
         lines.append("")
     mem = report["memory"]

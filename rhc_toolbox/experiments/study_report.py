@@ -229,6 +229,10 @@ def write_study_outputs(result: StudyResult, study: StudySpec, folder: Path) -> 
         atomic_write(folder / "backends.md", lambda f: f.write(f"{heading}\n\n{table}\n".encode()))
         name = f"{study.name}: every backend{QUICK if result.quick else ''}"
         save_png(backends_figure(rows, timing, name), out["figure"], dpi=120)
+    elif study.report == "cells":
+        out["figure"] = folder / f"{study.name}.png"
+        name = f"{study.name}{QUICK if result.quick else ''}"
+        save_png(cells_figure(rows, axes_of(study), name), out["figure"], dpi=120)
     elif study.report == "scaling":
         out["figure"] = folder / f"{study.name}.png"
         scaling = scaling_markdown(rows, timing)
@@ -284,6 +288,32 @@ def backends_figure(
     ax_time.set_ylabel("per-vehicle solve time (ms): median, p95")
     for ax in (ax_events, ax_time):
         ax.set_xticks(x, names, rotation=45, ha="right")
+    fig.suptitle(title)
+    return fig
+
+
+def cells_figure(rows: Sequence[dict[str, Any]], axes: Sequence[str], title: str) -> Figure:
+    """Per cell (labelled by its axes' values): the steady error with its bootstrap
+    interval, and the corner-window collisions N_co beside the collision events over
+    all runs (the ``cells`` report of a table study)."""
+    fig = Figure(figsize=(max(6.0, 0.55 * len(rows) + 3.0), 6.5), layout="constrained")
+    ax_error, ax_events = fig.subplots(2, 1, sharex=True)
+    names = [", ".join(str(r.get(a, "")) for a in axes) for r in rows]
+    x = np.arange(len(rows))
+    steady = np.array([r["steady_error"] for r in rows], dtype=float)
+    low = np.array([r["steady_low"] for r in rows], dtype=float)
+    high = np.array([r["steady_high"] for r in rows], dtype=float)
+    yerr = np.nan_to_num(np.vstack([steady - low, high - steady]), nan=0.0)
+    ax_error.errorbar(x, steady, yerr=yerr, fmt="o", capsize=3)
+    ax_error.set_ylabel("steady error (95 % interval)")
+    width = 0.4
+    ax_events.bar(x - width / 2, [r["N_co"] for r in rows], width, label="N_co (corners)")
+    ax_events.bar(
+        x + width / 2, [r["collision_events"] for r in rows], width, label="collision events"
+    )
+    ax_events.set_ylabel("count over all runs")
+    ax_events.legend(loc="upper left")
+    ax_events.set_xticks(x, names, rotation=45, ha="right")
     fig.suptitle(title)
     return fig
 

@@ -7,8 +7,9 @@ times ``runs`` seeds per cell::
     base = "paper-square"          # a bundled scenario or a TOML path
     runs = 30
     seed = 2020                    # root of every run's seed (SeedSequence)
-    report = "table"               # table | timeseries | timing | scaling | backends | paper
-                                   #   | mechanism
+    report = "table"               # table | cells | timeseries | timing | scaling | backends
+                                   #   | paper | mechanism (cells: the table and a figure
+                                   #   of every cell's steady error and collisions)
     paired = false                 # true: run i of every cell has the same seed
     diagnostics = false            # true: record the solvers' diagnostics in every run
     [set]                          # fixed overrides of every cell
@@ -51,7 +52,16 @@ from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.scenarios import load_scenario, read_named_toml
 
-REPORTS = ("table", "timeseries", "timing", "scaling", "backends", "paper", "mechanism")
+REPORTS = (
+    "table",
+    "cells",
+    "timeseries",
+    "timing",
+    "scaling",
+    "backends",
+    "paper",
+    "mechanism",
+)
 _KEYS = (
     "name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers",
     "paired", "diagnostics",

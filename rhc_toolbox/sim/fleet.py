@@ -30,6 +30,7 @@ from rhc_toolbox.sim.quantities import QuantityValues, Snapshot, diagnostic_valu
 from rhc_toolbox.solvers import Solver, SolveResult
 from rhc_toolbox.solvers.base import FleetJob, solve_fleet
 from rhc_toolbox.world.fields import make_field
+from rhc_toolbox.world.forecast import Forecast, resolve_forecast
 from rhc_toolbox.world.formation import (
     DesiredHorizons,
     Formation,
@@ -74,6 +75,13 @@ def initial_snapshot(scenario: Scenario, j: int = 0) -> ProblemParameters:
     field.reset(len(eta), np.random.default_rng(scenario.seed))
     current = field.velocity(eta[:, :2], 0.0)
     desired = formation.desired_horizon(j, 0.0, dt, M, believed)
+    time = theta = None
+    forecast_config = resolve_forecast(scenario)
+    if forecast_config is not None:  # the oracle's correction of a forecast drawn from the seed
+        forecast = Forecast(forecast_config)
+        theta = forecast.draw(np.random.default_rng(scenario.seed))
+        current = current - forecast.velocity(eta[:, :2], 0.0, theta)
+        time = np.zeros(1)
     return ProblemParameters(
         eta0=eta[j],
         eta_d=desired.eta_d,
@@ -81,7 +89,43 @@ def initial_snapshot(scenario: Scenario, j: int = 0) -> ProblemParameters:
         omega_d=desired.omega_d,
         current=np.asarray(current[j], dtype=float),
         others=believed[np.arange(len(believed)) != j, : M + 1],
+        time=time,
+        forecast=theta,
     )
+
+
+@dataclass(frozen=True)
+class ForecastStep:
+    """One step's forecast parameters of every vehicle's problem: t_k (N, 1), the issued
+    θ (N, n_θ) and its speed bound (for the pruning); ``None`` and 0 without a forecast."""
+
+    time: FloatArray | None
+    theta: FloatArray | None
+    bound: float
+
+    @classmethod
+    def none(cls) -> ForecastStep:
+        """No forecast: the paper's prediction."""
+        return cls(None, None, 0.0)
+
+    @classmethod
+    def at(
+        cls, problem: RHCProblem, t: float, theta: FloatArray | None, n_vehicles: int
+    ) -> ForecastStep:
+        """The parameters at time ``t`` with the issued ``theta`` (checked against the
+        problem: a forecast problem needs θ, the paper's refuses one)."""
+        if problem.forecast is None:
+            if theta is not None:
+                raise ValueError("act: a forecast was given but the scenario has none")
+            return cls.none()
+        if theta is None:
+            raise ValueError("act: the scenario has a [forecast]; its θ must be given")
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        return cls(
+            np.full((n_vehicles, 1), t),
+            np.repeat(theta[None], n_vehicles, axis=0),
+            problem.forecast.bound(theta),
+        )
 
 
 @dataclass(frozen=True)
@@ -164,6 +208,7 @@ class ControllerFleet:
         self._plan_z = np.zeros((N, self.problem.n_z))
         self._frame_chunk: tuple[int, ReferenceFrames | None] = (0, None)
         self._rngs: list[np.random.Generator] = []
+        self._forecast = ForecastStep.none()
 
     def problem_for(self, n_others: int) -> RHCProblem:
         """The problem whose collision terms hold ``n_others`` other vehicles (built once)."""
@@ -233,21 +278,30 @@ class ControllerFleet:
         reachable ones (``keep``) in ``collision_slots`` slots, or all N − 1 when more are
         reachable (or without slots). Exact either way (:mod:`rhc_toolbox.control.reach`)."""
         if self.collision_slots:
-            pruned = reach.prune(params, self.problem.settings, self.collision_slots, keep)
+            pruned = reach.prune(
+                params, self.problem.settings, self.collision_slots, keep, self._forecast.bound
+            )
             if pruned is not None:
                 return pruned, self.collision_slots
         return params, self.problem.settings.n_others
 
-    def act(self, k: int, pose: FloatArray, estimate: FloatArray) -> Decision:
+    def act(
+        self, k: int, pose: FloatArray, estimate: FloatArray, forecast: FloatArray | None = None
+    ) -> Decision:
         """Control step ``k`` of every vehicle from the poses ``pose`` (N, 3) its
         controller uses and its estimate V̂_c (N, 2): desired horizons, solves,
-        fallbacks, then the broadcast of every new prediction."""
+        fallbacks, then the broadcast of every new prediction. With ``[forecast]``,
+        ``forecast`` is the issued forecast's θ in force (the same for every vehicle)
+        and the estimates are the forecast's corrections."""
         N, M, problem = self.n_vehicles, self.horizon, self.problem
+        self._forecast = ForecastStep.at(problem, k * self.dt, forecast, N)
         if self.links is None:  # the paper's exchange: every broadcast of step k − 1
             believed = believed_positions(self.broadcasts, M)
             horizons = self.formation.desired_horizons_at(self._frames(k), self.dt, believed)
             reachable = (
-                reach.reachable_fleet(pose, estimate, believed[:, : M + 1], problem.settings)
+                reach.reachable_fleet(
+                    pose, estimate, believed[:, : M + 1], problem.settings, self._forecast.bound
+                )
                 if self.collision_slots
                 else None
             )
@@ -256,7 +310,14 @@ class ControllerFleet:
         else:
             horizons, reachable, others, plan_age = self._received(k, pose, estimate)
         P, every = problem.pack_fleet(
-            pose, horizons.eta_d, horizons.u_d, horizons.omega_d, estimate, others
+            pose,
+            horizons.eta_d,
+            horizons.u_d,
+            horizons.omega_d,
+            estimate,
+            others,
+            self._forecast.time,
+            self._forecast.theta,
         )
         collision_others = np.zeros(N, dtype=int)
         snapshots: list[Snapshot] = []
@@ -328,7 +389,9 @@ class ControllerFleet:
         reachable = (
             np.stack(
                 [
-                    reach.reachable_fleet(pose, estimate, beliefs[j][:, : M + 1], settings)[j]
+                    reach.reachable_fleet(
+                        pose, estimate, beliefs[j][:, : M + 1], settings, self._forecast.bound
+                    )[j]
                     for j in range(N)
                 ]
             )
@@ -345,7 +408,9 @@ class ControllerFleet:
         vehicle whose prediction is not finite broadcasts its pose held over the horizon."""
         N, M = self.n_vehicles, self.horizon
         plans = all_plans.transpose(0, 2, 1).reshape(N, -1)  # problem.join of each plan
-        packed = self.problem.rollout_parameters(pose, estimate)
+        packed = self.problem.rollout_parameters(
+            pose, estimate, self._forecast.time, self._forecast.theta
+        )
         predicted = self._rollout(plans.T, packed.T)[0].T.reshape(N, M + 1, 3)
         self._plan_z = plans
         finite = np.isfinite(predicted).all(axis=(1, 2))

@@ -41,6 +41,7 @@ from rhc_toolbox.sim.result import SimulationResult
 from rhc_toolbox.sim.sensing import EstimatorFactory, Sensing
 from rhc_toolbox.solvers import Solver, SolveStatus
 from rhc_toolbox.stability.gains import GainReport, warn_if_violated
+from rhc_toolbox.world.forecast import ForecastRun
 
 FloatArray = npt.NDArray[np.float64]
 HISTORY_EVERY = 10
@@ -127,6 +128,8 @@ class ClosedLoop:
         self.fleet = ControllerFleet(scenario, factory, snapshot_steps, diagnostics)
         self.plant = Plant(scenario)
         self.sensing = Sensing(scenario, estimator_factory)
+        forecast = self.fleet.problem.forecast
+        self.forecast = None if forecast is None else ForecastRun(forecast, self.dt)
         self.solver_name = scenario.solver.name if factory is None else self.backend.name
         self.seed: int | None = None
         self.k = 0
@@ -170,6 +173,15 @@ class ClosedLoop:
         """
         return self.plant.measure(eta)
 
+    def _forecast_at(self, positions: FloatArray, k: int, steps: float) -> FloatArray | None:
+        """The forecast in force at step ``k`` at ``positions`` (N, 2+) and time
+        ``steps``·δt, (N, 2); ``None`` without a forecast. Non-finite positions (a
+        missing measurement) give non-finite values."""
+        if self.forecast is None:
+            return None
+        xy = np.asarray(positions, dtype=float)[:, :2]
+        return self.forecast.velocity(np.nan_to_num(xy), steps * self.dt, k) + 0.0 * xy
+
     def reset(self, seed: SeedLike | None = None) -> tuple[FloatArray, FloatArray]:
         """Start a run: initial poses, fresh currents, estimators and random streams.
 
@@ -190,12 +202,18 @@ class ClosedLoop:
             Under ``seed``: not an integer ≥ 0.
         """
         self.seed = self.scenario.seed if seed is None else seed_value(seed)
-        # the links' stream is spawned last, so the others are those of a run without it
-        streams = np.random.SeedSequence(self.seed).spawn(3 + self.n_vehicles)
-        current_rng, noise_rng, *solver_rngs, link_rng = (np.random.default_rng(s) for s in streams)
+        # the links' and the forecast's streams are spawned last (children are numbered),
+        # so the others are those of a run without them
+        streams = np.random.SeedSequence(self.seed).spawn(4 + self.n_vehicles)
+        current_rng, noise_rng, *solver_rngs, link_rng, forecast_rng = (
+            np.random.default_rng(s) for s in streams
+        )
         self.plant.reset(current_rng, noise_rng)
         self.fleet.reset(self.plant.eta, solver_rngs, link_rng)
-        self.sensing.reset(self.measure(self.plant.eta), self.plant.current_true)
+        measured = self.measure(self.plant.eta)
+        if self.forecast is not None:
+            self.forecast.reset(forecast_rng)
+        self.sensing.reset(measured, self.plant.current_true, self._forecast_at(measured, 0, 0))
         self.k = 0
         return self.plant.eta.copy(), self.plant.current_true.copy()
 
@@ -207,10 +225,21 @@ class ClosedLoop:
             raise RuntimeError(f"the run is over ({self.steps} steps); call reset(seed)")
         k, plant, sensing = self.k, self.plant, self.sensing
         belief = sensing.belief()  # V̂_c from the last measurement (Alg. 1: estimate)
-        decision = self.fleet.act(k, sensing.pose, belief["current_estimate"])  # solve
+        estimate = belief["current_estimate"]  # with a forecast: its correction ĉ
+        theta = None if self.forecast is None else self.forecast.theta(k)
+        decision = self.fleet.act(k, sensing.pose, estimate, theta)  # solve
+        drift = self._forecast_at(sensing.pose, k, k + 0.5)  # over the step, from its start
+        if self.forecast is not None:  # recorded: the current believed at the vehicle, F + ĉ
+            belief["current_estimate"] = estimate + self._forecast_at(sensing.pose, k, k)
         plant.step(decision.inputs, k)  # apply the first inputs to the true world
+        measured = self.measure(plant.eta)
         seen = sensing.observe(  # measure, then predict/update the estimators
-            self.measure(plant.eta), decision.inputs, belief["current_estimate"], plant.current_true
+            measured,
+            decision.inputs,
+            estimate,
+            plant.current_true,
+            drift,
+            self._forecast_at(measured, k, k + 1),
         )
         self.k += 1
         return StepRecord(

@@ -132,7 +132,9 @@ class VehicleQuantities:
     inputs
         Applied inputs [u, ω], (N, 2).
     current_estimate
-        Current estimates V̂_c the controllers used, (N, 2).
+        Current estimates V̂_c the controllers used, (N, 2); with a ``[forecast]``, the
+        current they predicted at the vehicle: the forecast there plus the estimator's
+        correction.
     solve_times
         Solve wall times (s), (N,); ``summary.json``: ``solve_time_ms`` (median, p95,
         max).

@@ -11,6 +11,7 @@ uses the pose dead-reckoned from its last one.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -66,8 +67,12 @@ class Sensing:
         self.scenario = scenario
         self.factory = factory
         self.dt = scenario.controller.dt
+        # with a forecast the estimators estimate its error, whose prior mean is zero
+        band = scenario.current.band
+        if scenario.forecast.enabled:
+            band = dataclasses.replace(band, speed=0.0)
         self.setups = [
-            EstimatorSetup(j, self.dt, scenario.current, scenario.measurement)
+            EstimatorSetup(j, self.dt, band, scenario.measurement)
             for j in range(scenario.vehicles.count)
         ]
         self.estimators: list[Estimator] = []
@@ -90,15 +95,21 @@ class Sensing:
         s = self.scenario.estimator
         return [make_estimator(s.name, setup, s.options) for setup in self.setups]
 
-    def reset(self, measured: FloatArray, current_true: FloatArray) -> None:
+    def reset(
+        self,
+        measured: FloatArray,
+        current_true: FloatArray,
+        forecast_now: FloatArray | None = None,
+    ) -> None:
         """Fresh estimators; the first measurement (it must be complete) and the
-        oracle's true current."""
+        oracle's true current (less ``forecast_now``, the forecast at the measured
+        positions, with a forecast: the oracle then reveals the forecast's error)."""
         self.estimators = self._build()
         self.measured = measured
         self.pose = self.control_pose(measured, None, None, None)
         for j, est in enumerate(self.estimators):
             est.update(measured[j])
-        self._reveal(current_true)
+        self._reveal(current_true, forecast_now)
 
     def estimates(self) -> FloatArray:
         """The estimates V̂_c the controllers use now, (N, 2)."""
@@ -119,27 +130,44 @@ class Sensing:
         inputs: FloatArray,
         estimate: FloatArray,
         current_true: FloatArray,
+        drift: FloatArray | None = None,
+        forecast_now: FloatArray | None = None,
     ) -> QuantityValues:
         """After a step with ``inputs`` (N, 2) and ``estimate`` (N, 2): the new
         measurement ``measured`` (N, 3) updates the controllers' poses and every
         estimator (predict with the known input and the previous heading, then
-        update); the oracle gets ``current_true``. Returns ``measurement_missing``:
-        where the measurement was missing, (N,)."""
+        update); the oracle gets ``current_true``. With a forecast, ``drift`` (N, 2) is
+        the forecast over the step (a known velocity: the estimators then estimate the
+        forecast's error) and ``forecast_now`` the forecast at the new measurement
+        (the oracle reveals the error there). Returns ``measurement_missing``: where
+        the measurement was missing, (N,)."""
         previous, self.measured = self.pose, measured
-        self.pose = self.control_pose(measured, previous, inputs, estimate)
+        steps = [
+            StepInput(
+                float(inputs[j, 0]),
+                float(inputs[j, 1]),
+                previous[j, 2],
+                self.dt,
+                (0.0, 0.0) if drift is None else (float(drift[j, 0]), float(drift[j, 1])),
+            )
+            for j in range(len(self.estimators))
+        ]
+        self.pose = self.control_pose(measured, previous, inputs, estimate, steps)
         missing = np.asarray(~np.isfinite(measured[:, :2]).all(axis=1), dtype=bool)
         for j, est in enumerate(self.estimators):
-            u, omega = float(inputs[j, 0]), float(inputs[j, 1])
-            est.predict(StepInput(u, omega, previous[j, 2], self.dt))
+            est.predict(steps[j])
             est.update(measured[j])
-        self._reveal(current_true)
+        self._reveal(current_true, forecast_now)
         return {"measurement_missing": missing}
 
-    def _reveal(self, current_true: FloatArray) -> None:
-        """The oracle channel: only :class:`TruthEstimator` instances get the true current."""
+    def _reveal(self, current_true: FloatArray, forecast_now: FloatArray | None) -> None:
+        """The oracle channel: only :class:`TruthEstimator` instances get the true current
+        (less the forecast there, with one)."""
         for j, est in enumerate(self.estimators):
             if type(est) is TruthEstimator:
-                est.reveal(current_true[j])
+                est.reveal(
+                    current_true[j] if forecast_now is None else current_true[j] - forecast_now[j]
+                )
 
     def control_pose(
         self,
@@ -147,16 +175,22 @@ class Sensing:
         previous: FloatArray | None,
         inputs: FloatArray | None,
         estimate: FloatArray | None,
+        steps: list[StepInput] | None = None,
     ) -> FloatArray:
         """The pose each controller uses: its measurement, or, where that is missing,
-        the previous pose dead-reckoned over δt with the applied inputs and V̂_c."""
+        the previous pose dead-reckoned over δt with the applied inputs and V̂_c (and the
+        forecast's drift in ``steps``, with one)."""
         pose = np.array(measured, dtype=float)
         if np.isfinite(pose).all():
             return pose
         for j in np.flatnonzero(~np.isfinite(pose).all(axis=1)):  # missing (is_missing) or ψ
             if previous is None or inputs is None or estimate is None:
                 raise ValueError(f"vehicle {j + 1}: the first measurement is missing")
-            step = StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], self.dt)
-            xy = previous[j, :2] + self.dt * (step.water_velocity() + estimate[j])
+            step = (
+                steps[j]
+                if steps is not None
+                else StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], self.dt)
+            )
+            xy = previous[j, :2] + self.dt * (step.known_velocity() + estimate[j])
             pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * inputs[j, 1]]
         return pose

@@ -28,7 +28,7 @@ def check_world(s: Scenario) -> Scenario:
     ScenarioError
         Naming the field: ``reference.corner_radius`` when its arcs do not fit a
         segment, the current's field when it leaves no headway or a grid file does not
-        cover the used region.
+        cover the used region, ``forecast.kind`` or ``forecast.grid`` likewise.
     """
     largest = geometry.max_corner_radius(s.reference.waypoints)
     radius = s.reference.corner_radius
@@ -39,6 +39,7 @@ def check_world(s: Scenario) -> Scenario:
         f"segment (got {radius})",
     )
     check_current(s)
+    check_forecast(s)
     return s
 
 
@@ -91,6 +92,21 @@ def check_current(s: Scenario) -> None:
         _check_grid(s, c.grid)
 
 
+def check_forecast(s: Scenario) -> None:
+    """A ``truth`` forecast needs a field to forecast (not the per-vehicle Gauss–Markov
+    current); a forecast grid is checked like the current's (coverage, times, NaN)."""
+    f = s.forecast
+    check(
+        f.kind != "truth" or s.current.kind != "gauss-markov",
+        "forecast.kind",
+        "'truth' forecasts the scenario's current field, but current.kind = 'gauss-markov' "
+        "is a per-vehicle random process with no field to forecast; use a field kind "
+        "(double-gyre, vortex, grid) under [current] or a forecast field of its own",
+    )
+    if f.grid is not None:
+        _check_grid(s, f.grid, "forecast")
+
+
 def _check_headway(peak: float, u_max: float, field: str, what: str, fix: str = "") -> None:
     """The current's peak speed (``what`` names it with its value) must be below u_max,
     or the vehicles cannot make headway; ``fix`` ends the message (the bound to meet)."""
@@ -115,15 +131,22 @@ def _used_nodes(
     return nodes(data.y, y0, y1), nodes(data.x, x0, x1)
 
 
-def _check_grid(s: Scenario, grid: GridConfig) -> None:
-    data = gridfile.read_grid(grid.file)
-    field = gridfile.FIELD
+def _check_grid(s: Scenario, grid: GridConfig, table: str = "current") -> None:
+    """``table``'s grid (``current`` or ``forecast``) must be readable, cover the used
+    region and the run's times without NaN; a current grid must leave headway too."""
+    try:
+        data = gridfile.read_grid(grid.file)
+    except ScenarioError as error:  # read_grid names current.grid.file
+        if table == "current":
+            raise
+        raise ScenarioError(f"{table}.grid.file", error.message) from None
+    field = f"{table}.grid.file"
     x0, y0, x1, y1 = current_region(s, grid.margin)
     gx0, gy0, gx1, gy1 = data.extent
     region = (
         f"the used region x ∈ [{x0:g}, {x1:g}] m, y ∈ [{y0:g}, {y1:g}] m (waypoints and "
         f"initial positions grown by the largest formation offset plus "
-        f"current.grid.margin = {grid.margin:g} m)"
+        f"{table}.grid.margin = {grid.margin:g} m)"
     )
     check(
         gx0 <= x0 and gy0 <= y0 and gx1 >= x1 and gy1 >= y1,
@@ -136,7 +159,7 @@ def _check_grid(s: Scenario, grid: GridConfig) -> None:
         grid.edge == "clamp" or t.size == 1 or (t[0] <= 0.0 and t[-1] >= s.duration),
         field,
         f"{grid.file}: the grid's times t ∈ [{t[0]:g}, {t[-1]:g}] s must cover the run "
-        f"[0, {s.duration:g}] s (or set current.grid.edge = 'clamp' to hold the edge values)",
+        f"[0, {s.duration:g}] s (or set {table}.grid.edge = 'clamp' to hold the edge values)",
     )
     iy, ix = _used_nodes(data, (x0, y0, x1, y1))
     for name in gridfile.COMPONENTS:
@@ -149,6 +172,8 @@ def _check_grid(s: Scenario, grid: GridConfig) -> None:
                 f"{grid.file}: {name} is not finite (NaN) at x = {data.x[ix][i]:g} m, "
                 f"y = {data.y[iy][j]:g} m, t = {t[k]:g} s, inside {region}",
             )
+    if table != "current":
+        return
     peak = current_peak_speed(s)  # every node of the used region is finite here
     _check_headway(
         peak,
