@@ -439,6 +439,58 @@ class CommunicationConfig:
         return self.delay == 0 and self.loss == 0
 
 
+PLANT_MODELS = ("kinematic", "dynamic")
+"""Values of ``plant.model``."""
+MAX_BANDWIDTH = 20.0
+"""The largest low-level bandwidth (1/s): 100 times the hull's own rates (≈ 1/s), and the
+RK4 sub-step of the dynamic plant (:data:`rhc_toolbox.world.hull_control.MAX_SUBSTEP`)
+is chosen stable up to it."""
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """The ``[plant]`` table: how the true vehicles move. The default is the paper's:
+    the kinematics of Eq. 1 (DESIGN.md §3), bit for bit as without the table.
+
+    ``model = "dynamic"`` moves every vehicle as a 3-DOF hull (surge, sway, yaw; the
+    2 m Otter USV of Fossen 2021, :mod:`rhc_toolbox.world.hull`) under a low-level
+    controller that makes its surge speed and yaw rate follow the RHC's commanded
+    (u, ω) (:mod:`rhc_toolbox.world.hull_control`); the controllers still predict with
+    Eq. 1.
+
+    Attributes
+    ----------
+    model
+        ``kinematic`` (Eq. 1) or ``dynamic`` (the hull).
+    surge_bandwidth
+        k_u (1/s), the low-level surge loop's proportional gain per unit mass: the
+        closed-loop surge time constant is 1/(k_u + |X_u|/M_11) (0.34 s at the default
+        2, against the hull's own 1.1 s), in (0, MAX_BANDWIDTH].
+    yaw_bandwidth
+        k_r (1/s), the yaw-rate loop's: time constant ≈ 1/(k_r + 1/T_yaw) (0.2 s at the
+        default 4, one control step δt = 0.2 s; the hull's own is T_yaw = 1 s), in
+        (0, MAX_BANDWIDTH]. ``dynamic`` reads both; ``kinematic`` none.
+    """
+
+    model: str = "kinematic"
+    surge_bandwidth: float = 2.0
+    yaw_bandwidth: float = 4.0
+
+    def __post_init__(self) -> None:
+        check(
+            self.model in PLANT_MODELS,
+            "model",
+            f"must be one of {', '.join(PLANT_MODELS)} (got {self.model!r})",
+        )
+        for name in ("surge_bandwidth", "yaw_bandwidth"):
+            value = getattr(self, name)
+            check(
+                0 < value <= MAX_BANDWIDTH,
+                name,
+                f"must be in (0, {MAX_BANDWIDTH:g}] 1/s (got {value})",
+            )
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """RHC parameters: horizon M, δt, weights of Eq. 10, gains of Eq. 19, d_safe.
@@ -635,6 +687,7 @@ class Scenario:
     solver: SolverConfig
     estimator: EstimatorConfig
     communication: CommunicationConfig = CommunicationConfig()
+    plant: PlantConfig = PlantConfig()
 
     @property
     def steps(self) -> int:
@@ -653,8 +706,9 @@ class Scenario:
         data["current"] = self.current.to_dict()
         data["solver"] = self.solver.to_dict()
         data["estimator"] = self.estimator.to_dict()
-        if self.communication.perfect and self.communication == CommunicationConfig():
-            del data["communication"]  # the paper's links: left out, so hashes stay
+        for key, cls in OPTIONAL_TABLES.items():
+            if getattr(self, key) == cls():
+                del data[key]  # at its defaults (the paper's): left out, so hashes stay
         return data
 
 
@@ -668,5 +722,5 @@ CORE_TABLES = {
     "metrics": MetricsConfig,
 }
 TOP_LEVEL = ("name", "duration", "seed", *CORE_TABLES, "solver", "estimator")
-OPTIONAL_TABLES = {"communication": CommunicationConfig}
+OPTIONAL_TABLES = {"communication": CommunicationConfig, "plant": PlantConfig}
 """Tables a scenario may leave out (their defaults: the paper's)."""
