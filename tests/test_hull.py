@@ -17,6 +17,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from rhc_toolbox import load_scenario, simulate
+from rhc_toolbox.config import registry
+from rhc_toolbox.experiments.studyfile import read_study
 from rhc_toolbox.sim.plant import Plant
 from rhc_toolbox.world import hull, hull_control
 from tests.helpers import assert_one_line_error, run_cli
@@ -306,3 +308,12 @@ def test_the_kinematic_default_leaves_no_plant_key() -> None:
         "surge_bandwidth": 2.0,
         "yaw_bandwidth": 4.0,
     }
+
+
+def test_the_hull_study_compares_both_plants_for_every_backend() -> None:
+    study = read_study("hull")
+    solvers, models = study.axes
+    assert solvers.paths == ("solver.name",) and models.paths == ("plant.model",)
+    assert {v for (v,) in solvers.values} == set(registry.names(registry.BACKENDS))
+    assert models.values == (("kinematic",), ("dynamic",))
+    assert study.runs == 30 and study.paired and study.report == "table"
