@@ -442,7 +442,7 @@ class CommunicationConfig:
 PLANT_MODELS = ("kinematic", "dynamic")
 """Values of ``plant.model``."""
 MAX_BANDWIDTH = 20.0
-"""The largest low-level bandwidth (1/s): 100 times the hull's own rates (≈ 1/s), and the
+"""The largest low-level bandwidth (1/s): 20 times the hull's own rates (≈ 1/s), and the
 RK4 sub-step of the dynamic plant (:data:`rhc_toolbox.world.hull_control.MAX_SUBSTEP`)
 is chosen stable up to it."""
 
