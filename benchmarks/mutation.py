@@ -1,0 +1,188 @@
+"""Mutation testing of the core modules with mutmut (issue 26; not run in CI).
+
+    pip install -e ".[test,mutation]"
+    python benchmarks/mutation.py                       # every core module
+    python benchmarks/mutation.py --modules rhc_toolbox/sim/metrics.py --max-children 2
+
+mutmut expects the package's modules at their import paths, and the toolbox maps
+``rhc_toolbox.solvers`` and ``rhc_toolbox.scenarios`` to the top-level ``solvers/`` and
+``scenarios/`` folders (pyproject.toml ``package-dir``). So the script first lays the
+package out as it is installed (``solvers/`` → ``rhc_toolbox/solvers/``, ``scenarios/``
+→ ``rhc_toolbox/scenarios/``) with the tests in a staging folder (``mutation/``,
+ignored by git), writes mutmut's configuration there (the modules to mutate, the tests
+that judge them: :data:`TESTS`, never the golden runs, whose kills would count code
+against a recording of itself), runs ``mutmut run`` in it and writes
+``mutation/report.json`` and ``mutation/report.md``: per module the mutants killed,
+survived, timed out and not covered, and the score killed / (killed + survived +
+timeouts) — before the surviving mutants are sorted into equivalent ones (which no
+test can kill) and test gaps; ``docs/testing.md`` records that sorting.
+
+The compiled C of the swarms is built per mutant when a mutant changes the symbolic
+problem (the cache key is the generated source), so a full run takes hours on two
+cores; ``--max-children`` sets mutmut's parallel workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+CORE_MODULES = (
+    "rhc_toolbox/control/problem.py",
+    "rhc_toolbox/solvers/collision.py",
+    "rhc_toolbox/solvers/smc.py",
+    "rhc_toolbox/solvers/swarm.py",
+    "rhc_toolbox/estimation/observer.py",
+    "rhc_toolbox/estimation/kalman.py",
+    "rhc_toolbox/stability/gains.py",
+    "rhc_toolbox/stability/lyapunov.py",
+    "rhc_toolbox/sim/metrics.py",
+    "rhc_toolbox/world/formation.py",
+    "rhc_toolbox/world/currents.py",
+    "rhc_toolbox/world/fields.py",
+    "rhc_toolbox/experiments/runs.py",
+)
+"""The modules the issue names (the problem, collision repair, SMC, the swarm update,
+the observer, the Kalman filter, stability, metrics, formation, currents, the study
+seeds), at their import paths."""
+
+TESTS = (
+    "tests/test_problem.py",
+    "tests/test_model.py",
+    "tests/test_repair.py",
+    "tests/test_smc.py",
+    "tests/test_pso.py",
+    "tests/test_estimators.py",
+    "tests/test_stability.py",
+    "tests/test_metrics.py",
+    "tests/test_formation.py",
+    "tests/test_desired_motion.py",
+    "tests/test_currents.py",
+    "tests/test_fields.py",
+    "tests/test_reach.py",
+    "tests/test_study.py",
+    "tests/test_oracles_boundaries.py",
+    "tests/test_oracles_asymmetric.py",
+    "tests/test_oracles_internals.py",
+)
+"""The tests that judge the mutants (those that exist are used): the modules' own
+tests and the oracle tests; not the golden runs."""
+
+STAGE = ROOT / "mutation"
+
+
+def stage(modules: list[str], tests: list[str]) -> Path:
+    """Lay the package out at its import paths in :data:`STAGE` with mutmut's config."""
+    if STAGE.exists():
+        shutil.rmtree(STAGE)
+    STAGE.mkdir()
+    ignore = shutil.ignore_patterns("__pycache__", "*.so", "*.egg-info")
+    shutil.copytree(ROOT / "rhc_toolbox", STAGE / "rhc_toolbox", ignore=ignore)
+    shutil.copytree(ROOT / "solvers", STAGE / "rhc_toolbox" / "solvers", ignore=ignore)
+    shutil.copytree(ROOT / "scenarios", STAGE / "rhc_toolbox" / "scenarios", ignore=ignore)
+    shutil.copytree(ROOT / "tests", STAGE / "tests", ignore=ignore)
+    shutil.copytree(ROOT / "scenarios", STAGE / "scenarios", ignore=ignore)  # tests read files
+    shutil.copy2(ROOT / "conftest.py", STAGE / "conftest.py")
+    text = (ROOT / "pyproject.toml").read_text()
+    text = re.sub(r"(?ms)^\[tool\.mutmut\].*?(?=^\[|\Z)", "", text)
+    quoted = ", ".join(f'"{m}"' for m in modules)
+    selection = ", ".join(f'"{t}"' for t in tests)
+    text += (
+        "\n[tool.mutmut]\n"
+        'source_paths = ["rhc_toolbox"]\n'
+        'also_copy = ["scenarios/", "conftest.py"]\n'
+        f"only_mutate = [{quoted}]\n"
+        f'pytest_add_cli_args_test_selection = [{selection}, "-p", "no:cacheprovider"]\n'
+        'pytest_add_cli_args = ["-x", "-q"]\n'
+    )
+    (STAGE / "pyproject.toml").write_text(text)
+    return STAGE
+
+
+def results(folder: Path) -> dict[str, Counter[str]]:
+    """mutmut's verdict per module: ``mutmut results --all true`` lines
+    ``<module>.x_<function>__mutmut_<n>: <status>``."""
+    done = subprocess.run(
+        [sys.executable, "-m", "mutmut", "results", "--all", "true"],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    per: dict[str, Counter[str]] = {}
+    for line in done.stdout.splitlines():
+        name, _, status = line.strip().rpartition(": ")
+        if "__mutmut_" not in name:
+            continue
+        module = name.rsplit(".", 1)[0]
+        per.setdefault(module, Counter())[status.strip()] += 1
+    return per
+
+
+def report(per: dict[str, Counter[str]], folder: Path) -> dict[str, object]:
+    """The scores, written as ``report.json`` and ``report.md`` into ``folder``."""
+    rows = []
+    for module, counts in sorted(per.items()):
+        killed, survived = counts.get("killed", 0), counts.get("survived", 0)
+        timeout = counts.get("timeout", 0)
+        judged = killed + survived + timeout
+        rows.append(
+            {
+                "module": module,
+                **dict(counts),
+                "score": (killed + timeout) / judged if judged else None,
+            }
+        )
+    total = Counter[str]()
+    for counts in per.values():
+        total.update(counts)
+    judged = total["killed"] + total["survived"] + total["timeout"]
+    out = {
+        "rows": rows,
+        "total": dict(total),
+        "score": (total["killed"] + total["timeout"]) / judged if judged else None,
+    }
+    (folder / "report.json").write_text(json.dumps(out, indent=1))
+    lines = ["| module | killed | survived | timeout | no tests | score |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        score = "—" if r["score"] is None else f"{100 * r['score']:.1f} %"
+        lines.append(
+            f"| {r['module']} | {r.get('killed', 0)} | {r.get('survived', 0)} "
+            f"| {r.get('timeout', 0)} | {r.get('no tests', 0)} | {score} |"
+        )
+    (folder / "report.md").write_text("\n".join(lines) + "\n")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--modules", help="comma-separated module paths (default: the core)")
+    parser.add_argument("--max-children", type=int, default=2, help="mutmut workers (default 2)")
+    parser.add_argument(
+        "--report-only", action="store_true", help="only summarise an existing mutation/ run"
+    )
+    args = parser.parse_args(argv)
+    modules = args.modules.split(",") if args.modules else list(CORE_MODULES)
+    tests = [t for t in TESTS if (ROOT / t).exists()]
+    if not args.report_only:
+        folder = stage(modules, tests)
+        command = [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)]
+        done = subprocess.run(command, cwd=folder, check=False)
+        if done.returncode not in (0, 1):
+            return done.returncode
+    out = report(results(STAGE), STAGE)
+    print((STAGE / "report.md").read_text())
+    print(f"score: {out['score']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
