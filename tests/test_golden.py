@@ -18,6 +18,16 @@ interpreted CasADi differs in the last bits, and a PSO run diverges from there (
 runs on the CasADi virtual machine either way and is checked everywhere). A failed
 equality names both versions when the installed casadi or numpy major.minor differs
 from the recorded one.
+
+Golden runs stay, but never alone: they fail on any change, right or wrong, so every
+behaviour they cover is also pinned by a test with its own oracle (tests/test_oracles_*.py:
+boundaries, asymmetric parameters, the PSO update, the estimators and Eq. 2 by hand).
+Re-recording says what changed and why: ``python tests/data/make_golden.py [SOLVER ...]
+--why "<reason>"`` refuses without a reason (exit code 2, nothing recorded), prints per
+entry which arrays changed and by how much (largest absolute difference, number of
+elements) against the old file before overwriting it, and appends the reason, the date
+and the changed entries to the ``history`` of the file's ``meta``
+(tests/test_golden_rerecord.py tests this without recording a run).
 """
 
 from __future__ import annotations

@@ -27,11 +27,22 @@ The ``_corner`` entries (50 s, past the first corner at 40 s, every backend with
 truth estimator) were added in issue 19 from runs of the code *before* the move into
 subpackages (commit 78b779d, same versions, compiled swarms); the moved code reproduces
 them bit for bit.
+
+Re-recording says what changed and why (issue 26): every write (a re-recording or
+``--meta-only``) needs ``--why "<reason>"`` and is refused without one (exit code 2,
+nothing run, nothing written). Before overwriting, it prints per entry whether its
+arrays are new, removed, unchanged, or changed and by how much (the largest absolute
+difference and how many elements differ) against the old file, and it appends the reason,
+the date and the changed entries to the ``history`` list of the file's meta. ``--out
+PATH`` writes (and compares against) another file than tests/data/golden_paper_runs.npz.
+Example: ``python tests/data/make_golden.py smc-pso --why "issue 14: Alg. 2 in C, new
+random stream"``.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 from pathlib import Path
 from typing import Any
@@ -50,6 +61,8 @@ CORNER_RUNS = [("pso", 50.0), ("rhpso", 50.0), ("smc-pso", 50.0), ("ipopt", 50.0
 """Runs past the first corner (40 s), truth estimator, keys ``<solver>_truth_corner``."""
 PATH = Path("tests/data/golden_paper_runs.npz")
 META = "meta"
+PROVENANCE = ("casadi", "numpy", "compiled", "compiled_solvers")
+"""The meta keys that describe the environment (the rest is the file's history)."""
 
 
 def provenance() -> dict[str, object]:
@@ -84,10 +97,10 @@ def save(path: Path, arrays: dict[str, npt.NDArray[np.float64]], meta: dict[str,
     np.savez_compressed(path, **payload)
 
 
-def record(only: set[str]) -> dict[str, npt.NDArray[np.float64]]:
+def record(only: set[str], path: Path = PATH) -> dict[str, npt.NDArray[np.float64]]:
     """The arrays of every entry, re-recording the runs of the ``only`` solvers (all if
-    empty) and keeping the others from the existing file."""
-    out = load(PATH) if only else {}
+    empty) and keeping the others from the existing file ``path``."""
+    out = load(path) if only else {}
     for name, duration in RUNS:
         if only and name not in only:
             continue
@@ -110,6 +123,56 @@ def record(only: set[str]) -> dict[str, npt.NDArray[np.float64]]:
     return out
 
 
+def describe_changes(
+    old: dict[str, npt.NDArray[np.float64]], new: dict[str, npt.NDArray[np.float64]]
+) -> tuple[list[str], list[str]]:
+    """What re-recording changes, per entry: (printable lines, keys that are new, removed
+    or changed). A changed array is reported with its largest absolute difference and
+    the number of elements that differ (NaN equal to NaN); a shape change as such."""
+    lines: list[str] = []
+    changed: list[str] = []
+    for key in sorted(set(old) | set(new)):
+        if key not in old:
+            lines.append(f"{key}: new {new[key].shape}")
+        elif key not in new:
+            lines.append(f"{key}: removed")
+        elif old[key].shape != new[key].shape:
+            lines.append(f"{key}: shape {old[key].shape} -> {new[key].shape}")
+        else:
+            a, b = np.asarray(old[key], dtype=float), np.asarray(new[key], dtype=float)
+            differ = ~((a == b) | (np.isnan(a) & np.isnan(b)))
+            if not differ.any():
+                lines.append(f"{key}: unchanged")
+                continue
+            diff = np.abs(a - b)[differ]
+            top = float(np.nanmax(diff)) if np.isfinite(diff).any() else float("nan")
+            lines.append(
+                f"{key}: changed, max |diff| = {top:.3g} ({int(differ.sum())} of {a.size} elements)"
+            )
+        changed.append(key)
+    return lines, changed
+
+
+def history_entry(why: str, changed: list[str]) -> dict[str, object]:
+    """The record of one write: today's date (UTC), the reason and the changed keys."""
+    date = datetime.datetime.now(datetime.UTC).date().isoformat()
+    return {"date": date, "why": why, "changed": changed}
+
+
+def write(path: Path, out: dict[str, npt.NDArray[np.float64]], meta: dict[str, object],
+          why: str) -> None:  # fmt: skip
+    """Print what changes against the file at ``path`` (if any), then write ``out`` with
+    ``meta`` and the history, the reason of this write appended."""
+    old = load(path) if path.exists() else {}
+    old_meta = (recorded_meta(path) or {}) if path.exists() else {}
+    lines, changed = describe_changes(old, out)
+    print("\n".join(lines))
+    history = list(old_meta.get("history", []))  # type: ignore[call-overload]
+    history.append(history_entry(why, changed))
+    save(path, out, {**meta, "history": history})
+    print(f"{len(changed)} of {len(out)} arrays changed; why: {why}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("solvers", nargs="*", help="re-record only these solvers' entries")
@@ -118,7 +181,16 @@ def main() -> None:
         action="store_true",
         help="add this environment's provenance to the file; every recorded array is kept",
     )
+    parser.add_argument(
+        "--why",
+        default=None,
+        help="the reason for re-recording (required: recorded in the file's meta history)",
+    )
+    parser.add_argument("--out", type=Path, default=PATH, help=f"the file (default {PATH})")
     args = parser.parse_args()
+    if args.why is None or not args.why.strip():
+        parser.error('say why the golden runs change: --why "<reason>" (nothing was recorded)')
+    why, path = args.why.strip(), args.out
     unknown = set(args.solvers) - {name for name, _ in RUNS}
     if unknown:
         parser.error(f"unknown solvers: {', '.join(sorted(unknown))}")
@@ -126,9 +198,9 @@ def main() -> None:
     if args.meta_only:
         if args.solvers:
             parser.error("--meta-only takes no solver names")
-        before = load(PATH)
-        save(PATH, before, meta)
-        after = load(PATH)
+        before = load(path)
+        write(path, before, meta, why)
+        after = load(path)
         same = sorted(before) == sorted(after) and all(
             before[k].dtype == after[k].dtype and np.array_equal(before[k], after[k])
             for k in before
@@ -138,13 +210,14 @@ def main() -> None:
         print(f"{len(after)} arrays unchanged; meta: {json.dumps(meta, sort_keys=True)}")
         return
     only = set(args.solvers)
-    if only and recorded_meta(PATH) != meta:
+    kept = recorded_meta(path) if only else None
+    if only and {k: (kept or {}).get(k) for k in PROVENANCE} != meta:
         raise SystemExit(
-            f"the kept entries were recorded with {recorded_meta(PATH)}, this environment is "
+            f"the kept entries were recorded with {kept}, this environment is "
             f"{meta}: re-record every entry (no solver names)"
         )
-    out = record(only)
-    save(PATH, out, meta)
+    out = record(only, path)
+    write(path, out, meta, why)
     print(sorted(out), json.dumps(meta, sort_keys=True))
 
 
