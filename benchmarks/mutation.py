@@ -66,15 +66,18 @@ TESTS = (
     "tests/test_formation.py",
     "tests/test_desired_motion.py",
     "tests/test_currents.py",
-    "tests/test_fields.py",
     "tests/test_reach.py",
+    "tests/test_forecast.py",
     "tests/test_study.py",
     "tests/test_oracles_boundaries.py",
     "tests/test_oracles_asymmetric.py",
     "tests/test_oracles_internals.py",
 )
 """The tests that judge the mutants (those that exist are used): the modules' own
-tests and the oracle tests; not the golden runs."""
+tests and the oracle tests; not the golden runs. ``tests/test_fields.py`` is left out:
+its netCDF writer fails under mutmut's forked runner (scipy's ``netcdf_file`` given a
+variable of another length than its dimension), so mutmut's clean run refuses to start;
+the fields are judged by ``tests/test_currents.py`` and the forecast's own tests."""
 
 STAGE = ROOT / "mutation"
 
@@ -89,7 +92,8 @@ def stage(modules: list[str], tests: list[str]) -> Path:
     shutil.copytree(ROOT / "solvers", STAGE / "rhc_toolbox" / "solvers", ignore=ignore)
     shutil.copytree(ROOT / "scenarios", STAGE / "rhc_toolbox" / "scenarios", ignore=ignore)
     shutil.copytree(ROOT / "tests", STAGE / "tests", ignore=ignore)
-    shutil.copytree(ROOT / "scenarios", STAGE / "scenarios", ignore=ignore)  # tests read files
+    for folder in ("scenarios", "docs", "notebooks"):  # files the tests read
+        shutil.copytree(ROOT / folder, STAGE / folder, ignore=ignore)
     shutil.copy2(ROOT / "conftest.py", STAGE / "conftest.py")
     text = (ROOT / "pyproject.toml").read_text()
     text = re.sub(r"(?ms)^\[tool\.mutmut\].*?(?=^\[|\Z)", "", text)
@@ -98,7 +102,7 @@ def stage(modules: list[str], tests: list[str]) -> Path:
     text += (
         "\n[tool.mutmut]\n"
         'source_paths = ["rhc_toolbox"]\n'
-        'also_copy = ["scenarios/", "conftest.py"]\n'
+        'also_copy = ["scenarios/", "docs/", "notebooks/", "conftest.py"]\n'
         f"only_mutate = [{quoted}]\n"
         f'pytest_add_cli_args_test_selection = [{selection}, "-p", "no:cacheprovider"]\n'
         'pytest_add_cli_args = ["-x", "-q"]\n'
@@ -151,7 +155,10 @@ def report(per: dict[str, Counter[str]], folder: Path) -> dict[str, object]:
         "score": (total["killed"] + total["timeout"]) / judged if judged else None,
     }
     (folder / "report.json").write_text(json.dumps(out, indent=1))
-    lines = ["| module | killed | survived | timeout | no tests | score |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| module | killed | survived | timeout | no tests | score |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
         score = "—" if r["score"] is None else f"{100 * r['score']:.1f} %"
         lines.append(

@@ -89,3 +89,22 @@ def test_pairwise_distances_and_stats() -> None:
     assert stats["median"] == pytest.approx(2.0) and stats["max"] == pytest.approx(3.0)
     t = np.arange(0, 10.0, 1.0)
     assert metrics.steady_error(t, t.copy(), 3.0) == pytest.approx(8.0)  # (T − 3, T]
+
+
+def test_held_current_error_of_a_linearly_changing_current() -> None:
+    """V_k = a·k: |V_{k+m} − V_k| = |a|m, so the mean over m = 1..M is |a|(M + 1)/2, and
+    holding V_k misplaces the horizon's end by δt·|a|·Σ_{m<M} m = δt|a|M(M − 1)/2."""
+    from rhc_toolbox.sim.metrics import held_current_error
+
+    a = np.array([0.003, -0.004])  # |a| = 0.005 m/s per step
+    K, N, M, dt = 40, 3, 4, 0.2
+    V = np.arange(K + 1)[:, None, None] * a[None, None, :] * np.ones((1, N, 1))
+    got = held_current_error(V, M, dt)
+    assert got["change"] == pytest.approx(0.005 * (M + 1) / 2, rel=1e-12)
+    assert got["displacement"] == pytest.approx(dt * 0.005 * M * (M - 1) / 2, rel=1e-12)
+    assert (
+        held_current_error(np.zeros((3, N, 2)), M, dt)["change"]
+        != held_current_error(np.zeros((3, N, 2)), M, dt)["change"]
+    )  # NaN: shorter than a horizon
+    steady = held_current_error(np.ones((K + 1, N, 2)), M, dt)
+    assert steady == {"change": 0.0, "displacement": 0.0}

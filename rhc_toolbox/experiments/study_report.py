@@ -95,6 +95,8 @@ def cell_row(cell_runs: CellRuns) -> dict[str, Any]:
     rmse = [s["current_rmse"]["mean"] for s in summaries if isinstance(s.get("current_rmse"), dict)]
     row["current_rmse"] = float(np.mean(rmse)) if rmse else math.nan
     row["fallbacks"] = sum(int(s.get("fallbacks", 0)) for s in summaries)
+    held = [s["held_current_error"]["displacement"] for s in summaries if "held_current_error" in s]
+    row["held_displacement"] = float(np.mean(held)) if held else math.nan
     ages = [s["plan_age"]["mean"] for s in summaries if "plan_age" in s]
     row["plan_age_mean"] = float(np.mean(ages)) if ages else math.nan
     for key in ("u", "omega"):  # runs stored before input_variation existed have none

@@ -7,6 +7,7 @@ per run, one observation per corner window; p_ca = (1 − N_co/N_total)·100 %.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -172,6 +173,28 @@ def current_rmse(estimate: FloatArray, true: FloatArray) -> FloatArray:
     total = np.where(finite, squared, 0.0).sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.asarray(np.sqrt(total / counts), dtype=float)
+
+
+def held_current_error(current: FloatArray, horizon: int, dt: float) -> dict[str, float]:
+    """What holding the current over a horizon costs the prediction, along the realised
+    paths: with V_k the true current at the vehicle at sample k ((K+1, N, 2)),
+
+    - ``change``: the mean over k, m = 1..M and vehicles of |V_{k+m} − V_k| (m/s), how
+      much the current a vehicle meets changes within one horizon;
+    - ``displacement``: the mean of δt·|Σ_{m<M}(V_{k+m} − V_k)| (m), the error a held
+      V_k makes in the predicted position at the horizon's end — what a perfect
+      forecast could remove at most (from the current alone).
+
+    NaN when the run is shorter than a horizon.
+    """
+    V = np.asarray(current, dtype=float)
+    steps = V.shape[0] - horizon
+    if steps <= 0:
+        return {"change": math.nan, "displacement": math.nan}
+    deltas = np.stack([V[m : steps + m] - V[:steps] for m in range(horizon + 1)])
+    change = np.linalg.norm(deltas[1:], axis=-1).mean()
+    displacement = dt * np.linalg.norm(deltas[:horizon].sum(axis=0), axis=-1).mean()
+    return {"change": float(change), "displacement": float(displacement)}
 
 
 def input_variation(inputs: FloatArray) -> dict[str, float]:

@@ -219,6 +219,9 @@ class SimulationResult(VehicleQuantities):
             "collision_events": [e.to_dict() for e in self.collision_events()],
             "min_distance": float(self.distances.min()) if self.distances.size else None,
             "input_variation": metrics.input_variation(self.inputs),
+            "held_current_error": metrics.held_current_error(
+                self.current_true, s.controller.horizon, s.controller.dt
+            ),
             "collision_threshold": self.collision_threshold,
             "d_safe": s.controller.d_safe,
             "d_safe_formula": s.d_safe_formula,
