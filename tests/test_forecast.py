@@ -339,3 +339,19 @@ def test_the_cli_refuses_a_bad_forecast_in_one_line() -> None:
     assert done.returncode == 2
     assert len(done.stderr.strip().splitlines()) == 1
     assert "forecast.kind" in done.stderr
+
+
+def test_the_forecast_study_runs_quick_with_its_figure(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A ``cells`` report: the table with the held-current error and the figure."""
+    import csv
+
+    from rhc_toolbox.experiments.study import run_study
+
+    result = run_study("forecast-vortex", tmp_path, quick=True, progress=False)
+    assert result.failed == 0 and all(c.complete for c in result.cells)
+    assert (tmp_path / "forecast-vortex.png").stat().st_size > 1000
+    with (tmp_path / "table.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 5
+    held = [float(r["held_displacement"]) for r in rows]
+    assert all(h >= 0 for h in held)  # the same currents (paired seeds), any prediction
