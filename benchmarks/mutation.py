@@ -176,11 +176,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--report-only", action="store_true", help="only summarise an existing mutation/ run"
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run in mutation/ (mutmut skips the mutants it judged)",
+    )
     args = parser.parse_args(argv)
     modules = args.modules.split(",") if args.modules else list(CORE_MODULES)
     tests = [t for t in TESTS if (ROOT / t).exists()]
     if not args.report_only:
-        folder = stage(modules, tests)
+        folder = STAGE if args.resume and STAGE.exists() else stage(modules, tests)
         command = [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)]
         done = subprocess.run(command, cwd=folder, check=False)
         if done.returncode not in (0, 1):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import pwd
 import shutil
@@ -9,10 +10,34 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
+
+ASYMMETRIC = ProblemSettings(
+    horizon=1,
+    dt=0.2,
+    gamma=2.0,
+    Q=(0.3, 0.2, 0.05),
+    R=(0.04, 0.07),
+    collision_penalty=50.0,
+    d_safe=1.4,
+    u_min=0.0,
+    u_max=2.0,
+    omega_max=0.9,
+    K_x=0.2,
+    K_psi=0.35,
+    n_others=0,
+)
+"""Problem settings in which no two weights, gains or bounds are equal (issue 26), so a
+swapped pair or a dropped term changes an analytic answer; tests replace what they vary."""
+
+
+def asymmetric_settings(**changes: Any) -> ProblemSettings:
+    """:data:`ASYMMETRIC` with ``changes`` (``dataclasses.replace``)."""
+    return dataclasses.replace(ASYMMETRIC, **changes)
 
 
 def straight_params(problem: RHCProblem, others_far: bool = True) -> ProblemParameters:

@@ -15,9 +15,10 @@ import pytest
 
 from rhc_toolbox import load_scenario, simulate
 from rhc_toolbox.config.scenario import ForecastConfig, VortexConfig
-from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.world.forecast import Forecast, ForecastRun
+from tests.helpers import asymmetric_settings
 
 # a steady, uniform field: a Lamb–Oseen vortex with negligible circulation is its drift
 DRIFT = (0.3, -0.1)
@@ -51,23 +52,7 @@ def vortex_velocity(xy: np.ndarray, t: float, c: VortexConfig) -> np.ndarray:
 
 
 def forecast_problem(horizon: int, forecast: ForecastConfig) -> RHCProblem:
-    settings = ProblemSettings(
-        horizon=horizon,
-        dt=0.2,
-        gamma=2.0,
-        Q=(0.3, 0.2, 0.05),
-        R=(0.04, 0.07),
-        collision_penalty=50.0,
-        d_safe=1.4,
-        u_min=0.0,
-        u_max=2.0,
-        omega_max=1.5,
-        K_x=0.2,
-        K_psi=0.3,
-        n_others=0,
-        forecast=forecast,
-    )
-    return RHCProblem(settings)
+    return RHCProblem(asymmetric_settings(horizon=horizon, forecast=forecast))
 
 
 def params_for(problem: RHCProblem, t0: float, correction: np.ndarray) -> ProblemParameters:

@@ -27,6 +27,7 @@ from rhc_toolbox.stability.gains import (
 )
 from rhc_toolbox.world import model
 from rhc_toolbox.world.currents import GaussMarkovCurrent
+from tests.helpers import asymmetric_settings
 
 Q = (0.3, 0.2, 0.05)
 R = (0.04, 0.07)
@@ -37,20 +38,16 @@ U_MAX, OMEGA_MAX = 2.0, 0.9
 
 
 def settings(horizon: int) -> ProblemSettings:
-    return ProblemSettings(
+    return asymmetric_settings(
         horizon=horizon,
         dt=DT,
         gamma=GAMMA,
         Q=Q,
         R=R,
-        collision_penalty=50.0,
-        d_safe=1.4,
-        u_min=0.0,
         u_max=U_MAX,
         omega_max=OMEGA_MAX,
         K_x=K_X,
         K_psi=K_PSI,
-        n_others=0,
     )
 
 

@@ -29,6 +29,7 @@ from rhc_toolbox.solvers.smc import penultimate_function
 from rhc_toolbox.stability.gains import eq21_conditions, eq24_condition, eq25_condition
 from rhc_toolbox.world.formation import Formation
 from rhc_toolbox.world.reference import PolylineReference
+from tests.helpers import asymmetric_settings
 
 D_SAFE = 1.5  # exact square 2.25
 DT = 0.5
@@ -47,22 +48,8 @@ def above(x: float) -> float:
 
 
 def settings(horizon: int = 1, n_others: int = 1, **changes: float) -> ProblemSettings:
-    base = ProblemSettings(
-        horizon=horizon,
-        dt=DT,
-        gamma=2.0,
-        Q=(0.3, 0.2, 0.05),
-        R=(0.04, 0.07),
-        collision_penalty=50.0,
-        d_safe=D_SAFE,
-        u_min=0.0,
-        u_max=U_MAX,
-        omega_max=OMEGA_MAX,
-        K_x=0.2,
-        K_psi=0.35,
-        n_others=n_others,
-    )
-    return dataclasses.replace(base, **changes)
+    fixed = {"dt": DT, "d_safe": D_SAFE, "u_max": U_MAX, "omega_max": OMEGA_MAX}
+    return asymmetric_settings(horizon=horizon, n_others=n_others, **{**fixed, **changes})
 
 
 def params(horizon: int, others: np.ndarray, **changes: np.ndarray) -> ProblemParameters:

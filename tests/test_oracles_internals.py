@@ -37,18 +37,13 @@ from rhc_toolbox.solvers.smc import penultimate_function
 from rhc_toolbox.solvers.swarm import SwarmBackend, run_swarm
 from rhc_toolbox.world.formation import Formation
 from rhc_toolbox.world.reference import PolylineReference
+from tests.helpers import asymmetric_settings
 
 DT = 0.5
 
 
 def settings(horizon: int, **changes: float) -> ProblemSettings:
-    values: dict[str, object] = {
-        "horizon": horizon, "dt": DT, "gamma": 1.7, "Q": (0.3, 0.2, 0.05), "R": (0.04, 0.07),
-        "collision_penalty": 50.0, "d_safe": 1.4, "u_min": 0.0, "u_max": 2.0,
-        "omega_max": 0.9, "K_x": 0.2, "K_psi": 0.35, "n_others": 0,
-    }  # fmt: skip
-    values.update(changes)
-    return ProblemSettings(**values)  # type: ignore[arg-type]
+    return asymmetric_settings(horizon=horizon, **{"dt": DT, "gamma": 1.7, **changes})
 
 
 def wrap(a: float) -> float:

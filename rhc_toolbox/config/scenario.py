@@ -179,6 +179,24 @@ GRID_EDGES = ("error", "clamp")
 """Values of ``current.grid.edge``."""
 
 
+FIELD_TABLES = ("double_gyre", "vortex", "grid")
+"""The field sub-tables of ``[current]`` and ``[forecast]``, each for the kind of the same
+name (``double_gyre`` ↔ ``double-gyre``)."""
+
+
+def check_field_tables(table: object, kind: str) -> None:
+    """Exactly the sub-table of ``kind`` is given (none for a kind without one)."""
+    for name in FIELD_TABLES:
+        wanted = name.replace("_", "-") == kind
+        check(
+            (getattr(table, name) is not None) == wanted,
+            name,
+            f"required with kind = {kind!r}"
+            if wanted
+            else f"only allowed with kind = {name.replace('_', '-')!r} (kind is {kind!r})",
+        )
+
+
 @dataclass(frozen=True)
 class DoubleGyreConfig:
     """``[current.double_gyre]``: the time-periodic double gyre (Shadden et al. 2005).
@@ -329,17 +347,7 @@ class CurrentConfig(CurrentBand):
             "kind",
             f"must be one of {', '.join(CURRENT_KINDS)} (got {self.kind!r})",
         )
-        for table in ("double_gyre", "vortex", "grid"):
-            wanted = table.replace("_", "-") == self.kind
-            present = getattr(self, table) is not None
-            check(
-                present == wanted,
-                table,
-                f"required with kind = {self.kind!r}"
-                if wanted
-                else f"only allowed with kind = {table.replace('_', '-')!r} "
-                f"(kind is {self.kind!r})",
-            )
+        check_field_tables(self, self.kind)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (TOML layout): a default kind and absent sub-tables are left out,
@@ -422,16 +430,7 @@ class ForecastConfig:
             "kind",
             f"must be one of {', '.join(FORECAST_KINDS)} (got {self.kind!r})",
         )
-        for table in ("double_gyre", "vortex", "grid"):
-            wanted = table.replace("_", "-") == self.kind
-            check(
-                (getattr(self, table) is not None) == wanted,
-                table,
-                f"required with kind = {self.kind!r}"
-                if wanted
-                else f"only allowed with kind = {table.replace('_', '-')!r} "
-                f"(kind is {self.kind!r})",
-            )
+        check_field_tables(self, self.kind)
         check(0 <= self.amplitude <= 10, "amplitude", f"must be in [0, 10] (got {self.amplitude})")
         check(
             -180 <= self.rotation_deg <= 180,

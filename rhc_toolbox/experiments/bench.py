@@ -321,27 +321,15 @@ def bench_backends(
 
 
 FORECAST_CASES: dict[str, tuple[str, dict[str, Any]]] = {
-    "vortex, perfect": (
-        "paper-square",
-        {
-            "current.kind": "vortex",
-            "current.vortex": {
-                "circulation": 23.6,
-                "core_radius": 6.0,
-                "centre": [10.0, 10.0],
-                "drift": [0.02, 0.01],
-            },
-            "forecast.kind": "truth",
-        },
-    ),
-    "gyre, perfect": ("swarm16-gyre", {"forecast.kind": "truth"}),
+    "vortex, perfect": ("forecast-vortex", {"forecast.kind": "truth"}),
+    "gyre, perfect": ("forecast-gyre", {"forecast.kind": "truth"}),
     "gyre, with error": (
-        "swarm16-gyre",
+        "forecast-gyre",
         {"forecast.kind": "truth", "forecast.amplitude": 0.7, "forecast.error_speed": 0.05},
     ),
 }
-"""The forecast bench's cases: a base scenario and the overrides that add a forecast (the
-studies' fields and error model)."""
+"""The forecast bench's cases: a bundled forecast study (its base scenario and fixed
+overrides: the field) and the overrides that add the forecast."""
 
 
 def bench_forecast(
@@ -357,11 +345,14 @@ def bench_forecast(
     ``duration`` shortens the run the snapshots come from (quick mode).
     """
     from rhc_toolbox.experiments.compare import record_snapshots
+    from rhc_toolbox.experiments.studyfile import read_study
 
     rows: list[dict[str, Any]] = []
     for case in cases:
-        base, overrides = FORECAST_CASES[case]
-        scenario = load_scenario(base, **overrides, **({"duration": duration} if duration else {}))
+        study_name, overrides = FORECAST_CASES[case]
+        study = read_study(study_name)
+        shorter = {"duration": duration} if duration else {}
+        scenario = load_scenario(study.base, **study.fixed, **overrides, **shorter)
         snaps = record_snapshots(scenario, snapshots, source="smc-pso", seed=scenario.seed)
         with_forecast = RHCProblem.from_scenario(scenario)
         without = RHCProblem(dataclasses.replace(with_forecast.settings, forecast=None))

@@ -204,12 +204,21 @@ class GridField(ExpressionField):
                 )
 
 
+def field_of(
+    double_gyre: DoubleGyreConfig | None, vortex: VortexConfig | None, grid: GridConfig | None
+) -> ExpressionField | None:
+    """The analytic or gridded field of whichever sub-table is given (``None``: none is),
+    for ``[current]`` and ``[forecast]`` alike."""
+    if double_gyre is not None:
+        return DoubleGyreField(double_gyre)
+    if vortex is not None:
+        return VortexField(vortex)
+    if grid is not None:
+        return GridField(grid)
+    return None
+
+
 def make_field(config: CurrentConfig) -> CurrentField:
     """The field ``config.kind`` selects (not yet reset)."""
-    if config.double_gyre is not None:
-        return DoubleGyreField(config.double_gyre)
-    if config.vortex is not None:
-        return VortexField(config.vortex)
-    if config.grid is not None:
-        return GridField(config.grid)
-    return GaussMarkovField(config)
+    field = field_of(config.double_gyre, config.vortex, config.grid)
+    return GaussMarkovField(config) if field is None else field

@@ -42,7 +42,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.config.scenario import ForecastConfig, Scenario
-from rhc_toolbox.world.fields import DoubleGyreField, ExpressionField, GridField, VortexField
+from rhc_toolbox.world.fields import ExpressionField, GridField, field_of
 
 FloatArray = npt.NDArray[np.float64]
 Expr = Any  # casadi.SX | casadi.MX
@@ -64,13 +64,10 @@ def resolve_forecast(scenario: Scenario) -> ForecastConfig | None:
 
 def base_field(config: ForecastConfig) -> ExpressionField:
     """F₀ of a resolved forecast: its analytic field or grid."""
-    if config.double_gyre is not None:
-        return DoubleGyreField(config.double_gyre)
-    if config.vortex is not None:
-        return VortexField(config.vortex)
-    if config.grid is not None:
-        return GridField(config.grid)
-    raise ValueError(f"forecast.kind {config.kind!r} has no field (resolve 'truth' first)")
+    field = field_of(config.double_gyre, config.vortex, config.grid)
+    if field is None:
+        raise ValueError(f"forecast.kind {config.kind!r} has no field (resolve 'truth' first)")
+    return field
 
 
 class Forecast:
