@@ -15,7 +15,7 @@ against a recording of itself), runs ``mutmut run`` in it and writes
 ``mutation/report.json`` and ``mutation/report.md``: per module the mutants killed,
 survived, timed out and not covered, and the score killed / (killed + survived +
 timeouts) — before the surviving mutants are sorted into equivalent ones (which no
-test can kill) and test gaps; ``docs/testing.md`` records that sorting.
+test can kill) and test gaps; the docs' design notes (Testing) record that sorting.
 
 The compiled C of the swarms is built per mutant when a mutant changes the symbolic
 problem (the cache key is the generated source), so a full run takes hours on two
