@@ -172,6 +172,7 @@ def report(per: dict[str, Counter[str]], folder: Path) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--modules", help="comma-separated module paths (default: the core)")
+    parser.add_argument("--tests", help="comma-separated test files (default: TESTS)")
     parser.add_argument("--max-children", type=int, default=2, help="mutmut workers (default 2)")
     parser.add_argument(
         "--report-only", action="store_true", help="only summarise an existing mutation/ run"
@@ -183,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     modules = args.modules.split(",") if args.modules else list(CORE_MODULES)
-    tests = [t for t in TESTS if (ROOT / t).exists()]
+    tests = [t for t in (args.tests.split(",") if args.tests else TESTS) if (ROOT / t).exists()]
     if not args.report_only:
         folder = STAGE if args.resume and STAGE.exists() else stage(modules, tests)
         command = [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)]
