@@ -6,6 +6,7 @@ fixed point, and the paper scenario unchanged without the table."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -340,3 +341,60 @@ def test_the_forecast_study_runs_quick_with_its_figure(tmp_path) -> None:  # typ
     assert len(rows) == 5
     held = [float(r["held_displacement"]) for r in rows]
     assert all(h >= 0 for h in held)  # the same currents (paired seeds), any prediction
+
+
+def test_box_smoothing_keeps_linear_fields_and_damps_waves_by_the_closed_form() -> None:
+    """The 3 × 3 box of width L: a field linear in space is unchanged; cos(kx) becomes
+    (1 + 2 cos(kL/2))/3 · cos(kx) (the mean of cos over x − L/2, x, x + L/2)."""
+    import casadi as ca
+
+    from rhc_toolbox.world.forecast import box_smoothed
+
+    xy, t = ca.SX.sym("xy", 2), ca.SX.sym("t")
+
+    def linear(p: ca.SX, time: ca.SX) -> ca.SX:
+        return ca.vertcat(0.3 + 0.02 * p[0] - 0.01 * p[1] + 0.001 * time, -0.1 + 0.04 * p[1])
+
+    def wave(p: ca.SX, time: ca.SX) -> ca.SX:
+        return ca.vertcat(0.2 * ca.cos(0.5 * p[0]), 0.1 * ca.cos(0.25 * p[1]))
+
+    L = 3.0
+    for field in (linear, wave):
+        f = ca.Function("f", [xy, t], [box_smoothed(field, xy, t, L)])
+        point = np.array([4.0, -7.0])
+        got = np.asarray(f(point, 12.0)).ravel()
+        if field is linear:
+            want = np.asarray(ca.Function("g", [xy, t], [linear(xy, t)])(point, 12.0)).ravel()
+        else:
+            damp = lambda k: (1 + 2 * math.cos(k * L / 2)) / 3  # noqa: E731
+            want = np.array(
+                [0.2 * damp(0.5) * math.cos(0.5 * 4.0), 0.1 * damp(0.25) * math.cos(0.25 * -7.0)]
+            )
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+
+
+def test_a_smoothed_forecast_runs_and_misses_the_vortex_core() -> None:
+    """Smoothing the vortex over 8 m (more than its 6 m core) lowers the forecast's
+    speed inside the core: the predicted current at the vehicles differs from the
+    truth, which the oracle's correction then makes up (F + ĉ = V, as unsmoothed)."""
+    scenario = load_scenario(
+        "paper-square",
+        duration=4.0,
+        **VORTEX,
+        **{"forecast.kind": "truth", "forecast.smoothing": 8.0, "estimator.name": "truth"},
+    )
+    result = simulate(scenario, seed=0)
+    K = result.current_estimate.shape[0]
+    np.testing.assert_allclose(result.current_estimate, result.current_true[:K], atol=1e-12)
+    config = ForecastConfig(
+        kind="vortex",
+        vortex=VortexConfig(circulation=20.0, core_radius=6.0, centre=(0, 0)),
+        smoothing=8.0,
+    )
+    sharp = Forecast(dataclasses.replace(config, smoothing=0.0))
+    smooth = Forecast(config)
+    ring = np.array([[6.7, 0.0], [0.0, 6.7]])  # where the swirl peaks
+    assert np.all(
+        np.hypot(*smooth.velocity(ring, 0.0, np.zeros(0)).T)
+        < np.hypot(*sharp.velocity(ring, 0.0, np.zeros(0)).T)
+    )

@@ -383,7 +383,8 @@ class ForecastConfig:
     F₀ the base field (``kind``: ``truth`` is the scenario's own ``[current]`` field,
     which must then be a field kind; ``double-gyre``, ``vortex`` and ``grid`` take their
     sub-table, e.g. a separate forecast file), ``amplitude`` a, ``rotation_deg`` φ and
-    ``time_offset`` τ its amplitude, direction and phase errors, and e a spatially
+    ``time_offset`` τ its amplitude, direction and phase errors (F₀ smoothed first over
+    ``smoothing`` metres when > 0, a coarse model's view of the field), and e a spatially
     correlated error: ``error_modes`` random Fourier modes of a Gaussian process with
     standard deviation ``error_speed`` per component and correlation length
     ``error_length`` (:mod:`rhc_toolbox.world.forecast`), drawn from the run's own stream
@@ -410,6 +411,9 @@ class ForecastConfig:
         Random Fourier modes of e, 1..MAX_FORECAST_MODES.
     refresh
         Seconds between forecasts (0: one per run), ≥ 0.
+    smoothing
+        Width L (m) of a box filter on F₀, in [0, 1e4] (0: none): what a forecast model
+        too coarse for the field's small scales gives.
     """
 
     kind: str = "none"
@@ -423,6 +427,7 @@ class ForecastConfig:
     error_length: float = 20.0
     error_modes: int = 8
     refresh: float = 0.0
+    smoothing: float = 0.0
 
     def __post_init__(self) -> None:
         check(
@@ -458,6 +463,11 @@ class ForecastConfig:
             f"must be an integer in 1..{MAX_FORECAST_MODES} (got {self.error_modes})",
         )
         check(self.refresh >= 0, "refresh", f"must be ≥ 0 s (got {self.refresh})")
+        check(
+            0 <= self.smoothing <= 1e4,
+            "smoothing",
+            f"must be in [0, 1e4] m (got {self.smoothing})",
+        )
         if self.kind == "none":
             changed = [
                 f.name

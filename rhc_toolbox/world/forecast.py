@@ -13,8 +13,9 @@ problem, so every backend uses it):
     F(p, t) = a · R(φ) · F₀(p, t + τ) + e(p),
 
 with F₀ the base field (the scenario's own field for ``kind = "truth"``, or the
-forecast's own analytic field or grid file), a the amplitude, φ the direction and τ the
-phase (time) error, and e a spatially correlated error drawn for every issued forecast:
+forecast's own analytic field or grid file; box-smoothed over ``smoothing`` metres when
+> 0, :func:`box_smoothed`), a the amplitude, φ the direction and τ the phase (time)
+error, and e a spatially correlated error drawn for every issued forecast:
 K random Fourier modes (Rahimi & Recht 2007) of a Gaussian process with squared-
 exponential covariance σ² exp(−|Δp|²/(2ℓ²)) per component,
 
@@ -35,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -70,6 +72,18 @@ def base_field(config: ForecastConfig) -> ExpressionField:
     return field
 
 
+def box_smoothed(field: Callable[[Expr, Expr], Expr], xy: Expr, t: Expr, width: float) -> Expr:
+    """The mean of ``field`` over the 3 × 3 points p + (L/2)(i, j), i, j ∈ {−1, 0, 1}: a
+    box filter of width ≈ L. A field linear in space is unchanged; a wave cos(kx) is
+    scaled by (1 + 2 cos(kL/2))/3, so features narrower than about L are lost."""
+    h = 0.5 * width
+    total = 0
+    for i in (-1, 0, 1):
+        for j in (-1, 0, 1):
+            total = total + field(xy + ca.DM([i * h, j * h]), t)
+    return total / 9.0
+
+
 class Forecast:
     """The forecast model F(p, t; θ) of a resolved ``[forecast]`` (module docstring).
 
@@ -97,7 +111,12 @@ class Forecast:
         Terms at their neutral values (a = 1, φ = 0, τ = 0, σ = 0) are left out of the
         graph, so a perfect forecast costs what its base field costs."""
         c = self.config
-        v = self.base.field(xy, t + c.time_offset if c.time_offset else t)
+        at = t + c.time_offset if c.time_offset else t
+        v = (
+            box_smoothed(self.base.field, xy, at, c.smoothing)
+            if c.smoothing
+            else self.base.field(xy, at)
+        )
         if c.rotation_deg:
             phi = math.radians(c.rotation_deg)
             cos, sin = math.cos(phi), math.sin(phi)
