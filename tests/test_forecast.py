@@ -195,7 +195,7 @@ def test_the_observer_estimates_the_forecast_error() -> None:
 
 def test_a_perfect_forecast_with_the_oracle_predicts_the_true_current() -> None:
     """The oracle reveals the forecast's error V − F at the measured pose, so F + ĉ is
-    the true current at every recorded step (the paper's measurement noise included)."""
+    the true current at every recorded step."""
     truth = simulate(
         load_scenario(
             "paper-square",

@@ -313,9 +313,7 @@ def test_the_kinematic_default_leaves_no_plant_key() -> None:
 def test_the_hull_study_compares_both_plants_for_every_backend() -> None:
     study = read_study("hull")
     solvers, models = study.axes
-    assert solvers.paths == ("solver.name",)
-    assert models.paths == ("plant.model", "vehicles.omega_max")
+    assert solvers.paths == ("solver.name",) and models.paths == ("plant.model",)
     assert {v for (v,) in solvers.values} == set(registry.names(registry.BACKENDS))
-    assert {m for m, _ in models.values} == {"kinematic", "dynamic"}
-    assert {w for _, w in models.values} == {math.pi / 2, 0.3}
+    assert models.values == (("kinematic",), ("dynamic",))
     assert study.runs == 30 and study.paired and study.report == "cells"
