@@ -72,6 +72,7 @@ TESTS = (
     "tests/test_oracles_boundaries.py",
     "tests/test_oracles_asymmetric.py",
     "tests/test_oracles_internals.py",
+    "tests/test_oracles_estimators.py",
 )
 """The tests that judge the mutants (those that exist are used): the modules' own
 tests and the oracle tests; not the golden runs. ``tests/test_fields.py`` is left out:
