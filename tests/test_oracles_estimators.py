@@ -104,3 +104,23 @@ def test_the_observer_is_predict_only_across_a_missing_measurement() -> None:
     residual4 = (z4[:2] - z3[:2]) / dt - (np.array([1.0, 0.0]) + x1)
     x4 = lam * x1 + (1 - lam) * gain1 + lam * K * residual4
     np.testing.assert_allclose(obs.current, x4, atol=1e-15)
+
+
+def test_a_negative_current_direction_keeps_its_band_ordered() -> None:
+    """ψ̄ < 0: the band direction·(1 ± spread) runs from ψ̄(1 + spread) up to
+    ψ̄(1 − spread) (−44° to −36° for −40° ± 10 %); the drawn means and every clipped state
+    stay inside it, and the velocity is V(cos ψ, sin ψ) of the state."""
+    from rhc_toolbox.world.currents import GaussMarkovCurrent
+
+    band = dataclasses.replace(BAND, direction_deg=-40.0, sigma_direction_deg=30.0)
+    current = GaussMarkovCurrent(band, 200, np.random.default_rng(5))
+    low, high = current.direction_band
+    assert low == pytest.approx(math.radians(-44.0), abs=1e-15)
+    assert high == pytest.approx(math.radians(-36.0), abs=1e-15)
+    assert np.all((low <= current.direction_mean) & (current.direction_mean <= high))
+    for _ in range(20):
+        current.step()
+        assert np.all((low <= current.direction) & (current.direction <= high))
+    V = current.velocity()
+    np.testing.assert_allclose(V[:, 0], current.speed * np.cos(current.direction), atol=0)
+    np.testing.assert_allclose(V[:, 1], current.speed * np.sin(current.direction), atol=0)
