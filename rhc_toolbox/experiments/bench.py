@@ -356,6 +356,15 @@ def bench_forecast(
         snaps = record_snapshots(scenario, snapshots, source="smc-pso", seed=scenario.seed)
         with_forecast = RHCProblem.from_scenario(scenario)
         without = RHCProblem(dataclasses.replace(with_forecast.settings, forecast=None))
+        held_params = [  # the forecast's value at the vehicle, held over the horizon
+            dataclasses.replace(
+                snap.params,
+                current=with_forecast.current_now(snap.params),
+                time=None,
+                forecast=None,
+            )
+            for snap in snaps
+        ]
         for name in solvers_:
             options = scenario.solver.options_for(name)
             pair = (
@@ -364,13 +373,7 @@ def bench_forecast(
             )
             seconds: tuple[list[float], list[float]] = ([], [])
             for round_ in range(rounds):
-                for i, snap in enumerate(snaps):
-                    held = dataclasses.replace(
-                        snap.params,
-                        current=with_forecast.current_now(snap.params),
-                        time=None,
-                        forecast=None,
-                    )
+                for i, (snap, held) in enumerate(zip(snaps, held_params, strict=True)):
                     jobs = ((0, snap.params), (1, held))
                     for which, params in jobs if (round_ + i) % 2 == 0 else jobs[::-1]:
                         rng = np.random.default_rng([round_, i])

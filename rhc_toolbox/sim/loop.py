@@ -180,7 +180,10 @@ class ClosedLoop:
         if self.forecast is None:
             return None
         xy = np.asarray(positions, dtype=float)[:, :2]
-        return self.forecast.velocity(np.nan_to_num(xy), steps * self.dt, k) + 0.0 * xy
+        known = np.isfinite(xy).all(axis=1)
+        out = self.forecast.velocity(np.where(known[:, None], xy, 0.0), steps * self.dt, k)
+        out[~known] = np.nan
+        return out
 
     def reset(self, seed: SeedLike | None = None) -> tuple[FloatArray, FloatArray]:
         """Start a run: initial poses, fresh currents, estimators and random streams.

@@ -152,7 +152,7 @@ class Sensing:
             )
             for j in range(len(self.estimators))
         ]
-        self.pose = self.control_pose(measured, previous, inputs, estimate, steps)
+        self.pose = self.control_pose(measured, previous, estimate, steps)
         missing = np.asarray(~np.isfinite(measured[:, :2]).all(axis=1), dtype=bool)
         for j, est in enumerate(self.estimators):
             est.predict(steps[j])
@@ -173,24 +173,19 @@ class Sensing:
         self,
         measured: FloatArray,
         previous: FloatArray | None,
-        inputs: FloatArray | None,
         estimate: FloatArray | None,
-        steps: list[StepInput] | None = None,
+        steps: list[StepInput] | None,
     ) -> FloatArray:
         """The pose each controller uses: its measurement, or, where that is missing,
-        the previous pose dead-reckoned over δt with the applied inputs and V̂_c (and the
-        forecast's drift in ``steps``, with one)."""
+        the previous pose dead-reckoned over δt with V̂_c and each vehicle's known step
+        (``steps``: the applied inputs, and the forecast's drift with one)."""
         pose = np.array(measured, dtype=float)
         if np.isfinite(pose).all():
             return pose
         for j in np.flatnonzero(~np.isfinite(pose).all(axis=1)):  # missing (is_missing) or ψ
-            if previous is None or inputs is None or estimate is None:
+            if previous is None or estimate is None or steps is None:
                 raise ValueError(f"vehicle {j + 1}: the first measurement is missing")
-            step = (
-                steps[j]
-                if steps is not None
-                else StepInput(float(inputs[j, 0]), float(inputs[j, 1]), previous[j, 2], self.dt)
-            )
+            step = steps[j]
             xy = previous[j, :2] + self.dt * (step.known_velocity() + estimate[j])
-            pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * inputs[j, 1]]
+            pose[j] = [xy[0], xy[1], previous[j, 2] + self.dt * step.omega]
         return pose
