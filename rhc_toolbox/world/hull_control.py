@@ -52,7 +52,7 @@ from typing import Any
 
 import casadi as ca
 
-from rhc_toolbox.world import hull
+from rhc_toolbox.world import hull, model
 from rhc_toolbox.world.hull import HullParameters
 
 Expr = Any  # casadi.SX | casadi.MX
@@ -159,11 +159,6 @@ def hull_step_function(
 
     x = state
     for i in range(n):
-        start = t + i * h
-        k1 = rate(x, start)
-        k2 = rate(x + 0.5 * h * k1, start + 0.5 * h)
-        k3 = rate(x + 0.5 * h * k2, start + 0.5 * h)
-        k4 = rate(x + h * k3, start + h)
-        x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = model.rk4(rate, x, t + i * h, h)
     step = ca.Function("hull_plant_step", [state, command, theta, t], [x])
     return step.map(n_vehicles)

@@ -70,20 +70,23 @@ FieldExpr = Callable[[Expr, Expr], Expr]
 """A current field as CasADi: (position [x, y] 2 × 1, time t) → V_c [V_x, V_y] 2 × 1."""
 
 
+def rk4(rate: Callable[[Expr, Expr], Expr], x: Expr, t: Expr, dt: float) -> Expr:
+    """One classical RK4 step of ẋ = rate(x, t) from time ``t`` over ``dt``: stages at
+    t, t + δt/2, t + δt/2, t + δt."""
+    k1 = rate(x, t)
+    k2 = rate(x + 0.5 * dt * k1, t + 0.5 * dt)
+    k3 = rate(x + 0.5 * dt * k2, t + 0.5 * dt)
+    k4 = rate(x + dt * k3, t + dt)
+    return x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def rk4_field_step(eta: Expr, inputs: Expr, field: FieldExpr, t: Expr, dt: float) -> Expr:
     """Classical RK4 step of Eq. 1 from time ``t``, the current sampled in every stage.
 
     The stages see V_c(x, y, t) at their own positions and times t, t + δt/2, t + δt/2,
     t + δt; the inputs are held (zero-order hold). This is the plant (DESIGN.md §3).
     """
-    k1 = kinematics(eta, inputs, field(eta[:2], t))
-    eta2 = eta + 0.5 * dt * k1
-    k2 = kinematics(eta2, inputs, field(eta2[:2], t + 0.5 * dt))
-    eta3 = eta + 0.5 * dt * k2
-    k3 = kinematics(eta3, inputs, field(eta3[:2], t + 0.5 * dt))
-    eta4 = eta + dt * k3
-    k4 = kinematics(eta4, inputs, field(eta4[:2], t + dt))
-    return eta + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return rk4(lambda x, time: kinematics(x, inputs, field(x[:2], time)), eta, t, dt)
 
 
 def body_error(eta: Expr, eta_d: Expr) -> Expr:
