@@ -185,7 +185,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     modules = args.modules.split(",") if args.modules else list(CORE_MODULES)
-    tests = [t for t in (args.tests.split(",") if args.tests else TESTS) if (ROOT / t).exists()]
+    tests = [
+        t
+        for t in (args.tests.split(",") if args.tests else TESTS)
+        if (ROOT / t.split("::")[0]).exists()
+    ]
     if not args.report_only:
         folder = STAGE if args.resume and STAGE.exists() else stage(modules, tests)
         command = [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)]

@@ -1,4 +1,8 @@
-"""The stored runs of studies: tasks, outcomes, the run folder, and what a report reads.
+"""The runs of studies: their seeds and tasks, outcomes, the run folder, and what a report
+reads.
+
+:func:`plan` lists every cell's run tasks, each seeded by :func:`run_seed` from the
+study's root seed, the cell key (or :data:`PAIRED`) and the run index.
 
 A study's folder holds ``study.json`` (which study the folder holds: its name, a hash of
 its resolved definition and whether it ran ``--quick``), ``runs/<cell>/<i>.npz`` (the
@@ -41,6 +45,32 @@ class RunTask:
     seed: int
     scenario: dict[str, Any]
     diagnostics: bool = False
+
+
+def run_seed(root: int, cell: str, index: int) -> int:
+    """The seed of run ``index`` of ``cell``: from ``SeedSequence([root, cell, index])``."""
+    sequence = np.random.SeedSequence([root, int(cell, 16), index])
+    return int(sequence.generate_state(1, dtype=np.uint32)[0])
+
+
+PAIRED = "0"
+"""The cell key that seeds every cell's runs in a ``paired`` study (:func:`run_seed`)."""
+
+
+def plan(spec: StudySpec, quick: bool) -> list[tuple[Cell, list[RunTask]]]:
+    """Every cell with its run tasks (seeds keyed by the cell, or in a ``paired`` study
+    by nothing but the study's seed, and the run index)."""
+    runs = spec.run_count(quick)
+    out = []
+    for cell in spec.cells(quick):
+        data = cell.scenario.to_dict()
+        seeding = PAIRED if spec.paired else cell.key
+        tasks = [
+            RunTask(cell.key, i, run_seed(spec.seed, seeding, i), data, spec.diagnostics)
+            for i in range(runs)
+        ]
+        out.append((cell, tasks))
+    return out
 
 
 @dataclass(frozen=True)

@@ -63,6 +63,8 @@ from rhc_toolbox.experiments.runs import (
     RunTask,
     StudyResult,
     Traces,
+    plan,
+    run_seed,
 )
 from rhc_toolbox.experiments.study_report import write_study_outputs
 from rhc_toolbox.experiments.studyfile import Cell, StudySpec, read_study
@@ -74,12 +76,6 @@ FloatArray = npt.NDArray[np.float64]
 
 TIMING_KEYS = ("wall_time_s", "loop_time_s", "solve_time_ms", "solve_components_ms")
 """Summary entries that measure time: they differ between executions, nothing else does."""
-
-
-def run_seed(root: int, cell: str, index: int) -> int:
-    """The seed of run ``index`` of ``cell``: from ``SeedSequence([root, cell, index])``."""
-    sequence = np.random.SeedSequence([root, int(cell, 16), index])
-    return int(sequence.generate_state(1, dtype=np.uint32)[0])
 
 
 @functools.lru_cache(maxsize=8)
@@ -135,26 +131,6 @@ def execute(task: RunTask) -> RunOutcome:
 
 
 Runner = Callable[[RunTask], RunOutcome]
-
-
-PAIRED = "0"
-"""The cell key that seeds every cell's runs in a ``paired`` study (:func:`run_seed`)."""
-
-
-def plan(spec: StudySpec, quick: bool) -> list[tuple[Cell, list[RunTask]]]:
-    """Every cell with its run tasks (seeds keyed by the cell, or in a ``paired`` study
-    by nothing but the study's seed, and the run index)."""
-    runs = spec.run_count(quick)
-    out = []
-    for cell in spec.cells(quick):
-        data = cell.scenario.to_dict()
-        seeding = PAIRED if spec.paired else cell.key
-        tasks = [
-            RunTask(cell.key, i, run_seed(spec.seed, seeding, i), data, spec.diagnostics)
-            for i in range(runs)
-        ]
-        out.append((cell, tasks))
-    return out
 
 
 def _leave_ctrl_c_to_the_driver() -> None:
@@ -247,9 +223,9 @@ def definition_hash(
     The run counts are left out, so ``--resume --runs N`` may extend a study."""
     paired = paired or {}
     data = [
-        {"name": name, "seed": seeds[name], "cells": [cell.key for cell, _ in plan]}
+        {"name": name, "seed": seeds[name], "cells": [cell.key for cell, _ in cells]}
         | ({"paired": True} if paired.get(name) else {})
-        for name, plan in plans.items()
+        for name, cells in plans.items()
     ]
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
