@@ -173,7 +173,11 @@ def report(per: dict[str, Counter[str]], folder: Path) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--modules", help="comma-separated module paths (default: the core)")
-    parser.add_argument("--tests", help="comma-separated test files (default: TESTS)")
+    parser.add_argument(
+        "--tests",
+        help="comma-separated test files or node ids, and pytest options such as "
+        "--deselect,<node id> (default: TESTS)",
+    )
     parser.add_argument("--max-children", type=int, default=2, help="mutmut workers (default 2)")
     parser.add_argument(
         "--report-only", action="store_true", help="only summarise an existing mutation/ run"
@@ -188,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     tests = [
         t
         for t in (args.tests.split(",") if args.tests else TESTS)
-        if (ROOT / t.split("::")[0]).exists()
+        if t.startswith("-") or (ROOT / t.split("::")[0]).exists()
     ]
     if not args.report_only:
         folder = STAGE if args.resume and STAGE.exists() else stage(modules, tests)
