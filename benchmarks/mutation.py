@@ -13,8 +13,8 @@ ignored by git), writes mutmut's configuration there (the modules to mutate, the
 that judge them: :data:`TESTS`, never the golden runs, whose kills would count code
 against a recording of itself), runs ``mutmut run`` in it and writes
 ``mutation/report.json`` and ``mutation/report.md``: per module the mutants killed,
-survived, timed out and not covered, and the score killed / (killed + survived +
-timeouts) — before the surviving mutants are sorted into equivalent ones (which no
+timed out, crashed, survived and not covered, and the score caught / judged
+(:data:`DETECTED`; uncovered mutants are not judged) — before the surviving mutants are sorted into equivalent ones (which no
 test can kill) and test gaps; the docs' design notes (Testing) record that sorting.
 
 The compiled C of the swarms is built per mutant when a mutant changes the symbolic
@@ -132,40 +132,40 @@ def results(folder: Path) -> dict[str, Counter[str]]:
     return per
 
 
+DETECTED = ("killed", "timeout", "segfault")
+"""Verdicts that count as caught: a failing test, a run past mutmut's time limit, a
+crashed test process (a mutant that breaks a bound check the compiled driver relies on)."""
+
+
 def report(per: dict[str, Counter[str]], folder: Path) -> dict[str, object]:
-    """The scores, written as ``report.json`` and ``report.md`` into ``folder``."""
-    rows = []
-    for module, counts in sorted(per.items()):
-        killed, survived = counts.get("killed", 0), counts.get("survived", 0)
-        timeout = counts.get("timeout", 0)
-        judged = killed + survived + timeout
-        rows.append(
-            {
-                "module": module,
-                **dict(counts),
-                "score": (killed + timeout) / judged if judged else None,
-            }
-        )
+    """The scores, written as ``report.json`` and ``report.md`` into ``folder``: caught
+    (:data:`DETECTED`) / (caught + survived + suspicious); mutants no selected test
+    reaches are listed, not scored."""
+
+    def score(counts: Counter[str]) -> float | None:
+        caught = sum(counts.get(s, 0) for s in DETECTED)
+        judged = caught + counts.get("survived", 0) + counts.get("suspicious", 0)
+        return caught / judged if judged else None
+
+    rows = [
+        {"module": module, **dict(counts), "score": score(counts)}
+        for module, counts in sorted(per.items())
+    ]
     total = Counter[str]()
     for counts in per.values():
         total.update(counts)
-    judged = total["killed"] + total["survived"] + total["timeout"]
-    out = {
-        "rows": rows,
-        "total": dict(total),
-        "score": (total["killed"] + total["timeout"]) / judged if judged else None,
-    }
+    out = {"rows": rows, "total": dict(total), "score": score(total)}
     (folder / "report.json").write_text(json.dumps(out, indent=1))
+    columns = ("killed", "timeout", "segfault", "survived", "suspicious", "no tests")
     lines = [
-        "| module | killed | survived | timeout | no tests | score |",
-        "|---|---|---|---|---|---|",
+        "| module | " + " | ".join(columns) + " | score |",
+        "|---|" + "---|" * (len(columns) + 1),
     ]
-    for r in rows:
-        score = "—" if r["score"] is None else f"{100 * r['score']:.1f} %"
-        lines.append(
-            f"| {r['module']} | {r.get('killed', 0)} | {r.get('survived', 0)} "
-            f"| {r.get('timeout', 0)} | {r.get('no tests', 0)} | {score} |"
-        )
+    for r in [*rows, {"module": "**total**", **dict(total), "score": out["score"]}]:
+        value = r["score"]
+        text = "—" if not isinstance(value, float) else f"{100 * value:.1f} %"
+        cells = " | ".join(str(r.get(c, 0)) for c in columns)
+        lines.append(f"| {r['module']} | {cells} | {text} |")
     (folder / "report.md").write_text("\n".join(lines) + "\n")
     return out
 
