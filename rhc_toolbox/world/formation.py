@@ -30,7 +30,7 @@ from rhc_toolbox.world.reference import PolylineReference
 
 FloatArray = npt.NDArray[np.float64]
 
-_STILL = 1e-9  # below this desired speed (m/s) the heading falls back to ψ_r
+_STILL = 1e-9  # at or below this desired speed (m/s) the heading falls back to ψ_r
 
 
 def _rotate_cs(vectors: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
@@ -400,6 +400,8 @@ def shift_trajectories(trajectories: FloatArray, n_points: int) -> FloatArray:
     if shifted.shape[1] >= n_points:
         return np.array(shifted[:, :n_points], dtype=float)
     ahead = np.arange(1, n_points - shifted.shape[1] + 1)[None, :, None]
-    extra = shifted[:, -1][:, None] + step[:, None] * ahead
-    out: FloatArray = np.concatenate([shifted, extra], axis=1)
+    # from the last point of the broadcast (= shifted's last when it has one; a
+    # one-point broadcast has no shifted point and is held with its zero step)
+    extra = trajectories[:, -1][:, None] + step[:, None] * ahead
+    out: FloatArray = np.concatenate([shifted, extra], axis=1, dtype=float)
     return out
