@@ -305,3 +305,38 @@ def test_shift_gives_floats_for_an_integer_broadcast() -> None:
         got = shift_trajectories(ints, n)
         assert got.dtype == np.float64
         assert got[0, :, 0].tolist() == values
+
+
+# --- precision: extended-precision inputs are taken as doubles -----------------------------
+
+LONG = np.longdouble
+
+
+def test_extended_precision_times_and_positions_are_taken_as_doubles() -> None:
+    """Times and believed positions are rounded to float64 before use (on platforms
+    whose long double is wider than a double; elsewhere the two are one type):
+
+    - t = 20 − 2⁻⁵⁸ (a long double just below the switch at 20 s) rounds to 20.0:
+      pattern B is active, not A;
+    - with a 10 s blend from zeros to ones, t = 25 + 10⁻¹⁵ rounds to 25.0: α = 0.5
+      exactly, the offsets are 0.5 (not 0.5 + 10⁻¹⁶ rounded up to 0.5000000000000001);
+    - desired positions from long-double believed positions come out as float64.
+    """
+    f = formation({"A": A, "B": B}, ((0.0, "A"), (20.0, "B")), (1,) * 3, ((),) * 3)
+    t = np.array([LONG(20) - LONG(2) ** -58])
+    assert f.pattern_names[int(f.entry_at(t)[0])] == "B"
+    blend = formation(
+        {"Z": ((0.0, 0.0),), "O": ((1.0, 1.0),)},
+        ((0.0, "Z"), (20.0, "O")),
+        (1,),
+        ((),),
+        transition_time=10.0,
+    )
+    got = blend.offsets_at(np.array([LONG(25) + LONG(1e-15)]))
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, [[[0.5, 0.5]]])
+    chain = formation({"A": A}, ((0.0, "A"),), (1, 0, 1), ((), (1,), (1, 2)))
+    believed = np.array([[10.0, 20.0], [-4.0, 7.0], [0.0, 0.0]], dtype=LONG)[:, None, :]
+    desired = chain.desired_positions_all([5.0], believed)
+    assert desired.dtype == np.float64
+    np.testing.assert_allclose(desired[1, 0], [9.3, 17.6], atol=1e-12)

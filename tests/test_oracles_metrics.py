@@ -17,7 +17,13 @@ import warnings
 import numpy as np
 import pytest
 
-from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.config.scenario import (
+    FormationConfig,
+    GraphConfig,
+    ReferenceConfig,
+    Scenario,
+    ScheduleEntry,
+)
 from rhc_toolbox.sim import metrics
 from rhc_toolbox.world.formation import Formation
 from rhc_toolbox.world.reference import PolylineReference
@@ -232,3 +238,63 @@ def test_held_current_error_at_exactly_one_horizon_and_one_more_sample() -> None
         short = metrics.held_current_error(V[:2], 2, 0.5)
     assert set(short) == {"change", "displacement"}
     assert all(math.isnan(v) for v in short.values())
+
+
+# --- precision: single-precision inputs are computed in, and returned as, doubles ----------
+
+F32 = np.float32
+
+
+def test_single_precision_inputs_are_computed_in_double() -> None:
+    """Each metric widens its input to float64 first (the float32 values are exact in
+    float64), so its result is the double-precision value of the stored numbers, not a
+    float32-rounded one. Oracles, with f = float32 values widened:
+
+    - solve time 0.0015 s stored as float32: median = f(0.0015)·1000 = 1.50000001303…
+      ms (float32 arithmetic would give 1.5);
+    - held current V = (0, 0), (0.3, 0.4), M = 1: change = hypot(f(0.3), f(0.4))
+      = 0.50000001192… (float32: 0.5);
+    - input variation u = 0, 0.1, 100, 0.3: Σ|Δu| = f(0.1) + (100 − f(0.1)) +
+      (100 − f(0.3)) = 199.69999998807… (float32: 199.6999969…);
+    - pairwise distance of (0, 0) and (0.3, 0.4), current RMSE: float64 arrays.
+    """
+    stats = metrics.solve_time_stats(np.array([0.0015], dtype=F32))
+    assert stats["median"] == pytest.approx(float(F32(0.0015)) * 1e3, rel=1e-14, abs=0)
+    V = np.array([[[0.0, 0.0]], [[0.3, 0.4]]], dtype=F32)
+    change = metrics.held_current_error(V, 1, 0.2)["change"]
+    assert change == pytest.approx(math.hypot(float(F32(0.3)), float(F32(0.4))), rel=1e-14)
+    u = np.array([0.0, 0.1, 100.0, 0.3], dtype=F32)
+    inputs = np.stack([u, np.zeros(4, dtype=F32)], axis=1)[:, None, :]
+    expected = float(u[1]) + (100.0 - float(u[1])) + (100.0 - float(u[3]))
+    assert metrics.input_variation(inputs)["u"] == pytest.approx(expected, rel=1e-14)
+    d = metrics.pairwise_distances(np.array([[[0.0, 0.0, 0.0], [0.3, 0.4, 0.0]]], dtype=F32))
+    assert d.dtype == np.float64
+    assert d[0, 0] == pytest.approx(math.hypot(float(F32(0.3)), float(F32(0.4))), rel=1e-7)
+    rmse = metrics.current_rmse(np.ones((2, 1, 2), dtype=F32), np.zeros((2, 1, 2), dtype=F32))
+    assert rmse.dtype == np.float64 and rmse[0] == pytest.approx(math.sqrt(2.0), rel=1e-7)
+
+
+def test_extended_precision_weights_and_estimates_are_taken_as_doubles() -> None:
+    """On platforms whose long double is wider than a double (elsewhere they are one
+    type): Eq. 29's weights are rounded to float64 first. One vehicle with the
+    reference, offset 0, displaced 1 m along its heading 0: η_e = (±1, 0, 0), so
+    e = √w_x, computed as √(double(w_x)); for w_x = 1/7 in long double that is
+    0.3779644730092272, not the long-double root rounded (0.37796447300922725). The
+    current RMSE of long-double estimates is a float64 array: |(1, 1)| = √2."""
+    config = FormationConfig(
+        patterns={"P": ((0.0, 0.0),)},
+        schedule=(ScheduleEntry(0.0, "P"),),
+        graph=GraphConfig(mu=(1,), neighbors=((),)),
+    )
+    reference = PolylineReference.from_config(
+        ReferenceConfig("polyline", ((0.0, 0.0), (10.0, 0.0)), 1.0)
+    )
+    single = Formation.from_config(config, reference)
+    states = np.array([[[4.0, 0.0, 0.0]]])  # t = 3 s: p_r = (3, 0)
+    w = np.array([np.longdouble(1) / 7, 0, 0], dtype=np.longdouble)
+    e = metrics.tracking_errors(single, np.array([3.0]), states, w)
+    assert e.dtype == np.float64 and e[0] == math.sqrt(float(w[0]))
+    rmse = metrics.current_rmse(
+        np.ones((2, 1, 2), dtype=np.longdouble), np.zeros((2, 1, 2), dtype=np.longdouble)
+    )
+    assert rmse.dtype == np.float64 and rmse[0] == pytest.approx(math.sqrt(2.0))
