@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import casadi as ca
 import numpy as np
@@ -270,12 +271,16 @@ def test_pack_names_the_field_of_a_wrong_shape() -> None:
     shapes["others"] = (2, 3, 2)
     for name, shape in shapes.items():
         bad = dataclasses.replace(good, **{name: np.zeros(shape)})
-        with pytest.raises(ValueError, match=rf"ProblemParameters\.{name}: expected shape"):
+        got = re.escape(f"got {shape}")
+        with pytest.raises(ValueError, match=rf"ProblemParameters\.{name}: expected .*{got}"):
             problem.pack(bad)
     assert problem.pack(good).dtype == np.float64
-    ints = dataclasses.replace(good, eta0=np.array([1, 2, 3]))
+    ints = ProblemParameters(
+        **{k: np.asarray(v, dtype=int) for k, v in vars(good).items() if v is not None}
+    )
     packed = problem.pack(ints)
     assert packed.dtype == np.float64 and packed[2] == 3.0
+    np.testing.assert_array_equal(packed, problem.pack(good))
 
 
 def test_pack_fleet_rows_and_views_by_hand() -> None:
@@ -353,8 +358,13 @@ def test_rollout_parameters_layout_with_a_forecast_by_hand() -> None:
     np.testing.assert_array_equal(P, want)
     P1 = problem.rollout_parameters(eta0, current, time.ravel(), theta)  # t_k as (K,)
     np.testing.assert_array_equal(P1, want)
+    # θ may also come flat, vehicle by vehicle (K·n_θ,)
+    np.testing.assert_array_equal(
+        problem.rollout_parameters(eta0, current, time, theta.ravel()), want
+    )
     for missing in ({"time": None, "forecast": theta}, {"time": time, "forecast": None}):
-        with pytest.raises(ValueError, match="rollout_parameters: a forecast problem needs"):
+        msg = "^rollout_parameters: a forecast problem needs time and forecast$"
+        with pytest.raises(ValueError, match=msg):
             problem.rollout_parameters(eta0, current, **missing)
     plain = RHCProblem(settings(2, 1))
     want = np.zeros((2, 25))
@@ -425,7 +435,8 @@ def test_current_now_needs_both_time_and_forecast() -> None:
     problem = forecast_problem(1)
     good = forecast_params(problem, 2.0, THETA)
     for missing in ({"time": None}, {"forecast": None}):
-        with pytest.raises(ValueError, match="ProblemParameters: a forecast problem needs time"):
+        msg = "^ProblemParameters: a forecast problem needs time and forecast$"
+        with pytest.raises(ValueError, match=msg):
             problem.current_now(dataclasses.replace(good, **missing))
     plain = RHCProblem(settings(1, 0))
     params = dataclasses.replace(good, current=np.array([1, -2]), others=np.zeros((0, 2, 2)))
@@ -460,7 +471,9 @@ def test_pack_fleet_with_a_forecast_reads_time_and_theta_back() -> None:
         np.testing.assert_array_equal(problem.pack(view), P[v])
     with pytest.raises(ValueError, match=r"pack_fleet: time: expected shape \(2, 1\), got None"):
         problem.pack_fleet(*stacked, None, theta)
-    with pytest.raises(ValueError, match=r"pack_fleet: forecast: expected shape \(2, 5\)"):
+    with pytest.raises(
+        ValueError, match=r"^pack_fleet: forecast: expected shape \(2, 5\), got \(2, 4\)$"
+    ):
         problem.pack_fleet(*stacked, time, theta[:, :4])
 
 
@@ -533,7 +546,7 @@ def test_split_join_and_shift_by_hand() -> None:
     np.testing.assert_array_equal(shifted, [2, 3, 3, 8, 9, 9])
     np.testing.assert_array_equal(RHCProblem.shift(np.arange(6), blocks=3), [1, 1, 3, 3, 5, 5])
     np.testing.assert_array_equal(RHCProblem.shift([4, 5, 6], blocks=1), [5, 6, 6])
-    traj = problem.trajectory([1, 0, 1, 0, 0, 0], problem.rollout_parameters(
+    traj = problem.trajectory(["1", 0, 1, 0, 0, 0], problem.rollout_parameters(
         np.zeros((1, 3)), np.zeros((1, 2)))[0])  # fmt: skip
     np.testing.assert_allclose(traj[:, 0], [0, DT, DT, 2 * DT], rtol=0, atol=1e-15)
 
@@ -600,7 +613,8 @@ def test_batch_evaluator_shapes_counts_and_errors() -> None:
     first[0] = -1.0
     np.testing.assert_array_equal(batch(Z, P), [210.5, 430.5, 650.5])
     assert batch.calls == 3
-    with pytest.raises(ValueError, match=r"f_x3: expected .* got \(2, 2\) and \(3,\)"):
+    expected = r"^f_x3: expected particles of shape \(3, 2\) and p of shape \(3,\), "
+    with pytest.raises(ValueError, match=expected + r"got \(2, 2\) and \(3,\)$"):
         batch(Z[:2], P)
     with pytest.raises(ValueError, match=r"got \(3, 2\) and \(4,\)"):
         batch(Z, np.zeros(4))
@@ -621,3 +635,83 @@ def test_buffered_function_converts_and_checks_its_arguments() -> None:
         call(np.eye(2))
     with pytest.raises(ValueError):
         call(np.eye(2), 1.0, 2.0)
+
+
+def test_each_distinct_cosine_is_evaluated_once() -> None:
+    """Oracle: the Functions are built with common-subexpression elimination (the
+    swarms' generated C evaluates them per particle), so each distinct cosine is one
+    instruction. Counted by hand for M = 3: the errors of Eq. 3 need cos ψ_m for
+    m = 0..M (4); the tracking cost also needs cos ψ_e^m of Eq. 5 for m < M (3 more; the
+    current term's cos ψ_m is the error's): 2M + 1 = 7 — shared by every cost Function."""
+    problem = RHCProblem(settings(3, 2))
+
+    def cosines(f: ca.Function) -> int:
+        return sum(f.instruction_id(k) == ca.OP_COS for k in range(f.n_instructions()))
+
+    assert cosines(problem.errors) == 4
+    for name in ("tracking_cost", "cost", "cost_and_count", "tracking_and_count"):
+        assert cosines(getattr(problem, name)) == 7, name
+    assert cosines(problem.poses.tracking_cost) == 7
+
+
+def test_batch_evaluator_edges_one_and_zero_particles() -> None:
+    """Oracle: n = 1 is (1 × n_z) particles, outputs (1,); n = 0 (an evaluator over no
+    particles, of a Function with empty inputs and outputs) takes (0 × 0) and returns
+    empty (0,) results instead of dividing by zero; ``n`` is kept."""
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 3)
+    one = BatchEvaluator(map_particles(ca.Function("f", [x, p], [x[0] * p[0] - x[1]]), 1), 1)
+    assert one.n == 1
+    np.testing.assert_array_equal(one(np.array([[2.0, 0.5]]), np.array([3.0, 0, 0])), [5.5])
+    empty = ca.Function("e", [ca.SX.sym("z", 0), ca.SX.sym("p", 2)], [ca.SX(0, 1)])
+    none = BatchEvaluator(empty, 0)
+    assert none.n == 0
+    (out,) = none.evaluate(np.zeros((0, 0)), np.zeros(2))
+    assert out.shape == (0,)
+    with pytest.raises(ValueError, match=r"expected particles of shape \(0, 0\)"):
+        none.evaluate(np.zeros((0, 1)), np.zeros(2))
+
+
+def test_batch_cache_holds_each_function_and_size() -> None:
+    """Oracle: ``batch`` builds one evaluator per (Function, n) and keeps them all: two
+    different Functions of the same name and two sizes, requested in turn, each come
+    back as the same object every time (and each evaluates itself)."""
+    problem = RHCProblem(settings(1, 0))
+    z, p = problem.symbols.z, problem.symbols.p
+    f = ca.Function("same", [z, p], [ca.sum1(z)])
+    g = ca.Function("same", [z, p], [2 * ca.sum1(z)])
+    first = {(h, n): problem.batch(h, n) for h in (f, g) for n in (2, 3)}
+    for _ in range(2):
+        for (h, n), evaluator in first.items():
+            assert problem.batch(h, n) is evaluator
+    assert problem.batch("cost", 2) is problem.batch("cost", 2)
+    np.testing.assert_array_equal(first[(g, 2)](np.ones((2, 2)), np.zeros(problem.n_p)), [4, 4])
+
+
+def test_buffered_function_refuses_sparse_inputs_by_name() -> None:
+    """Oracle: the bound buffers are dense: a sparse input is a ValueError naming the
+    Function and the input; the Function is kept as ``function``."""
+    s = ca.SX.sym("s", ca.Sparsity.diag(2))
+    with pytest.raises(ValueError, match="g: input 0 is not dense"):
+        BufferedFunction(ca.Function("g", [s], [ca.sum1(ca.sum2(s))]))
+    f = ca.Function("h", [ca.SX.sym("x", 2)], [ca.SX(ca.DM([1.0]))])
+    call = BufferedFunction(f)
+    assert call.function is f
+    call.run()
+    np.testing.assert_array_equal(call.outputs[0], [1.0])
+
+
+def test_forecast_smoothing_points_share_their_offsets() -> None:
+    """Oracle: with the 3 × 3 box smoothing of the forecast, the nine points
+    p + (L/2)(i, j) have only three distinct x and three distinct y offsets from the
+    vortex centre; built with common-subexpression elimination each predicted step
+    squares those 3 + 3 once: 6M squares in the rollout (M = 3: 18; steps 0..M−1 need
+    the current), and the collision terms add |p^m − o_i^m|² as two squares for each
+    of the n_o = 2 others at steps 1..M: 18 + 12 = 30."""
+    problem = forecast_problem(3, n_o=2)
+
+    def squares(f: ca.Function) -> int:
+        return sum(f.instruction_id(k) == ca.OP_SQ for k in range(f.n_instructions()))
+
+    assert squares(problem.rollout) == 18
+    assert squares(problem.collision_indicator) == 30
+    assert squares(problem.collision_count) == 30
