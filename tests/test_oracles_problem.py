@@ -443,6 +443,11 @@ def test_current_now_needs_both_time_and_forecast() -> None:
     now = plain.current_now(params)
     assert now.dtype == np.float64
     np.testing.assert_array_equal(now, [1.0, -2.0])
+    # a correction given as Python numbers (an object array) still comes back as floats
+    boxed = dataclasses.replace(good, current=np.array([0.15, -0.08], dtype=object))
+    now = problem.current_now(boxed)
+    assert now.dtype == np.float64
+    np.testing.assert_allclose(now, forecast(ETA0[:2], 2.0) + CURRENT, rtol=0, atol=1e-12)
     # t_k matters: the vortex has drifted between 2 s and 40 s
     later = problem.current_now(dataclasses.replace(good, time=np.array([40.0])))
     np.testing.assert_allclose(later, forecast(ETA0[:2], 40.0) + CURRENT, rtol=0, atol=1e-12)
@@ -586,8 +591,9 @@ def test_functions_answer_to_their_documented_names() -> None:
 
 
 def test_bounds_of_eq12_and_clip() -> None:
-    """Oracle: Eq. 12b–c with u_min = 0.0 < u_max = 2.0 and ω_max = 0.9: lower
-    [0, 0, −0.9, −0.9], upper [2, 2, 0.9, 0.9] for M = 2."""
+    """Oracle: Eq. 12b–c with u_min = 0.1 < u_max = 2.0 and ω_max = 0.9 (no two
+    equal): lower [0.1, 0.1, −0.9, −0.9], upper [2, 2, 0.9, 0.9] for M = 2, and the clip
+    moves each entry onto its own bound."""
     problem = RHCProblem(settings(2, 0, u_min=0.1))
     np.testing.assert_array_equal(problem.lower, [0.1, 0.1, -0.9, -0.9])
     np.testing.assert_array_equal(problem.upper, [2.0, 2.0, 0.9, 0.9])
