@@ -125,6 +125,16 @@ GROUPS = (
         (*STABILITY_TESTS, "tests/test_oracles_lyapunov.py"),
     ),
     Group(
+        "problem",
+        ("rhc_toolbox/control/problem.py",),
+        (
+            "tests/test_problem.py",
+            "tests/test_model.py",
+            *ORACLES,
+            "tests/test_oracles_problem.py",
+        ),
+    ),
+    Group(
         "metrics-formation",
         ("rhc_toolbox/sim/metrics.py", "rhc_toolbox/world/formation.py"),
         (*STABILITY_TESTS, "tests/test_oracles_metrics.py", "tests/test_oracles_formation.py"),
