@@ -21,6 +21,7 @@ import pytest
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config.options import PSOOptions, SMCPSOOptions
+from rhc_toolbox.config.scenario import ForecastConfig, VortexConfig
 from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import REPAIR_STATS
 from rhc_toolbox.solvers.collision import collision_repair_function
@@ -364,19 +365,30 @@ def others_near(path: np.ndarray, m: int, offset: np.ndarray) -> np.ndarray:
     return others
 
 
-def test_repair_of_an_interior_waypoint_by_hand() -> None:
+def others_near_vehicle(path: np.ndarray, m: int, offset: np.ndarray, vehicle: int) -> np.ndarray:
+    """:func:`others_near` with the close vehicle at index ``vehicle`` (the other far)."""
+    others = others_near(path, m, offset)
+    return others[::-1].copy() if vehicle == 1 else others
+
+
+@pytest.mark.parametrize(("distance", "vehicle"), [(1.4, 0), (0.9, 1)])
+def test_repair_of_an_interior_waypoint_by_hand(distance: float, vehicle: int) -> None:
     """Oracle: Alg. 3 / Eq. 28 at M = 3, ψ ≠ 0, V̂_c = (0.3, −0.1), the other vehicle
-    1.4 m from p² at the angle 2 rad: p² moves away from it to d_safe + margin = 1.55;
+    (index 0, or index 1 after a vehicle that is not close) ``distance`` from p² at the
+    angle 2 rad (0.9 < 1 m needs wide bounds: u_max = ω_max = 10): p² moves away from
+    it to d_safe + margin = 1.55;
     a = p²' − p¹ − δtV̂_c gives ψ'_1 = ∠a (nearest ψ_1), u'_1 = |a|/δt; b = p³ − p²' −
     δtV̂_c gives ψ'_2, u'_2; ω'_0 = (ψ'_1 − ψ_0)/δt, ω'_1 = (ψ'_2 − ψ'_1)/δt,
     ω'_2 = (ψ_3 − ψ'_2)/δt; u_0 kept. Then (rolled out by Euler here) p¹, p³ and ψ_3 are
-    where they were and |p²' − o| = 1.55; flag 0, depth 0.1, step 2."""
+    where they were and |p²' − o| = 1.55; flag 0, depth 1.5 − distance, step 2."""
     path = euler(ETA0, Z3, CURRENT)
-    o = path[2, :2] + 1.4 * np.array([math.cos(2.0), math.sin(2.0)])
-    problem, p, repair = repair_case(others_near(path, 2, o - path[2, :2]))
+    o = path[2, :2] + distance * np.array([math.cos(2.0), math.sin(2.0)])
+    wide = {} if distance > 1 else {"u_max": 10.0, "omega_max": 10.0}
+    others = others_near_vehicle(path, 2, o - path[2, :2], vehicle)
+    problem, p, repair = repair_case(others, **wide)
     z_new, flag, depth, step = run_repair(repair, Z3, p)
-    direction = (o - path[2, :2]) / 1.4
-    moved = path[2, :2] - (D_SAFE + MARGIN - 1.4) * direction
+    direction = (o - path[2, :2]) / np.linalg.norm(o - path[2, :2])
+    moved = path[2, :2] - (D_SAFE + MARGIN - distance) * direction
     a = moved - path[1, :2] - DT * CURRENT
     b = path[3, :2] - moved - DT * CURRENT
     psi1 = path[1, 2] + math.remainder(math.atan2(a[1], a[0]) - path[1, 2], 2 * math.pi)
@@ -386,7 +398,7 @@ def test_repair_of_an_interior_waypoint_by_hand() -> None:
         (psi1 - path[0, 2]) / DT, (psi2 - psi1) / DT, (path[3, 2] - psi2) / DT,
     ]  # fmt: skip
     np.testing.assert_allclose(z_new, expected, rtol=0, atol=1e-12)
-    assert (flag, step) == (0, 2) and depth == pytest.approx(0.1, abs=1e-12)
+    assert (flag, step) == (0, 2) and depth == pytest.approx(D_SAFE - distance, abs=1e-12)
     new_path = euler(ETA0, z_new, CURRENT)
     np.testing.assert_allclose(new_path[[0, 1, 3]][:, :2], path[[0, 1, 3]][:, :2], atol=1e-12)
     assert new_path[3, 2] == pytest.approx(path[3, 2], abs=1e-12)
@@ -471,10 +483,12 @@ def test_repair_at_the_last_step_meets_the_speed_bound_exactly() -> None:
 def test_a_close_first_waypoint_is_flagged_and_kept(distance: float) -> None:
     """Oracle: ψ_0 is measured, so p¹ cannot move: a vehicle closer than d_safe to p¹
     (strictly: exactly at d_safe is not close) flags the particle and changes nothing;
-    depth d_safe − distance, step 1 (vehicle 1 here, so the vehicle index is read)."""
+    depth d_safe − distance, step 1 (vehicle 1 here, so the vehicle index is read). A
+    vehicle on p⁰ at step 0 is not counted: the steps are m = 1..M."""
     path = euler(ETA0, Z3, CURRENT)
     others = np.stack([np.full((4, 2), FAR), np.full((4, 2), -FAR)])
     others[1, 1] = path[1, :2] + np.array([0.0, distance])
+    others[0, 0] = path[0, :2]  # step 0 (the measured pose) is not predicted: ignored
     _, p, repair = repair_case(others)
     z_new, flag, depth, step = run_repair(repair, Z3, p)
     np.testing.assert_array_equal(z_new, Z3)
@@ -612,3 +626,184 @@ def test_eq27_turn_is_wrapped_and_the_function_has_named_ports() -> None:
     centre = np.array([1.0 - 0.4 * math.cos(psi_d), 0.875 - 0.4 * math.sin(psi_d)])
     kernel = math.exp(-0.5 * float(centre @ centre) / 0.25)
     assert out[7] == pytest.approx(kernel * 1e-3, rel=1e-12)
+
+
+def test_repair_of_the_last_waypoint_at_m3_by_hand() -> None:
+    """Oracle: Alg. 3 at the last step of M = 3 (vehicle 1 close at step 3, 1.2 m away at
+    −0.5 rad, nothing close before): only the segment p² → p³' is refitted:
+    a = p³' − p² − δtV̂_c, ψ'_2 = ∠a (nearest ψ_2), u'_2 = |a|/δt, ω'_1 = (ψ'_2 − ψ_1)/δt,
+    ω_2 and the rest kept; p¹, p² stay and |p³' − o| = 1.55."""
+    path = euler(ETA0, Z3, CURRENT)
+    o = path[3, :2] + 1.2 * np.array([math.cos(-0.5), math.sin(-0.5)])
+    _, p, repair = repair_case(others_near_vehicle(path, 3, o - path[3, :2], 1))
+    z_new, flag, depth, step = run_repair(repair, Z3, p)
+    moved = path[3, :2] - (D_SAFE + MARGIN - 1.2) * (o - path[3, :2]) / 1.2
+    a = moved - path[2, :2] - DT * CURRENT
+    psi2 = path[2, 2] + math.remainder(math.atan2(a[1], a[0]) - path[2, 2], 2 * math.pi)
+    expected = [Z3[0], Z3[1], np.hypot(*a) / DT, Z3[3], (psi2 - path[1, 2]) / DT, Z3[5]]
+    np.testing.assert_allclose(z_new, expected, rtol=0, atol=1e-12)
+    assert (flag, step) == (0, 3) and depth == pytest.approx(0.3, abs=1e-12)
+    new_path = euler(ETA0, z_new, CURRENT)
+    np.testing.assert_allclose(new_path[:3, :2], path[:3, :2], atol=1e-12)
+    assert np.linalg.norm(new_path[3, :2] - o) == pytest.approx(D_SAFE + MARGIN, abs=1e-12)
+
+
+def test_a_second_vehicle_on_the_moved_last_waypoint_uses_the_new_heading() -> None:
+    """Oracle: two repairs of the last waypoint (M = 2) in vehicle order. The exact
+    geometry of the last-step test with ω_1 = 0.5: vehicle 0 moves p² to
+    q = (1.75, −0.75), ψ'_1 = atan2(−1, 0.75), so the heading at step 2 becomes
+    ψ'_2 = ψ'_1 + δtω_1; vehicle 1 stands exactly on q, so Eq. 28 has no direction and
+    q moves by d_safe + margin = 1.75 to the right of ψ'_2:
+    q' = q − 1.75(−sin ψ'_2, cos ψ'_2); refit a = q' − p¹ − δtV̂_c, u'_1 = |a|/δt,
+    ψ''_1 = ψ'_1 + wrap(∠a − ψ'_1), ω'_0 = ψ''_1/δt (wide bounds: u_max = 8, ω_max = 8)."""
+    others = np.array(
+        [[[FAR, FAR], [FAR, -FAR], [1.75, 1.0]], [[-FAR, FAR], [-FAR, FAR], [1.75, -0.75]]]
+    )
+    z = np.array([1.0, 1.5, 0.0, 0.5])
+    _, p, repair = repair_case(
+        others, eta0=(0.0, 0.0, 0.0), current=(0.5, 0.25), margin=0.25, u_max=8.0, omega_max=8.0
+    )
+    z_new, flag, _, step = run_repair(repair, z, p)
+    psi1 = math.atan2(-1.0, 0.75)
+    psi2 = psi1 + DT * 0.5
+    q = np.array([1.75, -0.75]) - 1.75 * np.array([-math.sin(psi2), math.cos(psi2)])
+    a = q - np.array([0.75, 0.125]) - DT * np.array([0.5, 0.25])
+    psi1_new = psi1 + math.remainder(math.atan2(a[1], a[0]) - psi1, 2 * math.pi)
+    expected = [1.0, np.hypot(*a) / DT, psi1_new / DT, 0.5]
+    np.testing.assert_allclose(z_new, expected, rtol=0, atol=1e-12)
+    assert step == 2
+    assert flag == int(
+        min(np.linalg.norm(q - others[0, 2]), np.linalg.norm(q - others[1, 2])) < D_SAFE
+    )
+
+
+@pytest.mark.parametrize("gap", [1e-12, above(1e-12)])
+def test_the_direction_fallback_applies_up_to_1e_12(gap: float) -> None:
+    """Oracle: the docstring's fallback is taken when |p^m − o^m| ≤ 10⁻¹² (the test is
+    dist > 10⁻¹² for a direction): p² = (0, 0) exactly (η⁰ = (−1.75, −0.25), the
+    last-step geometry), the other vehicle at (gap, 0). At gap = 10⁻¹² p² moves along
+    −(−sin 0, cos 0) = (0, −1), to (0, −(1.75 − gap)); one ulp farther it moves away
+    from the vehicle, along (−1, 0)."""
+    others = np.array([[[FAR, FAR], [FAR, -FAR], [gap, 0.0]], [[-FAR, FAR]] * 3])
+    z = np.array([1.0, 1.5, 0.0, 0.0])
+    eta0 = (-1.75, -0.25, 0.0)
+    _, p, repair = repair_case(
+        others, eta0=eta0, current=(0.5, 0.25), margin=0.25, u_max=8.0, omega_max=8.0
+    )
+    z_new, flag, _, step = run_repair(repair, z, p)
+    assert (flag, step) == (0, 2)
+    new_path = euler(np.array(eta0), z_new, np.array([0.5, 0.25]))
+    away = np.array([0.0, -1.0]) if gap == 1e-12 else np.array([-1.0, 0.0])
+    np.testing.assert_allclose(new_path[2, :2], (1.75 - gap) * away, rtol=0, atol=1e-12)
+
+
+def test_the_repair_function_has_its_documented_ports() -> None:
+    """Oracle: the docstring's signature (z, p) → (z_repaired, flag, depth, step) as named
+    ports of the Function ``collision_repair`` (the name the compiled library's symbol
+    and lookups derive from), callable by keyword; flag is exactly 1 when unrepairable."""
+    path = euler(ETA0, Z3, CURRENT)
+    others = np.stack([np.full((4, 2), FAR), np.full((4, 2), -FAR)])
+    others[0, 1] = path[1, :2]
+    _, p, repair = repair_case(others)
+    assert repair.name() == "collision_repair"  # type: ignore[attr-defined]
+    out = repair(z=Z3, p=p)  # type: ignore[operator]
+    assert sorted(out) == ["depth", "flag", "step", "z_repaired"]
+    np.testing.assert_array_equal(np.asarray(out["z_repaired"]).ravel(), Z3)
+    assert (float(out["flag"]), float(out["step"])) == (1.0, 1.0)
+    assert float(out["depth"]) == D_SAFE
+
+
+def test_the_refitted_heading_is_the_one_nearest_the_old_heading_of_its_step() -> None:
+    """Oracle: fit's docstring: the refitted ψ'_{m−1} is ∠a taken nearest ψ_{m−1} (the
+    heading of the refitted step), not ψ_{m−2}. M = 2, ψ_0 = 0, ω_0 = 0.4 → ψ_1 = 0.2;
+    p² is pushed back to p¹ + 0.5(cos θ, sin θ) with θ = ψ_1 + π − 0.1: nearest ψ_1 the
+    heading is ψ_1 + π − 0.1 (nearest ψ_0 it would wrap to ψ_1 − π − 0.1), so
+    u'_1 = 0.5/δt = 1, ω'_0 = (0.2 + π − 0.1)/δt; wide bounds (ω_max = 10)."""
+    z = np.array([1.0, 0.4, 0.4, -0.3])
+    path = euler(np.zeros(3), z, np.zeros(2))
+    theta = 0.2 + math.pi - 0.1
+    target = path[1, :2] + 0.5 * np.array([math.cos(theta), math.sin(theta)])
+    back = path[2, :2] - target  # p² − p²': |back| = d_safe + margin − distance
+    distance = D_SAFE + MARGIN - float(np.linalg.norm(back))
+    assert 0 < distance < D_SAFE
+    others = np.array([[[FAR, FAR]] * 3, [[-FAR, FAR]] * 3])
+    others[0, 2] = path[2, :2] + distance * back / np.linalg.norm(back)
+    _, p, repair = repair_case(others, eta0=(0.0, 0.0, 0.0), current=(0.0, 0.0), omega_max=10.0)
+    z_new, flag, _, step = run_repair(repair, z, p)
+    assert (flag, step) == (0, 2)
+    np.testing.assert_allclose(z_new, [1.0, 1.0, (0.2 + math.pi - 0.1) / DT, -0.3], atol=1e-12)
+
+
+VORTEX_FORECAST = VortexConfig(
+    circulation=20.0, core_radius=3.0, centre=(2.0, 3.0), drift=(0.1, 0.05)
+)
+
+
+def forecast_case(horizon: int, n_others: int, **changes: float) -> RHCProblem:
+    config = ForecastConfig(kind="vortex", vortex=VORTEX_FORECAST)
+    limits = {"dt": DT, "d_safe": D_SAFE, "u_max": 3.0, "omega_max": 3.0, **changes}
+    return RHCProblem(
+        asymmetric_settings(horizon=horizon, n_others=n_others, forecast=config, **limits)
+    )
+
+
+def forecast_params(
+    problem: RHCProblem, others: np.ndarray, eta_d: np.ndarray | None = None
+) -> ProblemParameters:
+    M = problem.horizon
+    assert problem.forecast is not None
+    return ProblemParameters(
+        eta0=np.array([0.1, -0.2, 0.3]),
+        eta_d=np.zeros((M + 1, 3)) if eta_d is None else eta_d,
+        u_d=np.linspace(0.5, 0.8, M + 1),
+        omega_d=np.linspace(0.1, -0.15, M),
+        current=np.array([0.02, -0.03]),
+        others=others,
+        time=np.array([4.0]),
+        forecast=np.zeros(problem.forecast.n_params),
+    )
+
+
+def test_with_a_forecast_the_repair_drifts_each_segment_by_its_own_start() -> None:
+    """Oracle: with a forecast the drift of a refitted segment is the predicted current at
+    its own start waypoint p^{m−1} (the module docstring), so the first refitted
+    segment p¹ → p²' lands exactly on Eq. 28's point in the forecast rollout (which
+    samples the vortex at p¹): M = 2, the other vehicle 1.4 m from p² at 2 rad; p¹ is
+    kept and |p²' − o| = d_safe + margin to rounding."""
+    problem = forecast_case(2, 2)
+    z = np.array([1.2, 0.9, 0.4, -0.3])
+    far = np.array([[[FAR, FAR]] * 3, [[-FAR, FAR]] * 3])
+    path = problem.trajectory(z, problem.pack(forecast_params(problem, far)))
+    o = path[2, :2] + 1.4 * np.array([math.cos(2.0), math.sin(2.0)])
+    others = far.copy()
+    others[0, 2] = o
+    p = problem.pack(forecast_params(problem, others))
+    z_new, flag, _, step = run_repair(collision_repair_function(problem, MARGIN), z, p)
+    assert (flag, step) == (0, 2)
+    new_path = problem.trajectory(z_new, p)
+    np.testing.assert_allclose(new_path[1, :2], path[1, :2], rtol=0, atol=1e-12)
+    assert np.linalg.norm(new_path[2, :2] - o) == pytest.approx(D_SAFE + MARGIN, abs=1e-12)
+
+
+def test_with_a_forecast_eq27_and_eq19_use_the_current_at_the_last_step() -> None:
+    """Oracle: Alg. 2's quantities at M = 2 with a vortex forecast: V̂ at step M−1 = 1 is
+    the vortex (written out in tests.test_forecast) at p¹, t₀ + δt, plus ĉ, not the one
+    at p⁰: need_speed = |η_d(T) − p¹ − δtV̂|/δt and Eq. 19's compensation
+    u = K_x x_e + u_d cos ψ_e − V̂·(cos ψ_1, sin ψ_1), ω = K_ψ ψ_e + ω_d (inside the
+    bounds here)."""
+    from tests.test_forecast import vortex_velocity
+
+    problem = forecast_case(2, 0, u_max=20.0, omega_max=5.0)
+    eta_d = np.array([[0.4, 0.1, 0.2], [4.9, 0.3, 0.6], [1.6, 0.5, 0.9]])
+    params = forecast_params(problem, np.zeros((0, 3, 2)), eta_d)
+    p = problem.pack(params)
+    z = np.array([1.2, 0.9, 0.4, -0.3])
+    eta1 = problem.trajectory(z, p)[1]
+    v = vortex_velocity(eta1[:2], 4.0 + DT, VORTEX_FORECAST) + params.current
+    out = np.asarray(penultimate_function(problem)(z, p)).ravel()
+    np.testing.assert_allclose(out[:3], eta1, rtol=0, atol=1e-12)
+    speed = np.linalg.norm(eta_d[2, :2] - eta1[:2] - DT * v) / DT
+    assert out[5] == pytest.approx(speed, abs=1e-12)
+    raw = eq19(eta1, eta_d[1], params.u_d[1], params.omega_d[1], v)
+    assert 0.25 < raw[0] < 20.0 and abs(raw[1]) < 5.0
+    np.testing.assert_allclose(out[3:5], raw, rtol=0, atol=1e-12)
