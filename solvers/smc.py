@@ -133,9 +133,12 @@ def normalised_weights(raw: FloatArray) -> FloatArray:
     """Kernel weights divided by their sequential sum; uniform if that is not positive.
 
     The sum is taken left to right (``np.cumsum``), as the compiled driver does, so both
-    give the same weights bit for bit.
+    give the same weights bit for bit. No weights at all (no candidates) is a
+    ``ValueError``.
     """
-    total = float(np.cumsum(raw)[-1]) if raw.size else 0.0
+    if raw.size == 0:
+        raise ValueError("normalised_weights: no candidate weights (an empty array)")
+    total = float(np.cumsum(raw)[-1])
     if not np.isfinite(total) or total <= 0:
         return np.full(raw.size, 1.0 / raw.size)
     return np.asarray(raw / total, dtype=float)

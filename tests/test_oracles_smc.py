@@ -89,9 +89,9 @@ def test_normalised_weights_by_hand() -> None:
 
 
 def test_normalised_weights_of_no_candidates_is_an_error() -> None:
-    """Oracle: with no weights the sum is taken as 0 and the uniform rule divides by the
-    count 0: a ZeroDivisionError, not an empty result or an IndexError of the sum."""
-    with pytest.raises(ZeroDivisionError):
+    """No weights is a clear error naming the function, not a division by the count 0
+    of the uniform rule or an IndexError of the sum."""
+    with pytest.raises(ValueError, match="normalised_weights: no candidate weights"):
         normalised_weights(np.zeros(0))
 
 
