@@ -146,6 +146,18 @@ def test_vortex_swirl_peaks_at_the_documented_radius() -> None:
     assert abs(speeds[3] - 3.0 / (2 * math.pi * 1000.0)) < 1e-12
 
 
+def test_a_tiny_vortex_near_its_centre_still_turns_counter_clockwise() -> None:
+    """The 1e-300 only keeps r = 0 finite; it must not flip the swirl where r² is below
+    it. r_c = 1e-145 m (r_c² = 1e-290), a point at r = 1e-151 m on the +x side
+    (r² = 1e-302, r²/r_c² = 1e-12): k = (3/2π)·1e-12/(1e-302 + 1e-300) > 0, so
+    v = k·r_x = (3/2π)·1e-12·1e-151/1.01e-300 ≈ 4.727e136 m/s, positive (counter-clockwise;
+    1 − exp(−1e-12) carries a relative rounding error ~1e-4, hence rel = 1e-3)."""
+    tiny = VortexConfig(circulation=3.0, core_radius=1e-145, centre=(0.0, 0.0))
+    got = VortexField(tiny).velocity(np.array([[1e-151, 0.0]]), 0.0)
+    assert got[0, 0] == 0.0
+    assert got[0, 1] == pytest.approx(3.0 / (2 * math.pi) * 1e-163 / 1.01e-300, rel=1e-3)
+
+
 # --------------------------------------------------------------------------- the base
 
 
@@ -257,6 +269,50 @@ def test_grid_error_edge_accepts_the_closed_extent_and_names_the_first_outsider(
     grid("clamp").velocity(np.array([[9.0, 9.0]]), 30.0)
 
 
+def test_a_grid_with_three_times_is_linear_in_each_interval() -> None:
+    """t = [0, 10, 30] with u = 1, 3, 7 and v = 0, −2, 2 at every node: at t = 20 (half
+    of the second interval) V = (5, 0); t = 30 is inside, t = 40 is outside (error) or
+    the last slice (clamp)."""
+    ones = np.ones((2, 3))
+    d = GridData(
+        x=np.array([0.0, 2.0, 5.0]),
+        y=np.array([-1.0, 1.0]),
+        t=np.array([0.0, 10.0, 30.0]),
+        u=np.array([ones, 3 * ones, 7 * ones]),
+        v=np.array([0 * ones, -2 * ones, 2 * ones]),
+    )
+    g = GridField(GridConfig(file="not-read.npz"), d)
+    p = np.array([[1.0, 0.0]])
+    np.testing.assert_allclose(g.velocity(p, 20.0), [(5, 0)])
+    np.testing.assert_allclose(g.velocity(p, 5.0), [(2, -1)])
+    np.testing.assert_allclose(g.velocity(p, 30.0), [(7, 2)])
+    with pytest.raises(FieldExtentError, match="t = 40 s"):
+        g.velocity(p, 40.0)
+    clamp = GridField(GridConfig(file="not-read.npz", edge="clamp"), d)
+    np.testing.assert_allclose(clamp.velocity(p, 40.0), [(7, 2)])
+
+
+def test_the_grid_expression_calls_the_named_interpolants() -> None:
+    """The plant's expression of a grid calls two interpolants named ``grid_u`` and
+    ``grid_v`` (the names the printed expression and the generated C show for the
+    lookups), on the clamped query."""
+    xy, t = ca.MX.sym("xy", 2), ca.MX.sym("t")
+    text = str(grid().field(xy, t))
+    assert "grid_u(" in text and "grid_v(" in text
+    assert "fmin(5,fmax(0,xy[0]))" in text and "fmin(10,fmax(0,t))" in text
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).nmant <= 52, reason="longdouble is float64 here")
+def test_the_extent_check_judges_the_point_the_field_is_evaluated_at() -> None:
+    """Positions are taken as float64 both for the extent check and for the evaluation:
+    x = 5 + 2⁻⁶⁰ in extended precision rounds to the edge x = 5.0, so it is inside (no
+    error) and gets the edge value u = (4 + 9)/2 = 6.5, v = (−2 + 1)/2 = −0.5 at y = 0."""
+    x = np.longdouble(5) + np.longdouble(2) ** -60
+    assert x > 5
+    p = np.array([[x, np.longdouble(0)]], dtype=np.longdouble)
+    np.testing.assert_allclose(grid().velocity(p, 0.0), [(6.5, -0.5)])
+
+
 def test_a_steady_grid_holds_its_slice_at_every_time() -> None:
     """One time slice: the field is steady (the same bilinear values at t = −7, 3 and
     100 s) and edge = "error" does not check the time; space is still checked."""
@@ -314,9 +370,22 @@ def test_field_of_and_make_field_pick_the_given_table(paper: Scenario) -> None:
     with pytest.raises(Exception, match=r"x\.npz"):  # the grid is read from its file
         field_of(None, None, g)
     assert field_of(None, None, None) is None
-    assert isinstance(make_field(paper.current), GaussMarkovField)
+    gm = make_field(paper.current)
+    assert isinstance(gm, GaussMarkovField) and gm.config is paper.current
     vortex = dataclasses.replace(paper.current, kind="vortex", vortex=VORTEX)
     made = make_field(vortex)
     assert isinstance(made, VortexField) and made.config is VORTEX
     gyre = dataclasses.replace(paper.current, kind="double-gyre", double_gyre=GYRE)
     assert isinstance(make_field(gyre), DoubleGyreField)
+
+
+def test_make_field_reads_a_grid_table(paper: Scenario, tmp_path: Path) -> None:
+    """kind = "grid" makes the gridded field of the table's file (not the Gauss–Markov
+    fallback): its value at the cell centre (1, 0), t = 5 is the hand value (7.75, 0.375)."""
+    d = grid_data()
+    path = tmp_path / "g.npz"
+    np.savez(path, x=d.x, y=d.y, t=d.t, u=d.u, v=d.v)
+    table = GridConfig(file=str(path))
+    made = make_field(dataclasses.replace(paper.current, kind="grid", grid=table))
+    assert isinstance(made, GridField) and made.config is table
+    np.testing.assert_allclose(made.velocity(np.array([[1.0, 0.0]]), 5.0), [(7.75, 0.375)])

@@ -10,6 +10,9 @@ traces both load and name its own cell and seed, and failures are recorded and c
 
 from __future__ import annotations
 
+import json
+import locale
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -283,3 +286,35 @@ def test_cell_runs_complete_only_with_every_expected_run(tmp_path: Path) -> None
     store = result.store
     assert isinstance(store, RunStore) and store.root == tmp_path
     assert store.runs == tmp_path / "runs"
+
+
+@pytest.fixture
+def ascii_locale() -> Any:
+    """LC_CTYPE = "C" for the test (the locale encoding open() uses without an encoding
+    becomes ASCII), restored afterwards; skipped where that cannot happen (UTF-8 mode)."""
+    old = locale.setlocale(locale.LC_CTYPE)
+    try:
+        locale.setlocale(locale.LC_CTYPE, "C")
+        encoding = locale.getpreferredencoding(False).lower().replace("-", "")
+        if sys.flags.utf8_mode or encoding in ("utf8", "utf_8"):
+            pytest.skip("the C locale is UTF-8 here")
+        yield
+    finally:
+        locale.setlocale(locale.LC_CTYPE, old)
+
+
+def test_the_store_reads_utf8_whatever_the_locale(tmp_path: Path, ascii_locale: Any) -> None:
+    """Study files are UTF-8 (tracebacks hold "≥", a hand-edited study.json or summary
+    may hold "ü"): read back under a locale whose encoding is ASCII they are the same
+    text, not a decoding failure (a failure() error, a marker or run taken for absent)."""
+    store = RunStore(tmp_path)
+    store.save(RunOutcome(task(), error="ScenarioError: speed: must be ≥ 0 m/s"))
+    store.marker_path.write_bytes('{"name": "ü"}'.encode())
+    store.save(done(task(index=1)))
+    summary = {"cell": "ab12", "seed": 5, "label": "ü"}
+    (store.runs / "ab12" / "1.json").write_bytes(json.dumps(summary, ensure_ascii=False).encode())
+    assert (
+        store.failure("ab12", 0) == "cell ab12 run 0 seed 5\nScenarioError: speed: must be ≥ 0 m/s"
+    )
+    assert store.marker() == {"name": "ü"}
+    assert store.load("ab12", 1, 5) == summary
