@@ -325,6 +325,21 @@ def test_a_steady_grid_holds_its_slice_at_every_time() -> None:
         g.velocity(np.array([[5.5, 0.0]]), 3.0)
 
 
+def test_a_steady_grid_is_steady_bit_for_bit() -> None:
+    """Steady means independent of time: at the grid's nodes (bilinear weights 0 or 1)
+    the value is exactly the slice's node value at every time, 200 random times in
+    [−10, 10] s around the slice's t = 3 s included (random node values, so no rounding
+    is exact by luck)."""
+    rng = np.random.default_rng(4)
+    d = grid_data(t=(3.0,))
+    d = GridData(x=d.x, y=d.y, t=d.t, u=rng.random((1, 2, 3)), v=rng.random((1, 2, 3)))
+    g = GridField(GridConfig(file="not-read.npz"), d)
+    nodes = np.array([[x, y] for y in d.y for x in d.x])
+    want = np.stack([d.u[0].ravel(), d.v[0].ravel()], axis=1)
+    for t in rng.uniform(-10.0, 10.0, 200):
+        np.testing.assert_array_equal(g.velocity(nodes, float(t)), want)
+
+
 def test_nan_in_the_grid_is_an_error_under_both_edges() -> None:
     """u is NaN at node (5, 1): a vehicle there is an error under "clamp" and "error",
     naming the first such vehicle (vehicle 2 of [ok, NaN, NaN])."""

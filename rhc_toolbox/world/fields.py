@@ -161,10 +161,14 @@ class GridField(ExpressionField):
     def field(self, xy: Expr, t: Expr) -> Expr:
         """Bilinear in (x, y), linear in t; queries clamped to the grid's extent."""
         x0, y0, x1, y1 = self.data.extent
+        # a steady grid is queried at its one time: the time weight is then exactly 0,
+        # so the value is the slice's bit for bit (between its two equal slices the
+        # weighting (1 − w)·a + w·a would be off by an ulp at some times)
+        time = t if self.data.t.size > 1 else float(self._t[0])
         query = ca.vertcat(
             ca.fmin(ca.fmax(xy[0], x0), x1),
             ca.fmin(ca.fmax(xy[1], y0), y1),
-            ca.fmin(ca.fmax(t, float(self._t[0])), float(self._t[-1])),
+            ca.fmin(ca.fmax(time, float(self._t[0])), float(self._t[-1])),
         )
         return ca.vertcat(self._u(query), self._v(query))
 
