@@ -81,6 +81,12 @@ class Group:
     tests: tuple[str, ...]
 
 
+def deselect(path: str, *tests: str) -> tuple[str, ...]:
+    """pytest options that leave out ``path::test_<name>`` for each name (slow tests
+    whose functions other selected tests reach)."""
+    return tuple(x for name in tests for x in ("--deselect", f"{path}::test_{name}"))
+
+
 STABILITY_TESTS = (
     "tests/test_stability.py",
     "tests/test_formation.py",
@@ -132,6 +138,45 @@ GROUPS = (
             "tests/test_model.py",
             *ORACLES,
             "tests/test_oracles_problem.py",
+        ),
+    ),
+    Group(
+        "smc-collision",
+        ("rhc_toolbox/solvers/smc.py", "rhc_toolbox/solvers/collision.py"),
+        (
+            "tests/test_repair.py",
+            "tests/test_smc.py",
+            "tests/test_pso.py",
+            *ORACLES,
+            "tests/test_oracles_smc.py",
+        ),
+    ),
+    Group(
+        "fields-runs",
+        ("rhc_toolbox/world/fields.py", "rhc_toolbox/experiments/runs.py"),
+        (
+            "tests/test_currents.py",
+            "tests/test_forecast.py",
+            "tests/test_study.py",
+            *ORACLES,
+            "tests/test_oracles_fields.py",
+            "tests/test_oracles_runs.py",
+            *deselect(
+                "tests/test_study.py",
+                "bundled_studies_validate_and_the_paper_study_runs_quick",
+                "serial_pool_and_dask_give_identical_results",
+                "scaling_study_quick_reports_every_swarm_size",
+                "bad_study_file_on_the_command_line",
+                "quick_figures_say_quick",
+            ),
+            *deselect(
+                "tests/test_forecast.py",
+                "the_forecast_study_runs_quick_with_its_figure",
+                "the_observer_estimates_the_forecast_error",
+                "every_family_solves_with_a_forecast",
+                "pruning_stays_exact_with_a_forecast",
+                "the_cli_refuses_a_bad_forecast_in_one_line",
+            ),
         ),
     ),
     Group(

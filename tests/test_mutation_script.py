@@ -51,7 +51,9 @@ def test_every_core_module_is_in_one_group_and_every_selected_test_exists() -> N
         assert set(options) <= {"--deselect"}
         for t in group.tests:
             if not t.startswith("-"):
-                assert (ROOT / t.split("::")[0]).is_file(), (group.name, t)
+                path, _, name = t.partition("::")
+                assert (ROOT / path).is_file(), (group.name, t)
+                assert not name or f"def {name}(" in (ROOT / path).read_text(), t
         assert "tests/test_golden.py" not in group.tests  # golden-only kills never count
         assert set(m.ORACLES) <= set(group.tests), group.name
 
