@@ -687,7 +687,10 @@ class SwarmBackend:
             :meth:`particle_costs`).
         """
         if self.fleet is None or not jobs:
-            return [self.solve(job.params, job.warm_start, job.rng) for job in jobs]
+            return [
+                self.solve(job.params, job.warm_start, job.rng, diagnostics=job.diagnostics)
+                for job in jobs
+            ]
         start = time.perf_counter()
         problem, k, d = self.problem, len(jobs), self.problem.n_z
         where = f"{type(self).__name__}.solve_fleet"
