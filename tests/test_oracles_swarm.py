@@ -13,9 +13,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import time
 import types
 from collections.abc import Callable
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -490,27 +492,29 @@ def backend_of(name: str, compiled: bool, n_others: int = 1, **changes: object):
 @pytest.mark.parametrize(
     ("name", "changes", "n_others", "expected"),
     [
-        ("pso", {}, 1, {"collision_check": 1.0}),
-        ("rhpso", {}, 1, {"collision_check": 1.0, "repair": 0.5}),
-        ("rhpso", {"heading_repair": False}, 1, {"collision_check": 1.0}),
+        ("pso", {}, 1, {}),
+        ("rhpso", {}, 1, {"repair": 2.5}),
+        ("rhpso", {"heading_repair": False}, 1, {}),
         ("smc-pso", {"candidates": 8}, 1,
-         {"collision_check": 1.25, "repair": 0.5, "initialisation": 0.125}),
-        ("smc-pso", {"candidates": 8}, 0, {"collision_check": 1.25, "initialisation": 0.125}),
+         {"collision_check": 1.25, "repair": 2.5, "initialisation": 4.125}),
+        ("smc-pso", {"candidates": 8}, 0, {"collision_check": 1.25, "initialisation": 4.125}),
         ("smc-pso", {"candidates": 8, "repair": False}, 1,
-         {"collision_check": 1.25, "initialisation": 0.125}),
+         {"collision_check": 1.25, "initialisation": 4.125}),
     ],
 )  # fmt: skip
 def test_driver_times_go_to_the_components_the_mode_has(
     name: str, changes: dict[str, object], n_others: int, expected: dict[str, float]
 ) -> None:
     """Oracle: the driver's seconds [check 0.25, repair 0.5, initialisation 0.125] added
-    to a clock already holding 1 s of collision check: the check only where the swarm
-    checks collisions (smc-pso), the repair only where it repairs (rhpso's heading repair,
-    smc-pso's Alg. 3 with another vehicle), the initialisation only for Alg. 2."""
+    to a clock already holding 1 s of check, 2 s of repair and 4 s of initialisation: the
+    check only where the swarm checks collisions (smc-pso), the repair only where it
+    repairs (rhpso's heading repair, smc-pso's Alg. 3 with another vehicle), the
+    initialisation only for Alg. 2."""
     backend = backend_of(name, False, n_others, **changes)
-    clock = Clock(collision_check=1.0)
+    clock = Clock(collision_check=1.0, repair=2.0, initialisation=4.0)
     backend._add_driver_times(clock, np.array([0.25, 0.5, 0.125]))
-    assert dict(clock) == expected
+    base = {"collision_check": 1.0, "repair": 2.0, "initialisation": 4.0}
+    assert dict(clock) == {**base, **expected}
     short = Clock()
     backend._add_driver_times(short, np.array([0.25, 0.5]))  # two values: no initialisation
     assert "initialisation" not in short
@@ -691,8 +695,9 @@ def test_compiled_fleet_run_refuses_each_argument_by_name(
 def test_solve_fleet_against_the_hand_cost_and_the_documented_equalities(compiled: bool) -> None:
     """Oracle: each fleet result has the hand Eq. 10 cost of its inputs, L = 3 iterations
     and 16 evaluations; the warm-started job (3, 0) clipped to the box optimum (2, 0)
-    returns it exactly; only the job asking for diagnostics has them, with the first best
-    cost the smallest hand cost of its initial swarm drawn by hand and the last its cost;
+    returns it exactly; only the jobs asking for diagnostics have them, with the first
+    best cost the smallest hand cost of the initial swarm drawn by hand (with the warm
+    start as particle 0) and the last the result's cost;
     and job v equals ``solve(*job)`` with a generator of the same seed (the docstring's
     contract). A job's ``p`` of the wrong shape is refused by name; no jobs, no results."""
     backend = pso(compiled, warm_start=True)
@@ -700,7 +705,7 @@ def test_solve_fleet_against_the_hand_cost_and_the_documented_equalities(compile
     warm = np.array([3.0, 0.0])
     jobs = [
         FleetJob(PSO_PARAMS, None, np.random.default_rng(1), diagnostics=True),
-        FleetJob(PSO_PARAMS, warm, np.random.default_rng(2), p=p),
+        FleetJob(PSO_PARAMS, warm, np.random.default_rng(2), p=p, diagnostics=True),
         FleetJob(PSO_PARAMS, None, np.random.default_rng(3)),
     ]
     results = backend.solve_fleet(jobs)
@@ -713,7 +718,13 @@ def test_solve_fleet_against_the_hand_cost_and_the_documented_equalities(compile
         np.testing.assert_array_equal(r.inputs, alone.inputs)
     np.testing.assert_array_equal(results[1].z, [2.0, 0.0])
     d = results[0].diagnostics
-    assert d is not None and results[1].diagnostics is None and results[2].diagnostics is None
+    assert d is not None and results[2].diagnostics is None
+    warmed = results[1].diagnostics
+    assert warmed is not None and warmed.initial is not None
+    start = initial_by_hand(2)
+    start[0] = [2.0, 0.0]  # the warm start, clipped, as particle 0
+    assert warmed.initial.u0_std == pytest.approx(start[:, 0].std(), rel=1e-12)
+    assert warmed.history[0] == pytest.approx(min(hand_cost(x) for x in start), rel=1e-12)
     start = initial_by_hand(1)
     assert d.history.shape == (4,)
     assert d.history[0] == pytest.approx(min(hand_cost(x) for x in start), rel=1e-12)
@@ -741,7 +752,7 @@ def test_compiled_smc_pso_fleet_and_solve_with_another_vehicle() -> None:
     assert backend.compiled
     params = dataclasses.replace(params_m2(), others=np.tile([1.5, 0.0], (1, 3, 1)))
     p = problem.pack(params)
-    warm = np.array([1.0, 1.0, 0.1, 0.0])
+    warm = np.zeros(4)  # standing still: far better than any random plan here
     jobs = [
         FleetJob(params, warm, np.random.default_rng(5), diagnostics=True),
         FleetJob(params, None, np.random.default_rng(6), diagnostics=True),
@@ -754,6 +765,7 @@ def test_compiled_smc_pso_fleet_and_solve_with_another_vehicle() -> None:
         assert r.cost == pytest.approx(problem.evaluate_cost(r.z, p), rel=1e-12)
         assert r.diagnostics is not None and alone.diagnostics is not None
         np.testing.assert_array_equal(r.diagnostics.history, alone.diagnostics.history)
+        assert r.diagnostics.initial == alone.diagnostics.initial  # warm as particle 0
         stats = r.diagnostics.repair
         same = alone.diagnostics.repair
         assert stats is not None and same is not None
@@ -772,3 +784,203 @@ def test_compiled_smc_pso_fleet_and_solve_with_another_vehicle() -> None:
         assert sum(ms.values()) == pytest.approx(1e3 * alone.wall_time_s)
         assert set(r.components_ms) == set(ms)
         assert all(0 <= t <= 1e3 * r.wall_time_s for t in r.components_ms.values())
+
+
+# -- further edges -------------------------------------------------------------------------
+
+
+def test_repair_tally_puts_a_step_below_one_in_the_first_bin() -> None:
+    """Oracle: the step bins clip the first close step to [1, 8] before binning, so a step
+    of 0 (below Alg. 3's m = 1..M) counts in bin 0, as m = 1 does."""
+    t = RepairTally(2)
+    t.record(np.array([T, T]), np.zeros((2, 2)), np.zeros(2), np.array([0.0, 1.0]),
+             np.array([T, F]))  # fmt: skip
+    by_step = RepairStats.from_values(t.values()).attempted_by_step
+    np.testing.assert_array_equal(by_step, [2, 0, 0, 0, 0, 0, 0, 0])
+
+
+def test_the_close_share_is_strict_at_exactly_d_safe() -> None:
+    """Oracle: with d_safe = 1.5, the particle (u⁰, u¹) = (2, 0) sits at (1, 0), exactly
+    1.5 m from the vehicle parked at (2.5, 0) (margin 1.5² − 1.5² = 0 in exact binary
+    arithmetic): not closer than d_safe, so not close; (2, 0.5) reaches (1.25, 0), close."""
+    problem = RHCProblem(settings(2, n_others=1, d_safe=1.5))
+    backend = solvers.make("smc-pso", problem, compiled=False, particles=2, generations=1,
+                           candidates=4)  # fmt: skip
+    p = problem.pack(params_m2())
+    X = np.array([[2.0, 0.0, 0.0, 0.0], [2.0, 2.0, 0.0, 0.0]])
+    assert backend.initial_swarm(X[:1].repeat(2, axis=0), p).close_share == 0.0
+    assert backend.initial_swarm(X, p).close_share == 0.5
+
+
+def test_particle_costs_never_touch_the_callers_particles_even_when_repairing() -> None:
+    """Oracle: particle_costs works on a copy: with Alg. 3 repairing the close particles
+    0 and 3 of :data:`SWARM_M2`, the caller's float64 array is unchanged while the
+    returned particles differ there, and the costs are the shared costs of the returned
+    particles."""
+    backend = smc_vm()
+    problem, p = backend.problem, backend.problem.pack(params_m2())
+    X = SWARM_M2.copy()
+    costs, Z = backend.particle_costs(X, p)
+    np.testing.assert_array_equal(X, SWARM_M2)
+    assert not np.array_equal(Z[[0, 3]], SWARM_M2[[0, 3]])
+    np.testing.assert_allclose(costs, [problem.evaluate_cost(z, p) for z in Z], rtol=1e-12)
+
+
+def test_a_repair_that_leaves_a_close_step_is_not_applied() -> None:
+    """Oracle: the other vehicle at (0.5, 0) at m = 1 (then far away): every particle's
+    p¹ = (δt·u⁰, 0) lies within 0.5 m of it, and Alg. 3 never changes u⁰, so exactly one
+    close step is left after any repair: 4 attempts, 0 applied."""
+    backend = smc_vm()
+    params = dataclasses.replace(
+        params_m2(), others=np.array([[[0.5, 0.0], [0.5, 0.0], [40.0, 40.0]]])
+    )
+    p = backend.problem.pack(params)
+    tally = RepairTally(4)
+    X = SWARM_M2.copy()
+    backend.objective(X, p, Clock(), tally)
+    assert tally.values()[:2].tolist() == [4, 0]
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_a_solve_without_a_generator_and_its_wall_time(compiled: bool) -> None:
+    """Oracle: without ``rng`` a fresh generator is used (a valid result, hand cost); the
+    reported wall time is positive and at most the time measured around the call."""
+    backend = pso(compiled)
+    t0 = time.perf_counter()
+    r = backend.solve(PSO_PARAMS)
+    elapsed = time.perf_counter() - t0
+    assert r.cost == pytest.approx(hand_cost(r.z), rel=1e-12)
+    assert 0 < r.wall_time_s <= elapsed
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_the_warm_start_is_particle_zero_of_the_initial_swarm(compiled: bool) -> None:
+    """Oracle: the initial swarm by hand with the (clipped) warm start (1.5, 0.5) as row 0
+    (not row 1): its u⁰ and ω⁰ spreads and its first best cost."""
+    backend = pso(compiled, warm_start=True)
+    r = backend.solve(PSO_PARAMS, np.array([1.5, 0.5]), np.random.default_rng(4),
+                      diagnostics=True)  # fmt: skip
+    start = initial_by_hand(4)
+    start[0] = [1.5, 0.5]
+    assert r.diagnostics is not None and r.diagnostics.initial is not None
+    assert r.diagnostics.initial.u0_std == pytest.approx(start[:, 0].std(), rel=1e-12)
+    assert r.diagnostics.initial.omega0_std == pytest.approx(start[:, 1].std(), rel=1e-12)
+    assert r.diagnostics.history[0] == pytest.approx(min(hand_cost(x) for x in start), rel=1e-12)
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_fleet_wall_times_add_up_to_the_call_and_no_diagnostics_needs_no_history(
+    compiled: bool,
+) -> None:
+    """Oracle: solve_fleet's docstring: the jobs' wall times add up to the whole call (so
+    their sum is at most the time measured around it, and each is positive); a fleet
+    without diagnostics works (no history buffer) and gives the hand costs."""
+    backend = pso(compiled)
+    jobs = [FleetJob(PSO_PARAMS, None, np.random.default_rng(s)) for s in range(3)]
+    t0 = time.perf_counter()
+    results = backend.solve_fleet(jobs)
+    elapsed = time.perf_counter() - t0
+    assert all(r.wall_time_s > 0 for r in results)
+    assert sum(r.wall_time_s for r in results) <= elapsed
+    for r in results:
+        assert r.diagnostics is None
+        assert r.cost == pytest.approx(hand_cost(r.z), rel=1e-12)
+
+
+@needs_cc
+def test_compiled_fleet_run_without_history() -> None:
+    """Oracle: ``history`` None is passed to C as no buffer (size 0): the call runs and
+    returns bests with their hand costs."""
+    backend = pso(True)
+    assert backend.fleet is not None
+    args = {**fleet_args(backend), "history": None}
+    best, best_cost, _, _ = backend.fleet.run(**args)  # type: ignore[arg-type]
+    for v in range(2):
+        assert best_cost[v] == pytest.approx(hand_cost(best[v]), rel=1e-12)
+
+
+@needs_cc
+def test_rhpso_driver_reports_its_repair_time() -> None:
+    """Oracle: the driver accumulates [check, repair] seconds into the front's buffer:
+    rhpso repairs every particle each evaluation, so its repair time is positive and its
+    (mode 1) check time zero; in the solve the repair component is at most the wall time."""
+    backend = backend_of("rhpso", True)
+    p = backend.problem.pack(params_m2())
+    assert backend.driver is not None
+    problem = backend.problem
+    _, seconds = backend.driver.run(SWARM_M2.copy(), p, problem.lower, problem.upper,
+                                    backend.options, 1, True)  # fmt: skip
+    assert seconds[0] == 0.0 and seconds[1] > 0.0
+    r = backend.solve(params_m2(), rng=np.random.default_rng(1))
+    assert 0 < r.components_ms["repair"] <= 1e3 * r.wall_time_s
+
+
+def test_the_library_is_named_after_the_backend() -> None:
+    """Oracle: the compiled library is ``lib<rhc_ + name with '-' → '_'>.so`` (a C
+    identifier): ``librhc_smc_pso.so`` for smc-pso."""
+    if find_compiler() is None:
+        pytest.skip("no C compiler")
+    backend = backend_of("smc-pso", True, candidates=8)
+    assert backend.library is not None and backend.library.path.name == "librhc_smc_pso.so"
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_the_tracking_objective_ranks_by_the_smooth_cost(compiled: bool) -> None:
+    """Oracle: with ``objective = "tracking"`` a swarm ranks particles by the tracking
+    cost alone: without other vehicles that is the hand Eq. 10 cost (pso); with one,
+    smc-pso's costs are the tracking costs of the returned (repaired) particles."""
+    backend = pso(compiled, objective="tracking")
+    p = backend.problem.pack(PSO_PARAMS)
+    costs, _ = backend.particle_costs(X0, p)
+    np.testing.assert_allclose(costs, [hand_cost(x) for x in X0], rtol=1e-12)
+    smc = backend_of("smc-pso", compiled, candidates=8, objective="tracking")
+    problem, q = smc.problem, smc.problem.pack(params_m2())
+    costs, Z = smc.particle_costs(SWARM_M2, q)
+    tracking = problem.batch("tracking_cost", 4)(Z, q)
+    np.testing.assert_allclose(costs, tracking, rtol=1e-12)
+
+
+def test_the_compile_notice_names_the_backend_and_its_problem_size(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Oracle: what a user reads before a long compile: ``the smc-pso solver (horizon 2,
+    1 other vehicles, 4 particles)``, for the library ``rhc_smc_pso``."""
+    import rhc_toolbox.solvers.swarm as swarm
+
+    seen: dict[str, object] = {}
+    real = swarm.compile_library
+
+    def spy(functions, name, extra_source="", what=""):  # type: ignore[no-untyped-def]
+        seen.update(name=name, what=what)
+        return real(functions, name, extra_source, what)
+
+    monkeypatch.setattr(swarm, "compile_library", spy)
+    backend_of("smc-pso", True, candidates=8)
+    assert seen == {
+        "name": "rhc_smc_pso",
+        "what": "the smc-pso solver (horizon 2, 1 other vehicles, 4 particles)",
+    }
+
+
+def test_driver_defines_for_sizes_and_lane_forms() -> None:
+    """Oracle: the ``#define`` lines the C's static assertions read, by hand for Functions
+    of (z, p) with z of 2 and p of 3 values: the numbers of inputs and outputs, their
+    nonzeros, and zeros for the missing second output (never a third input or output);
+    the lane forms are defined under ``RHC_LANE_COST`` / ``RHC_SMC_LANES`` only for a
+    Function whose every operation has one (``erf`` has none), the other still gets its own."""
+    from rhc_toolbox.solvers.swarm import Mode, SwarmFunctions, _lane_code, function_sizes
+
+    z, p = ca.SX.sym("z", 2), ca.SX.sym("p", 3)
+    smooth = ca.Function("smooth", [z, p], [ca.sumsqr(z - p[:2]) * p[2]])
+    rough = ca.Function("rough", [z, p], [ca.erf(z[0]) + p[0]])
+    assert function_sizes(smooth, "S") == [
+        "#define S_N_IN 2", "#define S_N_OUT 1", "#define S_IN0 2", "#define S_IN1 3",
+        "#define S_OUT0 1", "#define S_OUT1 0",
+    ]  # fmt: skip
+    both = _lane_code(SwarmFunctions(Mode.PLAIN, smooth, initialise=smooth))
+    assert "#define RHC_LANE_COST smooth_lanes" in both.splitlines()
+    assert "#define RHC_SMC_LANES smooth_lanes" in both.splitlines()
+    first_rough = _lane_code(SwarmFunctions(Mode.PLAIN, rough, initialise=smooth))
+    assert "RHC_LANE_COST" not in first_rough
+    assert "#define RHC_SMC_LANES smooth_lanes" in first_rough.splitlines()
+    assert _lane_code(SwarmFunctions(Mode.PLAIN, rough)) == ""
