@@ -984,3 +984,26 @@ def test_driver_defines_for_sizes_and_lane_forms() -> None:
     assert "RHC_LANE_COST" not in first_rough
     assert "#define RHC_SMC_LANES smooth_lanes" in first_rough.splitlines()
     assert _lane_code(SwarmFunctions(Mode.PLAIN, rough)) == ""
+
+
+def test_driver_sources_are_read_as_utf8_whatever_the_locale() -> None:
+    """Oracle: the C drivers hold UTF-8 comments (sampling_driver.c: "−", "²", "·"); they are
+    read as UTF-8 also under the plain C locale (ASCII, no coercion to UTF-8), where the
+    locale's decoding would fail."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import casadi as ca\n"
+        "from rhc_toolbox.solvers.swarm import Mode, SwarmFunctions, _driver_source\n"
+        "z, p = ca.SX.sym('z', 2), ca.SX.sym('p', 3)\n"
+        "f = ca.Function('f', [z, p], [ca.sumsqr(z) + p[0]])\n"
+        "text = _driver_source(SwarmFunctions(Mode.PLAIN, f), ('sampling_driver.c',))\n"
+        "print(ascii(chr(0xB2) in text))\n"
+    )
+    env = {**os.environ, "LC_ALL": "C", "PYTHONCOERCECLOCALE": "0", "PYTHONUTF8": "0"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-500:]
+    assert proc.stdout.strip() == "True"
