@@ -752,7 +752,7 @@ def test_compiled_smc_pso_fleet_and_solve_with_another_vehicle() -> None:
     assert backend.compiled
     params = dataclasses.replace(params_m2(), others=np.tile([1.5, 0.0], (1, 3, 1)))
     p = problem.pack(params)
-    warm = np.zeros(4)  # standing still: far better than any random plan here
+    warm = np.array([0.1, 0.1, 0.0, 0.0])  # nearly standing still: better than random
     jobs = [
         FleetJob(params, warm, np.random.default_rng(5), diagnostics=True),
         FleetJob(params, None, np.random.default_rng(6), diagnostics=True),
@@ -1007,3 +1007,42 @@ def test_driver_sources_are_read_as_utf8_whatever_the_locale() -> None:
                           env=env, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-500:]
     assert proc.stdout.strip() == "True"
+
+
+@needs_cc
+def test_fleet_wall_times_share_the_python_work_on_top_of_each_c_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Oracle: solve_fleet's docstring: job v's wall time is its own C time plus an equal
+    share of the rest, so the times add up to the whole call. The C call is made to last
+    30 ms more (a sleep, reported as 10 ms more C time per vehicle): the sum stays within
+    the time measured around the call, and job differences are the C-time differences."""
+    backend = pso(True)
+    real = backend._fleet_run
+    walls: list[np.ndarray] = []
+
+    def slow(*args, **kwargs):  # type: ignore[no-untyped-def]
+        best, best_cost, seconds, wall = real(*args, **kwargs)
+        time.sleep(0.03)
+        walls.append(wall + 0.01)
+        return best, best_cost, seconds, walls[-1]
+
+    monkeypatch.setattr(backend, "_fleet_run", slow)
+    jobs = [FleetJob(PSO_PARAMS, None, np.random.default_rng(s)) for s in range(3)]
+    t0 = time.perf_counter()
+    results = backend.solve_fleet(jobs)
+    elapsed = time.perf_counter() - t0
+    assert 0.03 <= sum(r.wall_time_s for r in results) <= elapsed
+    got = np.array([r.wall_time_s for r in results])
+    np.testing.assert_allclose(got - got[0], walls[0] - walls[0][0], atol=1e-9)
+
+
+def test_sampling_backends_compile_their_own_driver() -> None:
+    """Oracle: a backend's ``DRIVERS`` are compiled into its library: cem's has the
+    sampling driver's entry point ``rhc_sample_run`` besides ``rhc_swarm_run``."""
+    if find_compiler() is None:
+        pytest.skip("no C compiler")
+    backend = solvers.make("cem", RHCProblem(settings(1)), particles=4, generations=2)
+    assert backend.library is not None
+    assert hasattr(backend.library.cdll, "rhc_sample_run")
+    assert hasattr(backend.library.cdll, "rhc_swarm_run")
