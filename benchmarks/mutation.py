@@ -94,21 +94,6 @@ STABILITY_TESTS = (
     "tests/test_currents.py",
     *ORACLES,
 )
-SOLVER_TESTS = (
-    "tests/test_repair.py",
-    "tests/test_smc.py",
-    "tests/test_pso.py",
-    "tests/test_problem.py",
-    "tests/test_model.py",
-    "tests/test_c_boundary.py",
-    "tests/test_reach.py",
-    *ORACLES,
-    "--deselect",
-    "tests/test_c_boundary.py::test_sanitizers_find_no_out_of_bounds_access",
-    "--deselect",
-    "tests/test_reach.py::test_pruning_never_misses_a_pair_and_changes_nothing",
-)
-
 GROUPS = (
     Group(
         "estimators",
@@ -138,6 +123,18 @@ GROUPS = (
             "tests/test_model.py",
             *ORACLES,
             "tests/test_oracles_problem.py",
+        ),
+    ),
+    Group(
+        "swarm",
+        ("rhc_toolbox/solvers/swarm.py",),
+        (
+            "tests/test_pso.py",
+            "tests/test_repair.py",
+            "tests/test_c_boundary.py",
+            *ORACLES,
+            "tests/test_oracles_swarm.py",
+            *deselect("tests/test_c_boundary.py", "sanitizers_find_no_out_of_bounds_access"),
         ),
     ),
     Group(
@@ -289,8 +286,11 @@ def report(
         per.setdefault(module_of(name), Counter())[status] += 1
     equivalent = {n for n, s in found.items() if n in equivalents and s == "survived"}
     listed = {**equivalents, **artefacts}
-    stale = sorted(n for n in listed if module_of(n) in per and found.get(n) != "survived")
+    stale = sorted(
+        n for n in listed if module_of(n) in per and found.get(n) not in ("survived", "suspicious")
+    )
     survivors = sorted(n for n, s in found.items() if s == "survived" and n not in equivalent)
+    survivors += sorted(n for n, s in found.items() if s == "suspicious")
     unexplained = [n for n in survivors if n not in artefacts]
     explained = [n for n in survivors if n in artefacts]
 

@@ -91,7 +91,9 @@ def test_normalised_weights_by_hand() -> None:
 def test_normalised_weights_of_no_candidates_is_an_error() -> None:
     """No weights is a clear error naming the function, not a division by the count 0
     of the uniform rule or an IndexError of the sum."""
-    with pytest.raises(ValueError, match="normalised_weights: no candidate weights"):
+    with pytest.raises(
+        ValueError, match=r"^normalised_weights: no candidate weights \(an empty array\)$"
+    ):
         normalised_weights(np.zeros(0))
 
 
