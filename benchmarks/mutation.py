@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import shutil
@@ -317,6 +318,7 @@ def report(
     }
     (folder / "report.json").write_text(json.dumps(out, indent=1, ensure_ascii=False))
     columns = ("killed", "timeout", "segfault", "survived", "suspicious", "no tests")
+    columns += tuple(sorted({s for s in total if s not in columns}))  # e.g. "not checked"
     lines = [
         "| module | " + " | ".join(columns) + " | score | equivalent | non-equivalent killed |",
         "|---|" + "---|" * (len(columns) + 3),
@@ -339,7 +341,10 @@ def report(
 
 
 def _percent(value: object) -> str:
-    return f"{100 * value:.1f} %" if isinstance(value, float) else "—"
+    """A score in per cent, rounded down to 0.1 % (so 100.0 % means every mutant)."""
+    if not isinstance(value, float):
+        return "—"
+    return f"{math.floor(1000 * value + 1e-9) / 10:.1f} %"
 
 
 def main(argv: list[str] | None = None) -> int:

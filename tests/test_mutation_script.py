@@ -106,7 +106,13 @@ def test_report_sets_equivalents_aside_and_names_the_unexplained_and_the_stale(
     assert out["unexplained_survivors"] == [f"{a}__mutmut_8", f"{b}__mutmut_2"]
     assert out["stale_equivalents"] == [f"{a}__mutmut_1"]
     text = (tmp_path / "report.md").read_text()
-    assert "| **total** | 7 | 0 | 0 | 3 | 0 | 0 | 70.0 % | 1 | 77.8 % |" in text
+    assert "| **total** | 7 | 0 | 0 | 3 | 0 | 0 | 70.0 % | 1 | 77.7 % |" in text
+    found[f"{b}__mutmut_3"] = "not checked"  # an interrupted run: shown, not judged
+    out = m.report(found, equivalents, tmp_path)
+    assert out["total"]["non_equivalent_score"] == pytest.approx(7 / 9)
+    text = (tmp_path / "report.md").read_text()
+    assert "| no tests | not checked | score |" in text
+    assert "| **total** | 7 | 0 | 0 | 3 | 0 | 0 | 1 | 70.0 % | 1 | 77.7 % |" in text
 
 
 def test_every_listed_equivalent_has_a_reason() -> None:
