@@ -40,6 +40,41 @@ def asymmetric_settings(**changes: Any) -> ProblemSettings:
     return dataclasses.replace(ASYMMETRIC, **changes)
 
 
+def hand_pso_generation(
+    X: np.ndarray,
+    V: np.ndarray,
+    Y: np.ndarray,
+    g: int,
+    r: np.ndarray,
+    w: float,
+    c: tuple[float, float],
+    box: tuple[np.ndarray, np.ndarray],
+) -> tuple[int, int]:
+    """One generation of Eq. 13 written from the formula, in place on ``X`` and ``V``:
+    v ← w v + c1 r1 (y − x) + c2 r2 (y_g − x), |v| ≤ 0.5(upper − lower) per component,
+    x ← x + v; a component that lands *outside* the box is put on its bound with its
+    velocity reversed and halved, one that lands exactly on it is kept. ``r`` is
+    (2, n, d): r1, r2. Returns how many components landed on a bound exactly and how many
+    were put back on one."""
+    (c1, c2), (lower, upper) = c, box
+    vmax = 0.5 * (upper - lower)
+    on_bound = reflected = 0
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            v = w * V[i, j] + c1 * r[0, i, j] * (Y[i, j] - X[i, j])
+            v += c2 * r[1, i, j] * (Y[g, j] - X[i, j])
+            v = min(max(v, -vmax[j]), vmax[j])
+            x = X[i, j] + v
+            if x < lower[j] or x > upper[j]:
+                X[i, j] = lower[j] if x < lower[j] else upper[j]
+                V[i, j] = -0.5 * v
+                reflected += 1
+            else:
+                on_bound += x in (lower[j], upper[j])
+                X[i, j], V[i, j] = x, v
+    return on_bound, reflected
+
+
 def straight_params(problem: RHCProblem, others_far: bool = True) -> ProblemParameters:
     """Vehicle at the origin heading +x, desired path 1 m ahead moving at 0.5 m/s."""
     M, dt = problem.horizon, problem.settings.dt

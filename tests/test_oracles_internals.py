@@ -37,7 +37,7 @@ from rhc_toolbox.solvers.smc import penultimate_function
 from rhc_toolbox.solvers.swarm import SwarmBackend, run_swarm
 from rhc_toolbox.world.formation import Formation
 from rhc_toolbox.world.reference import PolylineReference
-from tests.helpers import asymmetric_settings
+from tests.helpers import asymmetric_settings, hand_pso_generation
 
 DT = 0.5
 
@@ -85,33 +85,22 @@ def hand_cost(x: np.ndarray) -> float:
 
 
 def hand_pso(randoms: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> dict[str, object]:
-    """Eq. 13 with the paper's inertia schedule, written from the formula:
-    v ← w_l v + c1 r1 (pbest − x) + c2 r2 (gbest − x), |v| ≤ 0.5(upper − lower) per
-    component, x ← x + v; a component that lands *outside* the box is put on its bound and
-    its velocity reversed and halved (on the bound exactly it is kept)."""
+    """Eq. 13 with the paper's inertia schedule w_l = 0.9 − 0.5·l/L, each generation by
+    :func:`tests.helpers.hand_pso_generation` (written from the formula), the personal
+    and global bests updated after it."""
     L, c1, c2 = 3, 1.5, 2.5
     X = X0.copy()
     V = np.zeros_like(X)
     J = np.array([hand_cost(x) for x in X])
     Y, yJ = X.copy(), J.copy()
-    vmax = 0.5 * (upper - lower)
     on_bound = reflected = 0
     for gen in range(L):
         w = 0.9 - (0.9 - 0.4) * gen / L
         g = int(np.argmin(yJ))
-        for i in range(len(X)):
-            for j in range(X.shape[1]):
-                v = w * V[i, j] + c1 * randoms[gen, 0, i, j] * (Y[i, j] - X[i, j])
-                v += c2 * randoms[gen, 1, i, j] * (Y[g, j] - X[i, j])
-                v = min(max(v, -vmax[j]), vmax[j])
-                x = X[i, j] + v
-                if x < lower[j] or x > upper[j]:
-                    X[i, j] = lower[j] if x < lower[j] else upper[j]
-                    V[i, j] = -0.5 * v
-                    reflected += 1
-                else:
-                    on_bound += x in (lower[j], upper[j])
-                    X[i, j], V[i, j] = x, v
+        landed, put_back = hand_pso_generation(
+            X, V, Y, g, randoms[gen], w, (c1, c2), (lower, upper)
+        )
+        on_bound, reflected = on_bound + landed, reflected + put_back
         J = np.array([hand_cost(x) for x in X])
         better = yJ > J
         Y[better], yJ[better] = X[better], J[better]

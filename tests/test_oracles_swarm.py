@@ -34,6 +34,7 @@ from rhc_toolbox.solvers.base import (
     SolveStatus,
 )
 from rhc_toolbox.solvers.swarm import Clock, CompiledFleet, CompiledSwarm, RepairTally, run_swarm
+from tests.helpers import hand_pso_generation
 from tests.test_oracles_internals import DT, PSO_OPTIONS, PSO_PARAMS, X0, hand_cost, settings
 
 B, S = DEPTH_BINS, STEP_BINS
@@ -161,24 +162,12 @@ def test_run_swarm_nan_cost_counts_as_infinite() -> None:
 
 def hand_moves(X: np.ndarray, g: int, randoms: np.ndarray, c1: float, c2: float) -> np.ndarray:
     """Eq. 13 by hand for a swarm whose personal bests never move (constant costs, so
-    y = x⁰ and the global best is particle ``g``'s start): w_l = 0.9 − 0.5·l/L_max,
-    |v| ≤ 0.5(upper − lower), a component landing outside the box put on the bound with
-    its velocity reversed and halved; exactly on the bound it is kept."""
+    y = x⁰ and the global best is particle ``g``'s start): w_l = 0.9 − 0.5·l/L_max, each
+    generation by :func:`tests.helpers.hand_pso_generation`."""
     L = randoms.shape[0]
     Y, X, V = X.copy(), X.copy(), np.zeros_like(X)
-    vmax = 0.5 * (UPPER - LOWER)
     for gen in range(L):
-        w = 0.9 - 0.5 * gen / L
-        for i in range(X.shape[0]):
-            for j in range(X.shape[1]):
-                v = w * V[i, j] + c1 * randoms[gen, 0, i, j] * (Y[i, j] - X[i, j])
-                v += c2 * randoms[gen, 1, i, j] * (Y[g, j] - X[i, j])
-                v = min(max(v, -vmax[j]), vmax[j])
-                x = X[i, j] + v
-                if x < LOWER[j] or x > UPPER[j]:
-                    X[i, j], V[i, j] = min(max(x, LOWER[j]), UPPER[j]), -0.5 * v
-                else:
-                    X[i, j], V[i, j] = x, v
+        hand_pso_generation(X, V, Y, g, randoms[gen], 0.9 - 0.5 * gen / L, (c1, c2), (LOWER, UPPER))
     return X
 
 
