@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import re
 import shutil
 import subprocess
@@ -391,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"mutation group {group.name}: {', '.join(group.modules)}", flush=True)
             command = [sys.executable, "-m", "mutmut", "run"]
             command += ["--max-children", str(args.max_children)]
-            done = subprocess.run(command, cwd=folder, check=False, env=dict(os.environ))
+            done = subprocess.run(command, cwd=folder, check=False)
             if done.returncode not in (0, 1):
                 return done.returncode
     found: dict[str, str] = {}

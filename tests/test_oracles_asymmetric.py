@@ -27,10 +27,9 @@ from rhc_toolbox.stability.gains import (
 )
 from rhc_toolbox.world import model
 from rhc_toolbox.world.currents import GaussMarkovCurrent
-from tests.helpers import asymmetric_settings
+from tests.helpers import ASYMMETRIC, asymmetric_settings
 
-Q = (0.3, 0.2, 0.05)
-R = (0.04, 0.07)
+Q, R = ASYMMETRIC.Q, ASYMMETRIC.R
 GAMMA = 1.7
 K_X, K_PSI = 0.2, 0.35
 DT = 0.5
@@ -42,8 +41,6 @@ def settings(horizon: int) -> ProblemSettings:
         horizon=horizon,
         dt=DT,
         gamma=GAMMA,
-        Q=Q,
-        R=R,
         u_max=U_MAX,
         omega_max=OMEGA_MAX,
         K_x=K_X,

@@ -31,10 +31,9 @@ from rhc_toolbox.control.problem import (
     RHCProblem,
     map_particles,
 )
-from tests.helpers import asymmetric_settings
+from tests.helpers import ASYMMETRIC, asymmetric_settings
 
-Q = (0.3, 0.2, 0.05)
-R = (0.04, 0.07)
+Q, R = ASYMMETRIC.Q, ASYMMETRIC.R
 GAMMA = 1.6
 DT = 0.3
 PENALTY = 40.0
@@ -72,13 +71,20 @@ def settings(horizon: int, n_others: int, **changes: object) -> ProblemSettings:
         horizon=horizon,
         dt=DT,
         gamma=GAMMA,
-        Q=Q,
-        R=R,
         collision_penalty=PENALTY,
         d_safe=D_SAFE,
         n_others=n_others,
         **changes,
     )
+
+
+def tracking_cost(errors: list[np.ndarray], inputs: list[np.ndarray]) -> float:
+    """Eq. 10 without the collision term, by hand: (γ/2)|e_M|² + δt Σ_m (e_mᵀ Q e_m +
+    ũ_mᵀ R ũ_m) over the M = len(inputs) steps."""
+    M = len(inputs)
+    running = sum(errors[m] @ np.diag(Q) @ errors[m] + inputs[m] @ np.diag(R) @ inputs[m]
+                  for m in range(M))  # fmt: skip
+    return float(0.5 * GAMMA * errors[M] @ errors[M] + DT * running)
 
 
 # a plan for up to M = 3: headings near 2.2 rad (second quadrant), turning inputs
@@ -111,10 +117,7 @@ def hand_plan(M: int, n_o: int, close: set[tuple[int, int]]):
         for m in range(M + 1):
             near = m == 0 or (i, m) in close
             others[i, m] = etas[m][:2] + (NEAR if near else FAR + i)
-    running = sum(
-        errors[m] @ np.diag(Q) @ errors[m] + inputs[m] @ np.diag(R) @ inputs[m] for m in range(M)
-    )
-    tracking = 0.5 * GAMMA * errors[M] @ errors[M] + DT * running
+    tracking = tracking_cost(errors, inputs)
     h = [float(any((i, m) in close for i in range(n_o))) for m in range(1, M + 1)]
     margins = [
         float(np.sum((etas[m][:2] - others[i, m]) ** 2) - D_SAFE**2)
@@ -198,10 +201,7 @@ def test_free_pose_functions_by_hand(M: int) -> None:
         input_error(U[m], W[m], poses[m][2], errors[m][2], U_D[m], OMEGA_D[m], CURRENT)
         for m in range(M)
     ]
-    running = sum(
-        errors[m] @ np.diag(Q) @ errors[m] + inputs[m] @ np.diag(R) @ inputs[m] for m in range(M)
-    )
-    want = 0.5 * GAMMA * errors[M] @ errors[M] + DT * running
+    want = tracking_cost(errors, inputs)
     p = problem.pack(params)
     f = problem.poses
     assert float(f.tracking_cost(X, z, p)) == pytest.approx(want, abs=1e-12)
@@ -413,10 +413,7 @@ def test_forecast_rollout_currents_and_cost_by_hand(M: int) -> None:
         for m in range(M)
     ]
     np.testing.assert_allclose(np.asarray(problem.input_errors(z, p)).T, inputs, **exact)
-    running = sum(
-        errors[m] @ np.diag(Q) @ errors[m] + inputs[m] @ np.diag(R) @ inputs[m] for m in range(M)
-    )
-    want = 0.5 * GAMMA * errors[M] @ errors[M] + DT * running
+    want = tracking_cost(errors, inputs)
     assert problem.evaluate_cost(z, p) == pytest.approx(want, abs=1e-12)
     now = problem.current_now(params)
     assert now.dtype == np.float64
