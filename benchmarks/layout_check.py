@@ -7,12 +7,17 @@ run's ``summary.json`` content (timings left out) and a SHA-256 of each recorded
 to ``FILE`` (JSON). ``python benchmarks/layout_check.py compare FILE`` makes the same
 runs again and exits 1 naming every run and entry that differs.
 
-Record before the change, compare after it. ``benchmarks/data/layout_issue19.json`` was
-recorded with the code before the move into subpackages (commit 78b779d, casadi 3.8.2,
-numpy 2.4.6, compiled swarms); a full pass takes about 3.5 minutes on the project's
-2-core machine (the 16-vehicle IPOPT run alone about 70 s). It is a person's tool for
-restructurings, not a test: the golden tests (``tests/test_golden.py``) guard the
-short runs in CI.
+Record before the change, compare after it, on one machine: the file holds the float
+signature of the machine that recorded it
+(:func:`rhc_toolbox.control.machine.float_signature`), and ``compare`` refuses (exit
+code 2, the differing fields named) a file recorded on a machine of another signature,
+or one without a signature, since the swarm runs differ there in their last bits and
+then by metres (issue 32). ``benchmarks/data/layout_issue19.json`` was recorded with the
+code before the move into subpackages (commit 78b779d, casadi 3.8.2, numpy 2.4.6,
+compiled swarms) on the Intel machine, without a signature; a full pass takes about 3.5
+minutes on the project's 2-core machine (the 16-vehicle IPOPT run alone about 70 s). It
+is a person's tool for restructurings, not a test: the golden tests
+(``tests/test_golden.py``) guard the short runs in CI.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import numpy as np
 
 from rhc_toolbox import load_scenario, simulate
 from rhc_toolbox.config import registry
+from rhc_toolbox.control.machine import float_signature, signature_differences
 from rhc_toolbox.errors import StabilityWarning
 from rhc_toolbox.scenarios import bundled
 
@@ -95,16 +101,36 @@ def _one_sided(before: dict[str, Any], after: dict[str, Any]) -> list[tuple[str,
     ]
 
 
+def machine_mismatch(record: dict[str, Any], here: dict[str, Any]) -> list[str]:
+    """Why ``record`` cannot be compared bit for bit here: the signature fields that
+    differ, or that it has none (a record of the format before issue 32); empty when
+    it was made on a machine of this signature."""
+    if "signature" not in record:
+        return ["the record has no float signature (recorded before issue 32)"]
+    return signature_differences(record["signature"], here)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("action", choices=("record", "compare"))
     parser.add_argument("file", type=Path)
     args = parser.parse_args(argv)
     if args.action == "record":
-        args.file.write_text(json.dumps(run_all(), indent=1, sort_keys=True) + "\n")
+        record = {"signature": float_signature(), "runs": run_all()}
+        args.file.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
         print(f"wrote {args.file}")
         return 0
-    before = json.loads(args.file.read_text())
+    record = json.loads(args.file.read_text())
+    mismatch = machine_mismatch(record, float_signature())
+    if mismatch:
+        print(
+            f"layout_check: {args.file} was recorded on a machine of another float signature "
+            f"({'; '.join(mismatch[:3])}{'; …' if len(mismatch) > 3 else ''}): bit-for-bit "
+            "does not apply here; record it again on this machine before the change",
+            file=sys.stderr,
+        )
+        return 2
+    before = record["runs"]
     lines = differences(before, run_all())
     for line in lines:
         print(line)

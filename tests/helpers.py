@@ -94,13 +94,23 @@ def straight_params(problem: RHCProblem, others_far: bool = True) -> ProblemPara
     )
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    """``python -m rhc_toolbox.cli ARGS`` in a subprocess, output captured."""
+HANG_GUARD_S = 300.0
+"""A command that has not ended after this long (s) hangs: a guard far above any slowdown
+under load, never a speed check (no test asserts a wall time)."""
+
+
+def run_cli(*args: str, timeout: float | None = None) -> subprocess.CompletedProcess[str]:
+    """``python -m rhc_toolbox.cli ARGS`` in a subprocess, output captured.
+
+    ``timeout`` (s) is a hang guard only (:class:`subprocess.TimeoutExpired` when the
+    command has not ended by then), never a measure of speed: no test asserts a wall time.
+    """
     return subprocess.run(
         [sys.executable, "-m", "rhc_toolbox.cli", *args],
         capture_output=True,
         text=True,
         check=False,
+        timeout=timeout,
     )
 
 

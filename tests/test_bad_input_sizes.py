@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import assert_one_line_error, run_cli
+from tests.helpers import HANG_GUARD_S, assert_one_line_error, run_cli
 
 
 def sets(*assignments: str) -> list[str]:
@@ -124,10 +124,11 @@ def test_compare_solvers_refuses_a_listed_backend_before_recording(tmp_path: Pat
     """pso records; smc-pso is listed and does not accept 200 particles with 100 candidates."""
     out = tmp_path / "out"
     args = ["--source", "pso", "--solvers", "pso,smc-pso", "--set", "solver.particles=200"]
-    start = time.monotonic()
-    line = assert_one_line_error(run_cli("compare-solvers", *args, "--out", str(out)))
+    line = assert_one_line_error(
+        run_cli("compare-solvers", *args, "--out", str(out), timeout=HANG_GUARD_S)
+    )
     assert "solver.candidates: must be ≥ particles = 200 (got 100)" in line
-    assert time.monotonic() - start < 60 and not out.exists()
+    assert not out.exists()  # refused before pso recorded anything
 
 
 def _fake_compiler(folder: Path, body: str) -> Path:

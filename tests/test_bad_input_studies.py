@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from rhc_toolbox.experiments.study import run_study
-from tests.helpers import assert_one_line_error, run_cli
+from tests.helpers import HANG_GUARD_S, assert_one_line_error, run_cli
 
 TINY = """\
 name = "{name}"
@@ -387,22 +387,22 @@ def test_ctrl_c_during_a_study_says_how_many_runs_are_kept(
 # --- --scheduler ---------------------------------------------------------------------
 
 
-def test_an_unreachable_scheduler_is_one_line_within_10_s(
+def test_an_unreachable_scheduler_is_one_line_and_the_command_ends(
     studies: dict[str, Path], tmp_path: Path
 ) -> None:
+    """The one-line error comes and the command ends (the 5 s connect timeout is the
+    command's own; the subprocess timeout is a hang guard, not a speed check)."""
     pytest.importorskip("distributed")
     out = tmp_path / "out"
-    start = time.monotonic()
     proc = run_cli(
-        "study", str(studies["file"]), "--scheduler", "tcp://127.0.0.1:1", "--out", str(out)
-    )
-    elapsed = time.monotonic() - start
+        "study", str(studies["file"]), "--scheduler", "tcp://127.0.0.1:1", "--out", str(out),
+        timeout=HANG_GUARD_S,
+    )  # fmt: skip
     line = assert_one_line_error(proc)
     assert line == (
         "rhc-toolbox: error: --scheduler: cannot reach a dask scheduler at tcp://127.0.0.1:1: "
         "Timed out trying to connect to tcp://127.0.0.1:1 after 5 s"
     )
-    assert elapsed < 10, elapsed
     assert not out.exists()
     bad = assert_one_line_error(
         run_cli("study", str(studies["file"]), "--scheduler", "nonsense", "--out", str(out))

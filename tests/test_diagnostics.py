@@ -11,14 +11,13 @@ import numpy as np
 import pytest
 
 from rhc_toolbox import load_scenario, simulate
-from rhc_toolbox.control.codegen import find_compiler
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.sim.fleet import initial_snapshot
 from rhc_toolbox.sim.result import SimulationResult, generations_to_converge
 from rhc_toolbox.solvers import SolveDiagnostics, make
 from rhc_toolbox.solvers.base import FleetJob, plan_clearance, solve_fleet
 from tests.helpers import run_cli
-from tests.test_golden import ENTRIES, FIELDS, GOLDEN
+from tests.test_golden import ENTRIES, FIELDS
 
 SWARMS = ("pso", "rhpso", "smc-pso")
 
@@ -137,16 +136,17 @@ def test_cli_flag_writes_the_diagnostics(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("entry", [e for e in ENTRIES if not e.corner], ids=lambda e: e.key)
-def test_golden_runs_with_diagnostics_are_the_recorded_ones_bit_for_bit(entry) -> None:  # type: ignore[no-untyped-def]
-    if find_compiler() is None and entry.solver != "ipopt":
-        pytest.skip("the golden swarm entries were recorded with compiled C")
-    with np.load(GOLDEN) as golden:
-        want = {field: golden[f"{entry.key}_{field}"] for field in FIELDS}
+def test_golden_runs_with_diagnostics_are_the_runs_without_bit_for_bit(entry) -> None:  # type: ignore[no-untyped-def]
+    """Recording diagnostics changes no bit of a golden run, on any machine: the run with
+    diagnostics against the same run without, both made here (tests/test_golden.py
+    compares the run without with the recordings)."""
     scenario = load_scenario("paper-square", duration=entry.duration)
+    plain = simulate(scenario, entry.solver, entry.estimator, seed=3)
     run = simulate(scenario, entry.solver, entry.estimator, seed=3, diagnostics=True)
-    for field, attribute in FIELDS.items():
-        np.testing.assert_array_equal(getattr(run, attribute), want[field])
+    for attribute in FIELDS.values():
+        np.testing.assert_array_equal(getattr(run, attribute), getattr(plain, attribute))
     assert (run.close_steps >= 0).all()
+    assert run.diagnostics and not plain.diagnostics
 
 
 def test_compare_solvers_draws_every_backends_convergence(tmp_path: Path) -> None:

@@ -1,23 +1,33 @@
-"""The golden runs: short paper-scenario runs of every backend (seed 3) in
-``tests/data/golden_paper_runs.npz``, recorded by ``tests/data/make_golden.py`` (its
-docstring says when each entry was recorded, and with what).
+"""The golden runs: short paper-scenario runs of every backend (seed 3), one recording
+per machine signature in ``tests/data/golden/<signature id>.npz``, recorded by
+``tests/data/make_golden.py`` (its docstring says when each entry was recorded, and with
+what).
 
-Every entry is reproduced bit for bit (states, inputs and true current): the field seam,
-the batched desired motion, the fleet-batched solves and the pruning must leave them so.
-Besides equality, the tests assert what the recorded runs show, computed from the
-recorded arrays with numpy written here (not the toolbox's metrics): every solve ok and
-no fallback, no pairwise distance below 2ρ = 1 m and the closest approach of each run,
-e(t) of Eq. 29 falling from 2.56 at t = 0 (the initial poses are far from the formation)
-below 0.16 from 5 s on, jumping at the first corner (40 s) and back below 0.16 within
-6 s (the 50 s ``_corner`` entries), inputs within Eq. 12 and the true current within
-its band.
+What "bit for bit" promises, and where (issue 32). A run is reproduced bit for bit
+(states, inputs and true current) on a machine whose float signature
+(:func:`rhc_toolbox.control.machine.float_signature`: numpy's SIMD loops of the
+transcendental functions, CPU features, C library, BLAS kernels, compiler and flags,
+versions) equals the one its recording was made on: there the field seam, the batched
+desired motion, the fleet-batched solves and the pruning must leave every bit as it was.
+On another machine the last bits differ (numpy's AVX-512 ``sin``/``cos``/``arctan2``
+round differently from the C library that an AVX2 machine runs), and the swarm runs
+amplify one ulp into metres within seconds (measured: rhpso's 50 s run ends 6.6 m
+away, every assertion below still holding), so there:
 
-The file's ``meta`` records the casadi and numpy versions and whether the swarm backends
-ran compiled C. Where they did and no C compiler exists here, their entries skip:
-interpreted CasADi differs in the last bits, and a PSO run diverges from there (ipopt
-runs on the CasADi virtual machine either way and is checked everywhere). A failed
-equality names both versions when the installed casadi or numpy major.minor differs
-from the recorded one.
+- the runs that do not amplify rounding (ipopt) agree with *every* recording, made on
+  any machine, within :data:`PORTABLE_ATOL` (measured: 2.6e-13 between the Intel and the
+  AMD recordings);
+- every run is checked by what does not depend on rounding, computed from this
+  machine's run with numpy written here (not the toolbox's metrics): every solve ok and
+  no fallback, no pairwise distance below 2ρ = 1 m, e(t) of Eq. 29 falling from 2.56 at
+  t = 0 (the initial poses are far from the formation) below 0.16 from 5 s on, jumping
+  at the first corner (40 s) and back below 0.16 within 6 s (the 50 s ``_corner``
+  entries), inputs within Eq. 12 and the true current within its band.
+
+The file's ``meta`` records the casadi and numpy versions, whether the swarm backends ran
+compiled C, and the signature. Where the swarms were recorded compiled and no C compiler
+exists here, their entries skip: interpreted CasADi differs in the last bits. A failed
+equality names the signature fields that differ.
 
 Golden runs stay, but never alone: they fail on any change, right or wrong, so every
 behaviour they cover is also pinned by a test with its own oracle (tests/test_oracles_*.py:
@@ -44,13 +54,19 @@ import pytest
 
 from rhc_toolbox import load_scenario, simulate
 from rhc_toolbox.control.codegen import find_compiler
+from rhc_toolbox.control.machine import float_signature, signature_differences
 from rhc_toolbox.sim.result import SimulationResult
 from rhc_toolbox.solvers import SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
 
-GOLDEN = Path(__file__).parent / "data" / "golden_paper_runs.npz"
+GOLDEN_DIR = Path(__file__).parent / "data" / "golden"
+RECORDINGS = sorted(GOLDEN_DIR.glob("*.npz"))
 FIELDS = {"states": "states", "inputs": "inputs", "current": "current_true"}
+PORTABLE_ATOL = 1e-9
+"""How far a portable run (one that does not amplify rounding) may lie from a recording
+made on any machine: measured 2.6e-13 at most (ipopt, 50 s, Intel AVX-512 against AMD
+AVX2), four orders below; a planted change of 1e-6 in a current moves it by 1e-6."""
 
 # The paper scenario (DESIGN.md §4), written out here rather than read from the toolbox.
 DT = 0.2  # δt (s)
@@ -95,7 +111,12 @@ class Entry:
     min_distance
         The run's closest approach (m): the minimum over every recorded sample and all
         six vehicle pairs of the distance between recorded positions, computed by
-        :func:`pairwise_distances` from the file and rounded to 4 decimals.
+        :func:`pairwise_distances` and rounded to 4 decimals; asserted on any machine
+        for a portable entry, and on the one whose recording matches for the others.
+    portable
+        Whether the run leaves the last bits of rounding where they are (a gradient
+        solver converging to its tolerance) rather than amplifying them (a swarm's
+        ranking, a repair that feeds a heading's last bit into an input).
     """
 
     solver: str
@@ -103,6 +124,11 @@ class Entry:
     duration: float
     min_distance: float
     corner: bool = False
+
+    @property
+    def portable(self) -> bool:
+        """ipopt's runs do not amplify rounding; the swarms' do."""
+        return self.solver == "ipopt"
 
     @property
     def key(self) -> str:
@@ -119,24 +145,57 @@ ENTRIES = [
     Entry("smc-pso", "kalman", 20.0, min_distance=3.9946),  # at t = 0.4 s
     Entry("ipopt", "truth", 8.0, min_distance=3.9940),  # at t = 0.4 s
     # 50 s, past the first corner (recorded before the move into subpackages); the
-    # closest approaches are in the corner's turn, as measured
+    # closest approaches are in the corner's turn, as measured; rhpso's depends on the
+    # machine (3.3034 on the Intel recording, 3.8437 on the AMD one: the run diverges)
     Entry("pso", "truth", 50.0, min_distance=3.1246, corner=True),
-    Entry("rhpso", "truth", 50.0, min_distance=3.3034, corner=True),
+    Entry("rhpso", "truth", 50.0, min_distance=3.8437, corner=True),
     Entry("smc-pso", "truth", 50.0, min_distance=3.7918, corner=True),
     Entry("ipopt", "truth", 50.0, min_distance=3.7811, corner=True),
 ]
 
 
 CORNER_ENTRIES = [e for e in ENTRIES if e.corner]
+PORTABLE_ENTRIES = [e for e in ENTRIES if e.portable]
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One golden file: its name, every array by key and its meta (parsed)."""
+
+    name: str
+    arrays: dict[str, FloatArray]
+    meta: dict[str, Any]
+
+    @classmethod
+    def load(cls, path: Path) -> Recording:
+        with np.load(path) as golden:
+            arrays = {key: golden[key] for key in golden.files if key != "meta"}
+            meta = json.loads(str(golden["meta"]))
+        return cls(path.name, arrays, meta)
+
+    def differences(self) -> list[str]:
+        """The signature fields where this machine differs from the recording's."""
+        return signature_differences(self.meta["signature"], float_signature())
 
 
 @pytest.fixture(scope="module")
-def recorded() -> dict[str, Any]:
-    """Every array of the golden file by key, and its meta (parsed)."""
-    with np.load(GOLDEN) as golden:
-        out: dict[str, Any] = {key: golden[key] for key in golden.files if key != "meta"}
-        out["meta"] = json.loads(str(golden["meta"]))
-    return out
+def recordings() -> list[Recording]:
+    """Every golden file."""
+    return [Recording.load(path) for path in RECORDINGS]
+
+
+@pytest.fixture(scope="module")
+def matching(recordings: list[Recording]) -> Recording | None:
+    """The recording made on a machine of this machine's signature, if there is one."""
+    same = [r for r in recordings if not r.differences()]
+    assert len(same) <= 1, [r.name for r in same]
+    return same[0] if same else None
+
+
+@pytest.fixture(scope="module")
+def recorded(recordings: list[Recording], matching: Recording | None) -> Recording:
+    """This machine's recording, else the first one (for what holds on any machine)."""
+    return matching or recordings[0]
 
 
 @pytest.fixture(scope="module", params=ENTRIES, ids=[e.key for e in ENTRIES])
@@ -145,9 +204,9 @@ def entry(request: pytest.FixtureRequest) -> Entry:
 
 
 @pytest.fixture(scope="module")
-def run(entry: Entry, recorded: dict[str, Any]) -> SimulationResult:
+def run(entry: Entry, recorded: Recording) -> SimulationResult:
     """The entry's run made again (skipped where its recorded compiled C cannot be)."""
-    meta = recorded["meta"]
+    meta = recorded.meta
     if meta["compiled"] and entry.solver in meta["compiled_solvers"] and find_compiler() is None:
         pytest.skip(
             f"{entry.key} was recorded with compiled C and no C compiler is found here "
@@ -227,25 +286,40 @@ def sample_times(entry: Entry) -> FloatArray:
     return np.asarray(DT * np.arange(round(entry.duration / DT) + 1), dtype=float)
 
 
-def test_the_file_holds_the_entries_and_their_provenance(recorded: dict[str, Any]) -> None:
-    keys = {f"{e.key}_{field}" for e in ENTRIES for field in FIELDS}
-    assert set(recorded) == keys | {"meta"}
-    for e in ENTRIES:
-        steps = round(e.duration / DT)
-        assert recorded[f"{e.key}_states"].shape == (steps + 1, N_VEHICLES, 3)
-        assert recorded[f"{e.key}_inputs"].shape == (steps, N_VEHICLES, 2)
-        assert recorded[f"{e.key}_current"].shape == (steps + 1, N_VEHICLES, 2)
-    meta = recorded["meta"]
-    assert meta["casadi"] == "3.8.2" and major_minor(meta["numpy"]) == ("2", "4")
-    assert meta["compiled"] is True and meta["compiled_solvers"] == ["pso", "rhpso", "smc-pso"]
-
-
-def test_runs_are_the_recorded_ones_bit_for_bit(
-    entry: Entry, run: SimulationResult, recorded: dict[str, Any]
+def test_every_recording_holds_the_entries_and_their_provenance(
+    recordings: list[Recording],
 ) -> None:
-    note = version_note(recorded["meta"])
+    assert len(recordings) >= 2  # the Intel AVX-512 and the AMD AVX2 machines at least
+    keys = {f"{e.key}_{field}" for e in ENTRIES for field in FIELDS}
+    for recording in recordings:
+        assert set(recording.arrays) == keys, recording.name
+        for e in ENTRIES:
+            steps = round(e.duration / DT)
+            assert recording.arrays[f"{e.key}_states"].shape == (steps + 1, N_VEHICLES, 3)
+            assert recording.arrays[f"{e.key}_inputs"].shape == (steps, N_VEHICLES, 2)
+            assert recording.arrays[f"{e.key}_current"].shape == (steps + 1, N_VEHICLES, 2)
+        meta = recording.meta
+        assert meta["casadi"] == "3.8.2" and major_minor(meta["numpy"]) == ("2", "4")
+        assert meta["compiled"] is True
+        assert meta["compiled_solvers"] == ["pso", "rhpso", "smc-pso"]
+        signature = meta["signature"]
+        assert recording.name.startswith(f"{signature['machine']}-"), recording.name
+        assert {"numpy_dispatch", "cpu", "libc", "blas", "compiler"} <= set(signature)
+
+
+def test_runs_are_this_machines_recording_bit_for_bit(
+    entry: Entry, run: SimulationResult, matching: Recording | None, recordings: list[Recording]
+) -> None:
+    if matching is None:
+        nearest = min(recordings, key=lambda r: len(r.differences()))
+        pytest.skip(
+            f"no golden recording for this machine's float signature (nearest "
+            f"{nearest.name}: {'; '.join(nearest.differences()[:4])}): bit-for-bit does not "
+            "apply here; record one with python tests/data/make_golden.py --why ..."
+        )
+    note = version_note(matching.meta)
     for field, attribute in FIELDS.items():
-        got, want = getattr(run, attribute), recorded[f"{entry.key}_{field}"]
+        got, want = getattr(run, attribute), matching.arrays[f"{entry.key}_{field}"]
         assert got.shape == want.shape, f"{entry.key} {field}: shape {got.shape}{note}"
         differ = got != want
         assert not differ.any(), (
@@ -254,56 +328,82 @@ def test_runs_are_the_recorded_ones_bit_for_bit(
         )
 
 
+@pytest.mark.parametrize(
+    "entry", PORTABLE_ENTRIES, ids=[e.key for e in PORTABLE_ENTRIES], scope="module"
+)
+def test_portable_runs_agree_with_every_machines_recording(
+    entry: Entry, run: SimulationResult, recordings: list[Recording]
+) -> None:
+    """ipopt's runs, on this machine, against the recordings of every machine."""
+    for recording in recordings:
+        for field, attribute in FIELDS.items():
+            got, want = getattr(run, attribute), recording.arrays[f"{entry.key}_{field}"]
+            np.testing.assert_allclose(
+                got,
+                want,
+                rtol=0,
+                atol=PORTABLE_ATOL,
+                err_msg=f"{entry.key} {field} {recording.name}",
+            )
+
+
 def test_every_solve_was_ok_and_no_step_fell_back(run: SimulationResult) -> None:
     assert not run.fallbacks.any()
     assert all(SolveStatus(status).ok for status in run.statuses.ravel())
     assert set(run.statuses.ravel()) == {"success"}  # as measured: never merely acceptable
 
 
-def test_the_runs_eq29_errors_are_the_independent_ones(
-    entry: Entry, run: SimulationResult, recorded: dict[str, Any]
-) -> None:
+def test_the_runs_eq29_errors_are_the_independent_ones(entry: Entry, run: SimulationResult) -> None:
     time = sample_times(entry)
     assert np.allclose(run.time, time, rtol=0, atol=1e-9)
-    expected = formation_errors(recorded[f"{entry.key}_states"], time)
+    expected = formation_errors(run.states, time)
     np.testing.assert_allclose(run.errors, expected, rtol=0, atol=1e-12)
 
 
-def test_no_pair_comes_within_two_radii(entry: Entry, recorded: dict[str, Any]) -> None:
+def test_no_pair_comes_within_two_radii(
+    entry: Entry, run: SimulationResult, matching: Recording | None
+) -> None:
     assert 2 * load_scenario("paper-square").vehicles.radius == TWO_RHO
-    distances = pairwise_distances(recorded[f"{entry.key}_states"])
+    distances = pairwise_distances(run.states)
     assert distances.min() >= TWO_RHO
-    assert distances.min() == pytest.approx(entry.min_distance, abs=1e-4)
+    if entry.portable or matching is not None:
+        assert distances.min() == pytest.approx(entry.min_distance, abs=1e-4)
+
+
+def test_every_recording_keeps_two_radii(recordings: list[Recording]) -> None:
+    for recording in recordings:
+        for e in ENTRIES:
+            assert pairwise_distances(recording.arrays[f"{e.key}_states"]).min() >= TWO_RHO
 
 
 def test_the_formation_error_settles_after_the_initial_transient(
-    entry: Entry, recorded: dict[str, Any]
+    entry: Entry, run: SimulationResult
 ) -> None:
     time = sample_times(entry)
-    errors = formation_errors(recorded[f"{entry.key}_states"], time)
+    errors = formation_errors(run.states, time)
     assert errors[0] == pytest.approx(E_INITIAL, abs=1e-4)
     settled = (time >= SETTLED_FROM - 1e-9) & (time <= SETTLED_UNTIL + 1e-9)
     assert errors[settled].max() < E_SETTLED
 
 
-@pytest.mark.parametrize("entry", CORNER_ENTRIES, ids=[e.key for e in CORNER_ENTRIES])
+@pytest.mark.parametrize(
+    "entry", CORNER_ENTRIES, ids=[e.key for e in CORNER_ENTRIES], scope="module"
+)
 def test_the_formation_error_recovers_after_the_first_corner(
-    entry: Entry, recorded: dict[str, Any]
+    entry: Entry, run: SimulationResult
 ) -> None:
     time = sample_times(entry)
-    errors = formation_errors(recorded[f"{entry.key}_states"], time)
+    errors = formation_errors(run.states, time)
     at_corner = np.flatnonzero(np.isclose(time, FIRST_CORNER))[0]
     assert errors[at_corner] > E_CORNER > errors[at_corner - 1]
     assert errors[time >= RECOVERED_FROM - 1e-9].max() < E_SETTLED
 
 
-def test_inputs_and_true_current_stay_in_their_bounds(
-    entry: Entry, recorded: dict[str, Any]
-) -> None:
-    inputs = recorded[f"{entry.key}_inputs"]
+def test_inputs_and_true_current_stay_in_their_bounds(run: SimulationResult) -> None:
+    inputs = run.inputs
     assert inputs[..., 0].min() >= 0.0 and inputs[..., 0].max() <= U_MAX
     assert np.abs(inputs[..., 1]).max() <= OMEGA_MAX
-    current = recorded[f"{entry.key}_current"]
+    current = run.current_true
     speed = np.hypot(current[..., 0], current[..., 1])
     direction = np.degrees(np.arctan2(current[..., 1], current[..., 0]))
     tol = 1e-12
@@ -312,11 +412,13 @@ def test_inputs_and_true_current_stay_in_their_bounds(
     assert direction.max() <= DIRECTION_BAND_DEG[1] + tol
 
 
-def test_the_true_current_is_the_seeds_not_the_controllers(recorded: dict[str, Any]) -> None:
+def test_the_true_current_is_the_seeds_not_the_controllers(recordings: list[Recording]) -> None:
     """The current process draws from its own stream: the same in every entry of seed 3
-    (each shorter run's is the start of the longest's)."""
+    (each shorter run's is the start of the longest's), on every machine (it is drawn
+    and clipped with exact arithmetic only)."""
     longest = max(ENTRIES, key=lambda e: e.duration)
-    first = recorded[f"{longest.key}_current"]
-    for e in ENTRIES:
-        current = recorded[f"{e.key}_current"]
-        assert np.array_equal(current, first[: len(current)]), e.key
+    first = recordings[0].arrays[f"{longest.key}_current"]
+    for recording in recordings:
+        for e in ENTRIES:
+            current = recording.arrays[f"{e.key}_current"]
+            assert np.array_equal(current, first[: len(current)]), (recording.name, e.key)

@@ -42,3 +42,30 @@ def test_every_bundled_scenario_meets_every_backend() -> None:
         ("swarm16-gyre", "ipopt"),
     }
     assert ("paper-square", "smc-pso", "kalman") in cells
+
+
+def test_a_record_from_another_machine_or_without_a_signature_is_refused(
+    tmp_path: Path, capsys: Any
+) -> None:
+    """compare refuses, before any run, a record whose float signature is not this
+    machine's (issue 32): exit code 2 and the differing field named."""
+    import json
+
+    from rhc_toolbox.control.machine import float_signature
+
+    check = layout_check()
+    here = float_signature()
+    assert check.machine_mismatch({"signature": here, "runs": {}}, here) == []
+    other = {**here, "numpy_dispatch": {**here["numpy_dispatch"], "sin": "AVX-1024"}}
+    assert check.machine_mismatch({"signature": other}, here) == [
+        f"numpy_dispatch.sin: AVX-1024 recorded, {here['numpy_dispatch']['sin']} here"
+    ]
+    old = Path(__file__).parents[1] / "benchmarks" / "data" / "layout_issue19.json"
+    assert check.machine_mismatch(json.loads(old.read_text()), here) == [
+        "the record has no float signature (recorded before issue 32)"
+    ]
+    record = tmp_path / "record.json"
+    record.write_text(json.dumps({"signature": other, "runs": {}}))
+    assert check.main(["compare", str(record)]) == 2
+    err = capsys.readouterr().err
+    assert "another float signature (numpy_dispatch.sin: AVX-1024 recorded" in err

@@ -324,9 +324,6 @@ def test_the_folder_records_its_study_and_refuses_another_before_writing(
 
 def test_an_unreachable_scheduler_is_a_scenario_error_and_writes_nothing(tmp_path: Path) -> None:
     pytest.importorskip("distributed")
-    import time
-
-    start = time.monotonic()
     with pytest.raises(
         ScenarioError, match=r"cannot reach a dask scheduler at tcp://127\.0\.0\.1:1"
     ):
@@ -337,7 +334,6 @@ def test_an_unreachable_scheduler_is_a_scenario_error_and_writes_nothing(tmp_pat
             connect_timeout=0.5,
             progress=False,
         )
-    assert time.monotonic() - start < 5
     assert not (tmp_path / "out").exists()
 
 

@@ -1,5 +1,19 @@
 """Record short paper-scenario runs (seed 3) as reference for bit-for-bit checks.
 
+One file per machine signature (issue 32): ``tests/data/golden/<signature id>.npz``,
+where the signature (:func:`rhc_toolbox.control.machine.float_signature`) is what the
+last bits depend on besides the code: numpy's SIMD loops for the transcendental
+functions, the CPU features, the C library, the BLAS kernels, the compiler and its
+flags, the versions. Without ``--out`` a recording goes to this machine's file; the
+tests compare bit for bit with the file whose signature is this machine's, and every
+run that does not amplify rounding (ipopt) with every file within a stated tolerance.
+``x86_64-X86_V4-*.npz`` is the Intel Xeon (AVX-512) recording below, its signature
+written after the fact (issue 32: that machine was not at hand; its BLAS kernel is
+``unknown``, so it is never taken for this machine's); ``x86_64-X86_V3-*.npz`` was
+recorded on the 2-core AMD EPYC (AVX2, no AVX-512) with the code of issue 32.
+
+The history of the Intel recording:
+
 pso and ipopt entries are as they were at d315119; the smc-pso entries were
 re-recorded when the SMC initialisation moved into the compiled driver (issue 14: new
 random streams), and the rhpso entries when the compiled swarms began to rank
@@ -34,7 +48,7 @@ nothing run, nothing written). Before overwriting, it prints per entry whether i
 arrays are new, removed, unchanged, or changed and by how much (the largest absolute
 difference and how many elements differ) against the old file, and it appends the reason,
 the date and the changed entries to the ``history`` list of the file's meta. ``--out
-PATH`` writes (and compares against) another file than tests/data/golden_paper_runs.npz.
+PATH`` writes (and compares against) another file than this machine's.
 Example: ``python tests/data/make_golden.py smc-pso --why "issue 14: Alg. 2 in C, new
 random stream"``.
 """
@@ -53,20 +67,28 @@ import numpy.typing as npt
 
 from rhc_toolbox import load_scenario
 from rhc_toolbox import solvers as backends
+from rhc_toolbox.control.machine import float_signature, signature_id
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.sim.loop import simulate
 
 RUNS = [("pso", 20.0), ("rhpso", 20.0), ("smc-pso", 20.0), ("ipopt", 8.0)]
 CORNER_RUNS = [("pso", 50.0), ("rhpso", 50.0), ("smc-pso", 50.0), ("ipopt", 50.0)]
 """Runs past the first corner (40 s), truth estimator, keys ``<solver>_truth_corner``."""
-PATH = Path("tests/data/golden_paper_runs.npz")
+GOLDEN_DIR = Path("tests/data/golden")
+"""The recordings, one ``<signature id>.npz`` per machine signature."""
 META = "meta"
-PROVENANCE = ("casadi", "numpy", "compiled", "compiled_solvers")
+PROVENANCE = ("casadi", "numpy", "compiled", "compiled_solvers", "signature")
 """The meta keys that describe the environment (the rest is the file's history)."""
 
 
+def machine_path() -> Path:
+    """This machine's recording: ``tests/data/golden/<signature id>.npz``."""
+    return GOLDEN_DIR / f"{signature_id(float_signature())}.npz"
+
+
 def provenance() -> dict[str, object]:
-    """casadi and numpy versions and which of the recorded solvers run compiled C here."""
+    """casadi and numpy versions, which of the recorded solvers run compiled C here, and
+    this machine's float signature."""
     problem = RHCProblem.from_scenario(load_scenario("paper-square"))
     compiled = [
         name for name, _ in RUNS if getattr(backends.make(name, problem), "compiled", False)
@@ -76,6 +98,7 @@ def provenance() -> dict[str, object]:
         "numpy": np.__version__,
         "compiled": bool(compiled),
         "compiled_solvers": compiled,
+        "signature": float_signature(),
     }
 
 
@@ -94,10 +117,11 @@ def recorded_meta(path: Path) -> dict[str, object] | None:
 def save(path: Path, arrays: dict[str, npt.NDArray[np.float64]], meta: dict[str, object]) -> None:
     """Write the arrays and the meta (a JSON string) to ``path``."""
     payload: dict[str, Any] = {**arrays, META: np.array(json.dumps(meta, sort_keys=True))}
+    path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **payload)
 
 
-def record(only: set[str], path: Path = PATH) -> dict[str, npt.NDArray[np.float64]]:
+def record(only: set[str], path: Path) -> dict[str, npt.NDArray[np.float64]]:
     """The arrays of every entry, re-recording the runs of the ``only`` solvers (all if
     empty) and keeping the others from the existing file ``path``."""
     out = load(path) if only else {}
@@ -186,11 +210,16 @@ def main() -> None:
         default=None,
         help="the reason for re-recording (required: recorded in the file's meta history)",
     )
-    parser.add_argument("--out", type=Path, default=PATH, help=f"the file (default {PATH})")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="the file (default: this machine's, in tests/data/golden)",
+    )
     args = parser.parse_args()
     if args.why is None or not args.why.strip():
         parser.error('say why the golden runs change: --why "<reason>" (nothing was recorded)')
-    why, path = args.why.strip(), args.out
+    why, path = args.why.strip(), args.out or machine_path()
     unknown = set(args.solvers) - {name for name, _ in RUNS}
     if unknown:
         parser.error(f"unknown solvers: {', '.join(sorted(unknown))}")
