@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import importlib
 import json
 import os
 import platform
@@ -83,13 +84,18 @@ FEATURES = ("FMA3", "AVX2", "AVX512F", "AVX512_SKX")
 """CPU features that select glibc's and OpenBLAS's variants (reported by numpy)."""
 
 
+def _umath_attribute(name: str) -> Any:
+    """An attribute of numpy's private ``_multiarray_umath`` (None where it has none)."""
+    try:
+        return getattr(importlib.import_module("numpy._core._multiarray_umath"), name, None)
+    except ImportError:  # numpy < 2: the version says it all
+        return None
+
+
 def _numpy_dispatch() -> dict[str, str]:
     """The loop numpy runs here for each float64 function of :data:`TRANSCENDENTAL`."""
-    try:
-        from numpy._core import _multiarray_umath as umath
-
-        info: dict[str, dict[str, dict[str, str]]] = umath.__cpu_targets_info__
-    except (ImportError, AttributeError):  # an older numpy: the version says it all
+    info: dict[str, dict[str, dict[str, str]]] | None = _umath_attribute("__cpu_targets_info__")
+    if info is None:
         return {}
     out: dict[str, str] = {}
     for name in TRANSCENDENTAL:
@@ -101,11 +107,8 @@ def _numpy_dispatch() -> dict[str, str]:
 
 
 def _cpu_features() -> dict[str, bool]:
-    try:
-        from numpy._core import _multiarray_umath as umath
-
-        features: dict[str, bool] = umath.__cpu_features__
-    except (ImportError, AttributeError):
+    features: dict[str, bool] | None = _umath_attribute("__cpu_features__")
+    if features is None:
         return {}
     return {name: bool(features.get(name, False)) for name in FEATURES}
 
