@@ -164,8 +164,8 @@ def test_a_long_compile_is_announced_once_on_a_cache_miss(tmp_path: Path) -> Non
         "rhc-toolbox: compiling the smc-pso solver (horizon 50, 3 other vehicles, 4 particles) "
         "(first use of this problem size, about "
     )
-    seconds = float(notice.rsplit("about ", 1)[1].removesuffix(" s)"))
-    assert 10 < seconds < 60
+    estimate = float(notice.rsplit("about ", 1)[1].removesuffix(" s)"))  # from the size
+    assert 10 < estimate < 60
     assert warning.startswith("rhc-toolbox: warning: compiling rhc_smc_pso failed")
 
 

@@ -21,8 +21,12 @@ from rhc_toolbox.experiments.mechanism import (
     PENALTY_METHODS,
     TAIL_S,
     CellAudit,
+    RunAudit,
     audit_run,
+    chance_of_a_plan_on_d_safe,
     find,
+    findings,
+    paired_contrast,
     penalty_sweep,
     sweep,
     switch_time,
@@ -36,6 +40,7 @@ from rhc_toolbox.experiments.study import (
     run_study,
 )
 from rhc_toolbox.experiments.studyfile import read_study, study_from_dict
+from rhc_toolbox.solvers.base import DEPTH_BINS
 from tests.test_study import TINY
 
 
@@ -181,3 +186,64 @@ def test_the_report_picks_each_part_s_cells_by_their_labels() -> None:
         penalties = penalty_sweep(audits, method)
         assert list(penalties) == [50.0, 250.0, 1250.0]
         assert penalties[50.0] is found[method]
+
+
+def hand_run(n_co: int, on_d_safe: int = 0, plans: int = 200) -> RunAudit:
+    """A run audit with only the counts the contrasts read."""
+    return RunAudit(
+        n_co=n_co, plans=plans, on_d_safe=on_d_safe, close=0, repaired=0, initial={},
+        events=(), repaired_du0=np.zeros(0), repaired_domega0=np.zeros(0),
+        attempted_by_depth=np.zeros(DEPTH_BINS, dtype=np.int64),
+        applied_by_depth=np.zeros(DEPTH_BINS, dtype=np.int64), errors=np.zeros(1),
+    )  # fmt: skip
+
+
+def hand_cell(cell: Any, colliding: list[bool]) -> CellAudit:
+    return CellAudit(CellRuns(cell, 0, (), (), ()), tuple(hand_run(int(c)) for c in colliding))
+
+
+def test_the_chance_of_a_plan_on_d_safe_in_a_look_back() -> None:
+    """The referee's arithmetic (issue 33): 6 % of plans on d_safe and 80 plans in the
+    look-back hold one with probability 1 − 0.94⁸⁰ ≈ 99.3 %."""
+    assert chance_of_a_plan_on_d_safe(0.06, 80) == pytest.approx(1 - 0.94**80)
+    assert chance_of_a_plan_on_d_safe(0.0, 100) == 0.0
+    assert chance_of_a_plan_on_d_safe(1.0, 1) == 1.0
+    assert math.isnan(chance_of_a_plan_on_d_safe(math.nan, 10))
+
+
+def test_paired_contrasts_count_the_discordant_seeds() -> None:
+    cells = read_study("mechanism").cells()
+    a = hand_cell(cells[0], [True] * 10 + [False] * 2)
+    b = hand_cell(cells[1], [False] * 12)
+    c = paired_contrast(a, b)
+    assert (c.only_a, c.only_b) == (10, 0)
+    assert c.p_value == pytest.approx(2 * 0.5**10)
+    assert c.differs and c.direction == 1
+    # unequal lengths: only the paired seeds count
+    shorter = hand_cell(cells[1], [False] * 5)
+    assert paired_contrast(a, shorter).a.n == 5
+
+
+def test_findings_judge_contrasts_by_their_tests_and_never_refute_on_no_difference() -> None:
+    """smc-pso's cells collide in 10 of 12 paired seeds, every other cell in none: the
+    penalty claim (smc-pso above rhpso and pso (shared) at every penalty, 6 contrasts,
+    Holm) is reproduced; the σ sweep, whose widest cell collides as often as the
+    narrowest, is not shown (never refuted); the conventional PSO's "most runs", at 0 of
+    12, is contradicted by its interval."""
+    cells = read_study("mechanism").cells()
+    empty = [CellAudit(CellRuns(c, 0, (), (), ()), ()) for c in cells]
+    smc_pso_cells = {
+        id(a.cell.cell) for P in (50.0, 250.0, 1250.0) for a in [penalty_sweep(empty, "smc-pso")[P]]
+    } | {id(a.cell.cell) for a in sweep(empty, "solver.kernel_sigma", AUDIT["smc-pso"]).values()}
+    collides = [True] * 10 + [False] * 2
+    audits = [hand_cell(c, collides if id(c) in smc_pso_cells else [False] * 12) for c in cells]
+    text = "\n".join(findings(audits))
+    penalty = next(line for line in text.splitlines() if line.startswith("2. "))
+    assert "— **reproduced**" in penalty and "Holm-adjusted over the 6 contrasts" in penalty
+    assert penalty.count("differs (10/12 vs 0/12; 10 seeds in the first only") == 6
+    sigma = next(line for line in text.splitlines() if "narrowness is what collides" in line)
+    assert "— **not shown**" in sigma
+    assert "no difference detected with 12 paired seeds (10/12 vs 10/12" in sigma
+    tracking = next(line for line in text.splitlines() if line.startswith("5. "))
+    assert "— **contradicted**" in tracking and "0/12 (0 %, 95 % CI 0–26 %)" in tracking
+    assert "**refuted**" not in penalty + sigma + tracking

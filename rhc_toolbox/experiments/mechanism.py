@@ -37,6 +37,15 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.experiments.runs import CellRuns, StudyResult, Traces
+from rhc_toolbox.experiments.stats import (
+    ALPHA,
+    PairedRateContrast,
+    Rate,
+    compare_paired,
+    compare_paired_rates,
+    holm,
+    minimum_detectable,
+)
 from rhc_toolbox.experiments.study_report import QUICK
 from rhc_toolbox.experiments.tables import format_value
 from rhc_toolbox.files import atomic_write
@@ -472,7 +481,80 @@ def identical_runs(a: CellAudit, b: CellAudit) -> tuple[int, int]:
 
 
 def _verdict(holds: bool) -> str:
+    """The verdict on a universal claim checked against every case (one counterexample
+    refutes it); a comparison of cells is judged by :func:`_judged` instead."""
     return "**reproduced**" if holds else "**refuted**"
+
+
+def colliding(a: CellAudit) -> list[bool]:
+    """Whether each run of the cell collides (N_co > 0), in run-index (seed) order."""
+    return [r.n_co > 0 for r in a.runs]
+
+
+def paired_contrast(a: CellAudit, b: CellAudit) -> PairedRateContrast:
+    """Colliding runs of two cells on their paired seeds (McNemar's exact test)."""
+    n = min(len(a.runs), len(b.runs))
+    return compare_paired_rates(colliding(a)[:n], colliding(b)[:n])
+
+
+def holm_adjusted(contrasts: Sequence[PairedRateContrast]) -> list[PairedRateContrast]:
+    """The contrasts judged by their Holm-adjusted p-values (a report's several claims)."""
+    return [
+        c.adjusted(p) for c, p in zip(contrasts, holm([c.p_value for c in contrasts]), strict=True)
+    ]
+
+
+def _judged(contrasts: Sequence[PairedRateContrast], expected: int = 1) -> str:
+    """The verdict on "the first cell collides more" (``expected`` = 1) over contrasts:
+    reproduced when every one differs in that direction, contradicted when any differs
+    in the other, and otherwise not shown: a non-significant contrast never refutes."""
+    if all(c.differs and c.direction == expected for c in contrasts):
+        return "**reproduced**"
+    if any(c.differs and c.direction == -expected for c in contrasts):
+        return "**contradicted**"
+    return "**not shown**"
+
+
+def _rate_verdict(rate: Rate, above: float) -> str:
+    """The verdict on "the rate exceeds ``above``" by its exact 95 % interval."""
+    low, high = rate.interval()
+    if low > above:
+        return "**reproduced**"
+    if high < above:
+        return "**contradicted**"
+    return "**not shown**"
+
+
+def run_shares(a: CellAudit) -> list[float]:
+    """Each run's share of its switch-window plans on d_safe (0 for a run with none)."""
+    return [r.on_d_safe / r.plans if r.plans else 0.0 for r in a.runs]
+
+
+def _share_verdict(smc: CellAudit, others: Sequence[CellAudit]) -> str:
+    """ "smc-pso's plans lie on d_safe far more often": the pooled ratio ≥ 4 and the
+    per-run shares higher by Wilcoxon's signed-rank test (paired seeds, Holm)."""
+    tests = []
+    for other in others:
+        n = min(len(smc.runs), len(other.runs))
+        if n < 2:
+            return "**not shown**"
+        tests.append(compare_paired(run_shares(smc)[:n], run_shares(other)[:n]))
+    adjusted = holm([t.p_value for t in tests])
+    ratio = min(
+        _ratio(smc.share(lambda r: r.on_d_safe), o.share(lambda r: r.on_d_safe)) for o in others
+    )
+    higher = all(p < ALPHA and t.mean_difference > 0 for t, p in zip(tests, adjusted, strict=True))
+    if higher and ratio >= 4:
+        return "**reproduced**"
+    if any(p < ALPHA and t.mean_difference < 0 for t, p in zip(tests, adjusted, strict=True)):
+        return "**contradicted**"
+    return "**not shown**"
+
+
+def chance_of_a_plan_on_d_safe(share: float, plans: int) -> float:
+    """The chance that ``plans`` applied plans, each on d_safe with probability
+    ``share`` independently, hold at least one: 1 − (1 − share)^plans."""
+    return 1.0 - (1.0 - share) ** plans if share == share else math.nan
 
 
 def _concat(values: Iterable[FloatArray]) -> FloatArray:
@@ -513,14 +595,12 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
     sweeps = {m: penalty_sweep(audits, m) for m in PENALTY_METHODS}
     smc_sweep = sweeps["smc-pso"]
     if len(smc_sweep) > 2 and all(set(v) == set(smc_sweep) for v in sweeps.values()):
-        worse = all(
-            a.n_co > sweeps[m][P].n_co for P, a in smc_sweep.items() for m in PENALTY_METHODS[1:]
-        )
         dt = float(audits[0].cell.cell.scenario.controller.dt)
+        keys = [(P, m) for P in smc_sweep for m in PENALTY_METHODS[1:]]
+        contrasts = holm_adjusted([paired_contrast(smc_sweep[P], sweeps[m][P]) for P, m in keys])
         counts = "; ".join(
-            f"δt·P = {dt * P:g}: smc-pso {a.n_co} ({a.colliding_runs} runs), "
-            + ", ".join(f"{m} {sweeps[m][P].n_co}" for m in PENALTY_METHODS[1:])
-            for P, a in smc_sweep.items()
+            f"δt·P = {dt * P:g}, smc-pso against {m}: {c.describe()}"
+            for (P, m), c in zip(keys, contrasts, strict=True)
         )
         base, *raised = list(smc_sweep)
         kept = [
@@ -530,8 +610,10 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
         ]  # fmt: skip
         same = identical_runs(smc_sweep[raised[0]], smc_sweep[raised[1]])
         out.append(
-            f"2. *The penalty scale is not the cause* — {_verdict(worse)} (rule: at every "
-            f"penalty tested smc-pso collides more than rhpso and pso (shared)): {counts}. "
+            f"2. *The penalty scale is not the cause* — {_judged(contrasts)} (rule: at every "
+            "penalty tested smc-pso's runs collide more often than rhpso's and pso "
+            f"(shared)'s, McNemar's exact test on the paired seeds, Holm-adjusted over the "
+            f"{len(contrasts)} contrasts): {counts}. "
             f"Of the {smc_sweep[base].colliding_runs} smc-pso runs that collide at "
             f"δt·P = {dt * base:g}, "
             + " and ".join(
@@ -562,18 +644,14 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
             f"   - *turns intruders into plans exactly on d_safe, far more often than the "
             f"baselines* — "
             + (
-                _verdict(
-                    min(
-                        _ratio(smc.share(lambda r: r.on_d_safe), o.share(lambda r: r.on_d_safe))
-                        for o in (rh, shared)
-                    )
-                    >= 4
-                )
+                _share_verdict(smc, [rh, shared])
                 if rh is not None and shared is not None
                 else "not checked"
             )
             + " (rule: smc-pso's share of the window's plans on d_safe is at least 4 times "
-            f"rhpso's and pso (shared)'s): {_pct(smc.share(lambda r: r.on_d_safe))} vs "
+            "rhpso's and pso (shared)'s, and its per-run shares exceed theirs by Wilcoxon's "
+            "signed-rank test on the paired seeds, Holm over the two): "
+            f"{_pct(smc.share(lambda r: r.on_d_safe))} vs "
             + ", ".join(
                 f"{_pct(o.share(lambda r: r.on_d_safe))}" for o in (rh, shared) if o is not None
             )
@@ -599,24 +677,30 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
             )
         by_sigma = sweep(audits, "solver.kernel_sigma", SMC_PSO)
         if len(by_sigma) > 2:
-            n_co = [a.n_co for a in by_sigma.values()]
-            falls = all(x >= y for x, y in itertools.pairwise(n_co)) and n_co[0] > n_co[-1]
+            sigmas = list(by_sigma)
+            narrow, wide = by_sigma[sigmas[0]], by_sigma[sigmas[-1]]
+            contrast = paired_contrast(narrow, wide)
             out.append(
                 "   - *and that narrowness is what collides* — "
-                f"{_verdict(falls)} (rule: N_co falls as σ widens the swarm): N_co "
+                f"{_judged([contrast])} (rule: the runs at the narrowest kernel, σ = "
+                f"{float(sigmas[0]):g} m, collide more often than at the widest, σ = "
+                f"{float(sigmas[-1]):g} m, McNemar's exact test on the paired seeds): "
+                f"{contrast.describe()}; N_co "
                 + ", ".join(
-                    f"{n} at σ = {float(sg):g} m" for sg, n in zip(by_sigma, n_co, strict=True)
+                    f"{a.n_co} ({a.colliding_runs}/{len(a.runs)} runs) at σ = {float(sg):g} m"
+                    for sg, a in by_sigma.items()
                 )
                 + (f", {uniform.n_co} without SMC rounds" if uniform is not None else "")
                 + "."
             )
     tracking = get["pso (tracking)"]
-    if tracking is not None:
-        most = tracking.colliding_runs > len(tracking.runs) / 2
+    if tracking is not None and tracking.runs:
+        rate = Rate(tracking.colliding_runs, len(tracking.runs))
         out.append(
             "5. *The paper's conventional PSO (collisions left out of its search) collides "
-            f"in most runs* — {_verdict(most)} (rule: more than half its runs collide): "
-            f"{tracking.colliding_runs} of {len(tracking.runs)} runs, N_co {tracking.n_co}."
+            f"in most runs* — {_rate_verdict(rate, 0.5)} (rule: the exact 95 % interval of "
+            f"its colliding runs lies above one half): {rate.describe()}, N_co "
+            f"{tracking.n_co}."
         )
     out.append(
         "6. *An event spanning a window edge was counted twice* — **fixed**: every N_co "
@@ -640,6 +724,7 @@ def mechanism_summary(audits: Sequence[CellAudit]) -> list[str]:
     aware = [a for a in audits if not _matches(a.cell.cell.label, AUDIT["pso (tracking)"])]
     every = [e for a in aware for e in a.events]
     at_switch = bool(every) and all(e.in_window and e.swapped for e in every)
+    baselines = holm_adjusted([paired_contrast(smc, rh), paired_contrast(smc, shared)])
     lines.append(
         (
             "Every collision here is a pass that fails at the P1 → P2 switch, for every "
@@ -650,53 +735,66 @@ def mechanism_summary(audits: Sequence[CellAudit]) -> list[str]:
         )
         + f"smc-pso collides in {smc.colliding_runs} of {len(smc.runs)} runs (N_co "
         f"{smc.n_co}), rhpso in {rh.colliding_runs} and pso (shared) in "
-        f"{shared.colliding_runs}, with the same seeds."
+        f"{shared.colliding_runs}, with the same seeds. smc-pso against rhpso: "
+        f"{baselines[0].describe()}; against pso (shared): {baselines[1].describe()} "
+        "(McNemar's exact test on the paired seeds, Holm-adjusted over the two)."
     )
-    if events and after_repair == len(events):
-        lines.append(
-            f"Each of smc-pso's {len(events)} collisions follows, within {LOOKBACK_S:g} s, "
-            "a plan of one of the pair that lies exactly on d_safe — the mark of Alg. 3, "
-            "which moves a close waypoint out to d_safe and refits the inputs beside it "
-            f"({_pct(smc.share(lambda r: r.on_d_safe))} of smc-pso's plans in the switch "
-            f"window lie there, {_pct(rh.share(lambda r: r.on_d_safe))} of rhpso's). Such "
-            "a plan has zero penalty, so it wins the ranking, and the repair never changes "
-            "its first speed: the vehicle applies the intruder's u⁰, and within a few steps "
-            f"the pair is inside 2ρ (a close step is first predicted a median "
-            f"{_median(e.lead_s for e in events)} before the collision)."
-        )
-    else:
-        lines.append(
-            f"{after_repair} of smc-pso's {len(events)} collisions follow a plan on d_safe "
-            f"within {LOOKBACK_S:g} s: the repair's plans are not behind every collision."
-        )
+    dt = float(smc.cell.cell.scenario.controller.dt)
+    plans = round(2 * LOOKBACK_S / dt)  # both vehicles of the pair, one plan a step
+    share = smc.share(lambda r: r.on_d_safe)
+    chance = chance_of_a_plan_on_d_safe(share, plans)
+    lines.append(
+        f"{after_repair} of smc-pso's {len(events)} collisions follow, within "
+        f"{LOOKBACK_S:g} s, a plan of one of the pair that lies on d_safe. That does not "
+        f"tie them to the repair: {_pct(share)} of smc-pso's plans in the switch window lie "
+        f"on d_safe ({_pct(rh.share(lambda r: r.on_d_safe))} of rhpso's), the pair applies "
+        f"about {plans} plans in {LOOKBACK_S:g} s, so a look-back holds one by chance alone "
+        f"with probability 1 − (1 − {share:.3f})^{plans} = {_pct(chance)}, whether or not "
+        "the pass collides; only a comparison with the passes that did not collide (a "
+        "case-control audit) or a replay with the repair changed can tell."
+    )
     if smc_only is not None and repair_only is not None:
-        both_more = smc.n_co > max(smc_only.n_co, repair_only.n_co) > shared.n_co
-        lines.append(
-            f"Each component alone already collides more than pso (shared) ({shared.n_co}): "
-            f"Alg. 2 without the repair {smc_only.n_co}, the repair without Alg. 2 "
-            f"{repair_only.n_co}, both {smc.n_co}."
-            if both_more
-            else f"N_co by component: Alg. 2 without the repair {smc_only.n_co}, the repair "
-            f"without Alg. 2 {repair_only.n_co}, both {smc.n_co}, neither (pso (shared)) "
-            f"{shared.n_co}."
+        components = holm_adjusted(
+            [paired_contrast(smc_only, shared), paired_contrast(repair_only, shared)]
         )
         lines.append(
-            f"Without the repair the collisions rarely follow a plan on d_safe "
-            f"({sum(e.on_d_safe_before for e in smc_only.events)} of {len(smc_only.events)}): "
-            "Alg. 2's swarm is narrower than a uniform one (terminal spread "
+            f"Each component against pso (shared) ({shared.colliding_runs} of "
+            f"{len(shared.runs)} runs colliding): Alg. 2 without the repair: "
+            f"{components[0].describe()}; the repair without Alg. 2: "
+            f"{components[1].describe()} (McNemar, Holm over the two); "
+            f"N_co {smc_only.n_co}, {repair_only.n_co} and, with both, {smc.n_co}. "
+            f"smc-pso against smc-pso without the repair: "
+            f"{paired_contrast(smc, smc_only).describe()}."
+        )
+        lines.append(
+            f"Without the repair the collisions follow a plan on d_safe in "
+            f"{sum(e.on_d_safe_before for e in smc_only.events)} of {len(smc_only.events)} "
+            "cases. Alg. 2's swarm is narrower than a uniform one (terminal spread "
             f"{format_value(smc.initial('initial_spread'), 2)} m vs "
-            f"{format_value(repair_only.initial('initial_spread'), 2)} m), but the σ sweep "
-            "below does not show the narrowness itself driving N_co; the repair's "
-            "zero-penalty plans are the part the audit ties to each collision."
+            f"{format_value(repair_only.initial('initial_spread'), 2)} m); the σ sweep "
+            "below tests whether that narrowness changes how often runs collide."
         )
+    below, above = minimum_detectable(smc.colliding_runs / len(smc.runs), len(smc.runs),
+                                      len(smc.runs))  # fmt: skip
+    reach = " or ".join(
+        text
+        for text in (
+            f"≤ {100 * below:.0f} %" if below is not None else "",
+            f"≥ {100 * above:.0f} %" if above is not None else "",
+        )
+        if text
+    )
     lines += [
         "",
-        "What this does not show: the audit counts plans and events; it does not replay a "
-        "solve with another first input, so it shows that collisions follow repaired plans "
-        "whose first input the repair kept, not that another first input would have "
-        "avoided each of them. Thirty runs per cell leave N_co differences of a few "
-        "collisions within noise. Every number is of this scenario (four vehicles, one "
-        "switch that reverses their order on a line), not of formations in general.",
+        "What this does not show: the audit counts plans and events. It does not replay a "
+        "solve with another first input, and it does not compare collisions with the "
+        "passes that did not collide, so it shows no cause. With "
+        f"{len(smc.runs)} runs per cell, smc-pso's rate of colliding runs "
+        f"({_pct(smc.colliding_runs / len(smc.runs))}) is told apart (80 % power, "
+        f"Fisher's exact test) only from rates {reach or 'that no cell of this size reaches'}: "
+        "a smaller difference between two cells goes undetected. Every number is of this "
+        "scenario (four vehicles, one switch that reverses their order on a line), not of "
+        "formations in general.",
         "",
     ]
     return lines
