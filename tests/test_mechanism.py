@@ -22,6 +22,7 @@ from rhc_toolbox.experiments.mechanism import (
     TAIL_S,
     CellAudit,
     RunAudit,
+    _band_verdict,
     audit_run,
     chance_of_a_plan_on_d_safe,
     find,
@@ -247,3 +248,16 @@ def test_findings_judge_contrasts_by_their_tests_and_never_refute_on_no_differen
     tracking = next(line for line in text.splitlines() if line.startswith("5. "))
     assert "— **contradicted**" in tracking and "0/12 (0 %, 95 % CI 0–26 %)" in tracking
     assert "**refuted**" not in penalty + sigma + tracking
+
+
+def test_a_claimed_rate_is_judged_by_its_exact_interval() -> None:
+    """ "Succeeds for 65 % of intrusions" against the band 55–75 %: 45 % of 4,000 lies
+    outside (refuted), 65 % of 4,000 inside (reproduced), 6 of 10 straddles an edge (not
+    shown), and a failed side condition refutes whatever the rate."""
+    from rhc_toolbox.experiments.stats import Rate
+
+    assert _band_verdict(Rate(1800, 4000), 0.55, 0.75, True) == "**refuted**"
+    assert _band_verdict(Rate(2600, 4000), 0.55, 0.75, True) == "**reproduced**"
+    assert _band_verdict(Rate(6, 10), 0.55, 0.75, True) == "**not shown**"
+    assert _band_verdict(Rate(2600, 4000), 0.55, 0.75, False) == "**refuted**"
+    assert _band_verdict(None, 0.55, 0.75, True) == "**not shown**"

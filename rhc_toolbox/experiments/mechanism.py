@@ -562,10 +562,33 @@ def _concat(values: Iterable[FloatArray]) -> FloatArray:
     return np.concatenate(kept) if kept else np.zeros(0)
 
 
-def _shallow_rate(counts: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]) -> float:
-    """Share of repairs applied for intrusions under ``DEPTH_EDGES[1]`` (2 cm)."""
+def _shallow(counts: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]) -> Rate | None:
+    """Alg. 3's applied repairs of the intrusions under ``DEPTH_EDGES[1]`` (2 cm) as a
+    rate (None without any)."""
     attempted, applied = counts
-    return float(applied[:2].sum() / max(int(attempted[:2].sum()), 1))
+    n = int(attempted[:2].sum())
+    return Rate(int(applied[:2].sum()), n) if n else None
+
+
+def _shallow_text(counts: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]) -> str:
+    rate = _shallow(counts)
+    return "no intrusion" if rate is None else rate.describe(digits=1)
+
+
+def _band_verdict(rate: Rate | None, low: float, high: float, also: bool) -> str:
+    """A claimed rate in [low, high] (and ``also``), judged by the rate's exact interval:
+    reproduced inside, refuted when the interval lies outside the band or ``also`` fails,
+    not shown when it straddles an edge."""
+    if not also:
+        return "**refuted**"
+    if rate is None:
+        return "**not shown**"
+    a, b = rate.interval()
+    if low <= a and b <= high:
+        return "**reproduced**"
+    if b < low or a > high:
+        return "**refuted**"
+    return "**not shown**"
 
 
 def _ratio(a: float, b: float) -> float:
@@ -625,7 +648,7 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
     if smc is not None and (counts_smc := smc.depth_counts()) is not None:
         du0 = _concat(r.repaired_du0 for r in smc.runs)
         dw0 = _concat(r.repaired_domega0 for r in smc.runs)
-        attempted, applied = counts_smc
+        applied = counts_smc[1]
         deep = int(applied[6:].sum())
         out.append(
             "3. *Alg. 3's repair as built* (each claim judged on its own):\n"
@@ -637,10 +660,11 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
             f"(rule: the largest |Δω⁰| of those plans ≤ 0.002 rad/s): {int((dw0 != 0).sum())} "
             f"of them changed ω⁰, by up to {_max_abs(dw0)} rad/s;\n"
             f"   - *succeeds for 65 % of intrusions under 2 cm and for none beyond 0.4 m* — "
-            f"{_verdict(abs(_shallow_rate(counts_smc) - 0.65) <= 0.1 and deep == 0)} (rule: "
-            "within 10 points of 65 % under 2 cm and never applied at a depth ≥ 0.4 m): "
-            f"{100 * _shallow_rate(counts_smc):.0f} % under 2 cm (of "
-            f"{int(attempted[:2].sum())}), applied {deep} times at ≥ 0.4 m;\n"
+            f"{_band_verdict(_shallow(counts_smc), 0.55, 0.75, deep == 0)} (rule: the exact 95 % "
+            "interval of the success rate under 2 cm, the intrusions taken as independent, "
+            "lies within 10 points of 65 %, and no repair is applied at a depth ≥ 0.4 m; "
+            "refuted when the interval lies outside that band or one is applied there): "
+            f"{_shallow_text(counts_smc)} under 2 cm, applied {deep} times at ≥ 0.4 m;\n"
             f"   - *turns intruders into plans exactly on d_safe, far more often than the "
             f"baselines* — "
             + (
