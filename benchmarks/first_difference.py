@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import json
 import sys
 from collections import Counter
@@ -46,16 +47,30 @@ from rhc_toolbox.control.machine import TRANSCENDENTAL, float_signature, signatu
 from rhc_toolbox.sim.result import SimulationResult
 
 GOLDEN_DIR = Path(__file__).resolve().parents[1] / "tests" / "data" / "golden"
+MAKE_GOLDEN = GOLDEN_DIR.parent / "make_golden.py"
 QUANTITIES = {"inputs": ("u", "ω"), "states": ("x", "y", "ψ"), "current": ("V_x", "V_y")}
 FIELDS = {"states": "states", "inputs": "inputs", "current": "current_true"}
 
 
+def recorded_runs() -> dict[str, tuple[str, str, float]]:
+    """Every golden entry's key → (solver, estimator, duration), from the recording
+    script's own run lists (``tests/data/make_golden.py``), not restated here."""
+    spec = importlib.util.spec_from_file_location("make_golden", MAKE_GOLDEN)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = {}
+    for solver, duration in module.RUNS:
+        for estimator in ("truth", "kalman") if solver == "smc-pso" else ("truth",):
+            out[f"{solver}_{estimator}"] = (solver, estimator, duration)
+    for solver, duration in module.CORNER_RUNS:
+        out[f"{solver}_truth_corner"] = (solver, "truth", duration)
+    return out
+
+
 def entry_run(key: str) -> Callable[[], SimulationResult]:
     """The run of golden entry ``key`` (``<solver>_<estimator>[_corner]``, seed 3)."""
-    corner = key.endswith("_corner")
-    base = key.removesuffix("_corner")
-    solver, estimator = base.rsplit("_", 1)
-    duration = 50.0 if corner else (8.0 if solver == "ipopt" else 20.0)
+    solver, estimator, duration = recorded_runs()[key]
 
     def run() -> SimulationResult:
         scenario = load_scenario("paper-square", duration=duration)

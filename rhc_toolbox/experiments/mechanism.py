@@ -43,6 +43,7 @@ from rhc_toolbox.experiments.stats import (
     Rate,
     compare_paired,
     compare_paired_rates,
+    detectable_rates,
     holm,
     minimum_detectable,
 )
@@ -798,16 +799,8 @@ def mechanism_summary(audits: Sequence[CellAudit]) -> list[str]:
             f"{format_value(repair_only.initial('initial_spread'), 2)} m); the σ sweep "
             "below tests whether that narrowness changes how often runs collide."
         )
-    below, above = minimum_detectable(smc.colliding_runs / len(smc.runs), len(smc.runs),
-                                      len(smc.runs))  # fmt: skip
-    reach = " or ".join(
-        text
-        for text in (
-            f"≤ {100 * below:.0f} %" if below is not None else "",
-            f"≥ {100 * above:.0f} %" if above is not None else "",
-        )
-        if text
-    )
+    runs = len(smc.runs)
+    reach = detectable_rates(minimum_detectable(smc.colliding_runs / runs, runs, runs))
     lines += [
         "",
         "What this does not show: the audit counts plans and events. It does not replay a "

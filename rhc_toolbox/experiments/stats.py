@@ -44,6 +44,7 @@ __all__ = [
     "compare_paired",
     "compare_paired_rates",
     "compare_rates",
+    "detectable_rates",
     "fisher_p_values",
     "fisher_power",
     "holm",
@@ -158,22 +159,26 @@ class RateContrast:
                 f"differs ({counts}; {test}; odds ratio {_num(self.odds_ratio)}, "
                 f"95 % CI {_num(low)}–{_num(high)})"
             )
-        below, above = self.detectable
         sizes = (
             f"{self.a.n} run{'' if self.a.n == 1 else 's'} per cell"
             if self.a.n == self.b.n
             else f"{self.a.n} and {self.b.n} runs"
         )
-        sides = []
-        if below is not None:
-            sides.append(f"≤ {100 * below:.0f} %")
-        if above is not None:
-            sides.append(f"≥ {100 * above:.0f} %")
-        reach = f"; detectable at {100 * POWER:.0f} % power: a rate {' or '.join(sides)}"
+        sides = detectable_rates(self.detectable)
+        reach = f"; detectable at {100 * POWER:.0f} % power: a rate {sides}"
         return (
             f"no difference detected with {sizes} ({counts}; {test}"
             f"{reach if sides else '; no rate is detectable with so few runs'})"
         )
+
+
+def detectable_rates(detectable: tuple[float | None, float | None]) -> str:
+    """``"≤ 19 % or ≥ 90 %"``: the sides of :func:`minimum_detectable`'s answer that
+    exist, or ``""`` when no rate is detectable."""
+    below, above = detectable
+    sides = [f"≤ {100 * below:.0f} %"] if below is not None else []
+    sides += [f"≥ {100 * above:.0f} %"] if above is not None else []
+    return " or ".join(sides)
 
 
 def compare_rates(a: Rate, b: Rate, alpha: float = ALPHA) -> RateContrast:
@@ -341,14 +346,9 @@ class PairedRateContrast:
         )
         if self.differs:
             return f"differs ({counts})"
-        below, above = self.detectable
-        sides = []
-        if below is not None:
-            sides.append(f"≤ {100 * below:.0f} %")
-        if above is not None:
-            sides.append(f"≥ {100 * above:.0f} %")
+        sides = detectable_rates(self.detectable)
         reach = (
-            f"; detectable at {100 * POWER:.0f} % power: a rate {' or '.join(sides)}"
+            f"; detectable at {100 * POWER:.0f} % power: a rate {sides}"
             if sides
             else "; no rate is detectable with so few runs"
         )
