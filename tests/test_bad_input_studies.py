@@ -16,10 +16,12 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
 
+from rhc_toolbox.experiments import study
 from rhc_toolbox.experiments.study import run_study
 from tests.helpers import HANG_GUARD_S, assert_one_line_error, run_cli
 
@@ -324,6 +326,7 @@ def interrupt_study(tmp_path: Path, workers: int, group: bool) -> tuple[int, str
         [sys.executable, "-m", "rhc_toolbox.cli", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        env=os.environ | {"PYTHONFAULTHANDLER": "1"},  # a hang's stacks, on SIGABRT
         start_new_session=group,
         # as from a terminal: SIGINT not ignored (a shell's background jobs ignore it)
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
@@ -343,8 +346,19 @@ def interrupt_study(tmp_path: Path, workers: int, group: bool) -> tuple[int, str
         os.killpg(proc.pid, signal.SIGINT)
     else:
         proc.send_signal(signal.SIGINT)
-    rest = proc.communicate(timeout=60)[1]
+    rest = ended(proc)[1]
     return proc.returncode, (seen + rest).decode(), out
+
+
+def ended(proc: subprocess.Popen[bytes]) -> tuple[bytes, bytes]:
+    """The rest of ``proc``'s stdout and stderr once it has ended; if it hangs (past
+    :data:`HANG_GUARD_S`), a failure that shows where each of its threads waits."""
+    try:
+        return proc.communicate(timeout=HANG_GUARD_S)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)  # faulthandler prints every thread's stack
+        stacks = proc.communicate()[1].decode()
+        raise AssertionError(f"hangs after {HANG_GUARD_S:.0f} s:\n{stacks[-6000:]}") from None
 
 
 @pytest.mark.parametrize(("workers", "group"), [(1, False), (2, True)])
@@ -382,6 +396,59 @@ def test_ctrl_c_during_a_study_says_how_many_runs_are_kept(
     assert more.returncode == 0, more.stderr
     reused = len({int(p.stem) for p in done} & set(range(kept + 1)))
     assert f"{kept + 1 - reused} runs computed" in more.stdout, more.stdout
+
+
+def sleep_through(seconds: float) -> None:
+    """A pool task that takes ``seconds`` unless interrupted."""
+    time.sleep(seconds)
+
+
+def test_an_interrupted_pool_ends_its_workers_runs_without_killing_them() -> None:
+    """Ctrl-C: the runs in flight and the ones the pool had queued end by KeyboardInterrupt
+    (exit code 0, not the -15 of a kill, which can leave half a result in the pipe)."""
+    pool = ProcessPoolExecutor(max_workers=2, initializer=study._leave_ctrl_c_to_the_driver)
+    futures = [pool.submit(study._interruptible, sleep_through, HANG_GUARD_S) for _ in range(6)]
+    while sum(f.running() for f in futures) < 2:
+        time.sleep(0.05)
+    processes = list(pool._processes.values())
+    study._stop_pool(pool)
+    assert [p.exitcode for p in processes] == [0, 0]
+    assert sum(f.cancelled() for f in futures) >= 6 - 2 - 2  # at most one queued per worker
+    for future in futures[:2]:
+        assert isinstance(future.exception(timeout=HANG_GUARD_S), KeyboardInterrupt)
+
+
+BIG_RESULTS = """\
+import time
+from rhc_toolbox.experiments import study
+
+def big(task):
+    time.sleep(0.02)
+    return b"x" * 8_000_000  # far more than a pipe holds: sent in many writes
+
+outcomes = study._pool_outcomes(list(range(200)), 2, big)
+for _ in zip(range(3), outcomes):
+    pass
+outcomes.close()  # as when the caller's loop is left by Ctrl-C
+print("stopped")
+"""
+
+
+def test_a_study_stopped_while_workers_send_results_back_exits(tmp_path: Path) -> None:
+    """Stopping a pool whose workers are mostly sending large results: killing them then
+    (as before) left the driver's reader waiting for the rest of a message for good, and
+    the interpreter joins that reader at exit."""
+    script = tmp_path / "big_results.py"
+    script.write_text(BIG_RESULTS)
+    proc = subprocess.Popen(
+        [sys.executable, str(script)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=os.environ | {"PYTHONFAULTHANDLER": "1"},
+    )
+    out, err = ended(proc)
+    assert proc.returncode == 0, err.decode()
+    assert out == b"stopped\n"
 
 
 # --- --scheduler ---------------------------------------------------------------------

@@ -43,6 +43,7 @@ import json
 import os
 import shutil
 import signal
+import time
 import traceback
 from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
 from dataclasses import replace
@@ -134,10 +135,60 @@ Runner = Callable[[RunTask], RunOutcome]
 
 
 def _leave_ctrl_c_to_the_driver() -> None:
-    """Pool worker initializer: ignore SIGINT. A terminal's Ctrl-C reaches every process of
-    its group, and a worker interrupted while it holds the pool's queue can hang the
-    driver's shutdown; the driver stops the workers itself (:func:`_pool_outcomes`)."""
+    """Pool worker initializer: ignore SIGINT between runs (:func:`_interruptible` takes
+    it while a run computes). A worker interrupted while it reads the pool's queue, or
+    killed while it sends a result back, can hang the driver for good."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _interruptible(runner: Runner, task: RunTask) -> RunOutcome:
+    """Run ``task`` in a pool worker with Ctrl-C taken as :class:`KeyboardInterrupt`.
+
+    Only while the run computes: the outcome is sent back to the driver with SIGINT
+    ignored again, so an interrupt never leaves half a result in the pool's pipe (the
+    driver's reader would wait for the rest of it forever, and the interpreter joins
+    that reader at exit). An interrupted run reaches the driver as its exception.
+    """
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return runner(task)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+STOP_TIMEOUT_S = 10.0
+"""How long :func:`_stop_pool` waits for interrupted workers to exit before it kills
+them (s)."""
+
+_STOP_POLL_S = 0.1
+
+
+def _stop_pool(
+    pool: concurrent.futures.ProcessPoolExecutor, timeout: float = STOP_TIMEOUT_S
+) -> None:
+    """Stop a pool's runs now: cancel the queued ones and interrupt the ones in flight.
+
+    The workers are sent SIGINT (again every 0.1 s, for the few runs the pool had
+    already queued), which :func:`_interruptible` turns into the end of the current
+    run; each then exits when the pool's shutdown reaches it. Only a worker still alive
+    after ``timeout`` seconds is killed, which can leave the pool's reader waiting on a
+    half-sent result; a terminal's Ctrl-C that reached a worker before its initializer
+    ran is such a case.
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        alive = [process for process in processes if process.is_alive()]
+        if not alive:
+            return
+        for process in alive:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(process.pid, signal.SIGINT)
+        alive[0].join(timeout=_STOP_POLL_S)
+    for process in processes:
+        process.terminate()
+        process.join(timeout=5.0)
 
 
 def _pool_outcomes(tasks: list[RunTask], workers: int, runner: Runner) -> Iterator[RunOutcome]:
@@ -148,18 +199,11 @@ def _pool_outcomes(tasks: list[RunTask], workers: int, runner: Runner) -> Iterat
         max_workers=workers, initializer=_leave_ctrl_c_to_the_driver
     )
     try:
-        futures = [pool.submit(runner, t) for t in tasks]
+        futures = [pool.submit(_interruptible, runner, t) for t in tasks]
         for future in concurrent.futures.as_completed(futures):
             yield future.result()
     except BaseException:  # Ctrl-C, here or in the caller (GeneratorExit): stop the runs now
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        for process in processes:
-            process.terminate()  # the runs in flight are lost; the finished ones are saved
-        # not shutdown(wait=True): a pool whose worker died to the same Ctrl-C before its
-        # initializer ran is broken, and waiting on its manager thread can hang for good
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            process.join(timeout=5.0)
+        _stop_pool(pool)  # the runs in flight are lost; the finished ones are saved
         raise
     pool.shutdown(wait=True)
 
