@@ -116,5 +116,6 @@ nav:
       - results.md
       - paper_study_report.md
       - mechanism/report.md
+      - passes/report.md
   - Design notes: design.md
   - Changelog: changelog.md

@@ -1,5 +1,6 @@
-"""Command line: ``rhc-toolbox run``, ``study``, ``summarize``, ``compare-solvers``,
-``check-gains``, ``bench``, ``list`` and ``--version`` (DESIGN.md §6).
+"""Command line: ``rhc-toolbox run``, ``replay``, ``study``, ``summarize``,
+``compare-solvers``, ``check-gains``, ``bench``, ``list`` and ``--version`` (DESIGN.md §6;
+``replay`` is beyond it, issue 33).
 
 Bad input (an invalid scenario field, an unknown name, an output folder that cannot be
 written) is reported in one line naming the field and what is allowed, with exit code 2
@@ -80,6 +81,81 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(json.dumps(brief, indent=2))
     for path in written:
         print(f"wrote {path}")
+    return 0
+
+
+def _load_run(folder: str) -> Any:
+    """The run ``rhc-toolbox run`` wrote to ``folder``, or a one-line error."""
+    from rhc_toolbox.sim.result import SimulationResult
+
+    path = Path(folder)
+    if not (path / "result.npz").is_file():
+        raise ScenarioError(
+            "RUN_DIR", f"{folder}: no result.npz (give a folder written by rhc-toolbox run)"
+        )
+    try:
+        return SimulationResult.load(path)
+    except (OSError, ValueError, KeyError) as error:  # truncated, foreign or older file
+        raise ScenarioError("RUN_DIR", f"{folder}/result.npz cannot be read: {error}") from None
+
+
+def _replay_line(label: str, result: Any, start: int, end: int) -> str:
+    """One line on a run's steps ``start``..``end``: its closest approach and collisions."""
+    dt = result.scenario.controller.dt
+    events = [e for e in result.collision_events() if e.end >= start * dt and e.start <= end * dt]
+    shown = ", ".join(
+        f"vehicles {e.pair[0] + 1}-{e.pair[1] + 1} from {e.start:g} s ({e.min_distance:.3f} m)"
+        for e in events
+    )
+    window = result.distances[start : end + 1]
+    closest = float(window.min()) if window.size else float("nan")
+    count = f"{len(events)} collision{'' if len(events) == 1 else 's'}"
+    return f"{label}: closest approach {closest:.3f} m, {count}" + (f": {shown}" if shown else "")
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from rhc_toolbox.sim.replay import Intervention, check_replay, replay
+
+    recorded = _load_run(args.run_dir)
+    changes: dict[str, Any] = {}
+    for item in args.set or []:
+        key, value = parse_assignment(item)
+        if not key.startswith("solver."):
+            raise ScenarioError(
+                "--set", f"a replay changes [solver] options only, solver.KEY=VALUE (got {key!r})"
+            )
+        changes[key.removeprefix("solver.")] = value
+    n = recorded.scenario.vehicles.count
+    bad = sorted(set(args.vehicle or []) - set(range(1, n + 1)))
+    if bad:
+        raise ScenarioError("--vehicle", f"must be vehicles 1..{n} of the run (got {bad})")
+    vehicles = None if not args.vehicle else tuple(sorted({v - 1 for v in args.vehicle}))
+    if args.reseed is not None and args.reseed < 0:
+        raise ScenarioError("--reseed", f"must be an integer >= 0 (got {args.reseed})")
+    intervention = Intervention(
+        solver=args.solver, changes=changes, vehicles=vehicles, reseed=args.reseed
+    )
+    check_replay(recorded, args.at, args.for_, intervention)  # before anything is built
+    out = Path(args.out) if args.out else Path(args.run_dir) / f"replay-at{args.at:g}"
+    check_writable(out, "--out", files=RUN_FILES, staged=True)
+    done = replay(recorded, args.at, args.for_, intervention, progress=not args.quiet)
+    with staged_directory(out) as staging:
+        done.result.save(staging)
+    dt = recorded.scenario.controller.dt
+    print(
+        f"replay of {args.run_dir} from {done.start * dt:g} s to {done.end * dt:g} s "
+        f"(steps {done.start}..{done.end - 1}); intervention: {intervention.describe()}"
+    )
+    print(_replay_line("recorded", recorded, done.start, done.end))
+    print(_replay_line("replayed", done.result, done.start, done.end))
+    differing = {name: count for name, count in done.differences().items() if count}
+    if not differing:
+        print("bit for bit: the replay equals the recording (solve times aside)")
+    else:
+        listed = ", ".join(f"{name} {count}" for name, count in differing.items())
+        print(f"differs from the recording in: {listed} values")
+    for name in RUN_FILES:
+        print(f"wrote {out / name}")
     return 0
 
 
@@ -318,6 +394,58 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: off)",
     )
     run.set_defaults(func=_cmd_run)
+
+    rep = sub.add_parser(
+        "replay",
+        help="continue a recorded run from one instant with one thing changed",
+        description="Replay a run folder from time --at for --for seconds: its first --at "
+        "seconds re-run from its scenario and seed (the same bits), then, with --solver, "
+        "--set solver.KEY=VALUE or --vehicle, one thing changed. Without a change the "
+        "replay equals the recording bit for bit. Writes the replayed run (result.npz, "
+        "summary.json) and says how it differs.",
+        formatter_class=HelpFormatter,
+        epilog=_example("rhc-toolbox replay runs/paper --at 20 --for 10 --set solver.repair=false"),
+    )
+    rep.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by rhc-toolbox run")
+    rep.add_argument(
+        "--at",
+        type=float,
+        required=True,
+        help="the instant T (s), a multiple of δt (required: no default)",
+    )
+    rep.add_argument(
+        "--for",
+        dest="for_",
+        type=float,
+        help="how long to continue (s) (default: to the run's end)",
+    )
+    rep.add_argument("--solver", help="the backend to continue with (default: the run's)")
+    rep.add_argument(
+        "--set",
+        action="append",
+        metavar="solver.KEY=VALUE",
+        help="a [solver] option to change at T, its value read as TOML (repeat for several) "
+        "(default: none)",
+    )
+    rep.add_argument(
+        "--vehicle",
+        type=int,
+        action="append",
+        help="apply the change to this vehicle only, 1-based as reports number them "
+        "(repeat for several) (default: every vehicle)",
+    )
+    rep.add_argument(
+        "--reseed",
+        type=int,
+        metavar="N",
+        help="re-draw the changed vehicles' solver random streams from N, nothing else "
+        "(a perturbation control) (default: the recorded streams)",
+    )
+    rep.add_argument("--out", help="output folder (default: RUN_DIR/replay-at<T>)")
+    rep.add_argument(
+        "--quiet", action="store_true", help="no progress bar (default: a progress bar on stderr)"
+    )
+    rep.set_defaults(func=_cmd_replay)
 
     summ = sub.add_parser(
         "summarize",

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from rhc_toolbox.experiments import study
+from rhc_toolbox.experiments import pool
 from rhc_toolbox.experiments.study import run_study
 from tests.helpers import HANG_GUARD_S, assert_one_line_error, run_cli
 
@@ -406,12 +406,12 @@ def sleep_through(seconds: float) -> None:
 def test_an_interrupted_pool_ends_its_workers_runs_without_killing_them() -> None:
     """Ctrl-C: the runs in flight and the ones the pool had queued end by KeyboardInterrupt
     (exit code 0, not the -15 of a kill, which can leave half a result in the pipe)."""
-    pool = ProcessPoolExecutor(max_workers=2, initializer=study._leave_ctrl_c_to_the_driver)
-    futures = [pool.submit(study._interruptible, sleep_through, HANG_GUARD_S) for _ in range(6)]
+    executor = ProcessPoolExecutor(max_workers=2, initializer=pool._leave_ctrl_c_to_the_driver)
+    futures = [executor.submit(pool._interruptible, sleep_through, HANG_GUARD_S) for _ in range(6)]
     while sum(f.running() for f in futures) < 2:
         time.sleep(0.05)
-    processes = list(pool._processes.values())
-    study._stop_pool(pool)
+    processes = list(executor._processes.values())
+    pool._stop_pool(executor)
     assert [p.exitcode for p in processes] == [0, 0]
     assert sum(f.cancelled() for f in futures) >= 6 - 2 - 2  # at most one queued per worker
     for future in futures[:2]:
@@ -420,13 +420,13 @@ def test_an_interrupted_pool_ends_its_workers_runs_without_killing_them() -> Non
 
 BIG_RESULTS = """\
 import time
-from rhc_toolbox.experiments import study
+from rhc_toolbox.experiments import pool
 
 def big(task):
     time.sleep(0.02)
     return b"x" * 8_000_000  # far more than a pipe holds: sent in many writes
 
-outcomes = study._pool_outcomes(list(range(200)), 2, big)
+outcomes = pool.pool_outcomes(list(range(200)), 2, big)
 for _ in zip(range(3), outcomes):
     pass
 outcomes.close()  # as when the caller's loop is left by Ctrl-C

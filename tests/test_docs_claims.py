@@ -8,6 +8,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from rhc_toolbox.experiments import passes
+
 ROOT = Path(__file__).parents[1]
 MECHANISM = ROOT / "docs" / "mechanism" / "report.md"
 VERDICTS = ("**reproduced**", "**contradicted**", "**not shown**")
@@ -56,3 +58,27 @@ def test_the_readmes_table_1_contrast_names_its_test() -> None:
     paragraph = " ".join(readme[start:].split("\n\n")[0].split())
     assert "Fisher's exact test" in paragraph and "Holm" in paragraph
     assert "p = 0.029, 0.0014, 4.6e-5" in paragraph
+
+
+PASSES = ROOT / "docs" / "passes" / "report.md"
+
+
+def test_the_passes_report_gives_every_exposure_and_intervention_its_test() -> None:
+    """docs/passes/report.md, as ``rhc-toolbox study passes`` writes it: each exposure row
+    has both shares with intervals, the odds ratio's interval and Fisher's p; each
+    intervention row its interval and (but for the two references) McNemar's test; no
+    finding says "refuted", and the unchanged replays reproduced every collision."""
+    text = PASSES.read_text(encoding="utf-8")
+    assert "refuted" not in text
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "---" not in line]
+    exposures = [r for r in rows if r.split("|")[1].strip().endswith(" s before)")]
+    assert len(exposures) == 6
+    for row in exposures:
+        assert row.count("95 % CI") == 2 and ("excludes 1" in row or "includes 1" in row), row
+    interventions = [r for r in rows if r.split("|")[1].strip() in passes.INTERVENTIONS]
+    assert [r.split("|")[1].strip() for r in interventions] == list(passes.INTERVENTIONS)
+    for row in interventions:
+        label = row.split("|")[1].strip()
+        assert "95 % CI" in row
+        assert ("McNemar" in row) == (label not in ("none", passes.PLACEBO)), row
+    assert "The unchanged replay reproduced every collision" in text

@@ -67,8 +67,9 @@ def test_every_subcommand_and_option_is_on_the_cli_page(hooks: types.ModuleType)
             for flag in action.option_strings:
                 if flag not in ("-h", "--help"):
                     assert f"`{flag}" in page, (name, flag)
-            if not action.option_strings:
-                assert action.dest in page, (name, action.dest)
+            if not action.option_strings:  # a positional, by the name its usage shows
+                shown = action.metavar if isinstance(action.metavar, str) else action.dest
+                assert shown in page, (name, shown)
         assert sub.format_usage().strip() in page
 
 

@@ -260,11 +260,11 @@ def test_every_declared_quantity_reaches_the_record_the_result_and_the_file(
     declared = [q.name for q in quantities()]
     assert {f.name for f in dataclasses.fields(VehicleQuantities)} == set(declared)
     for q in quantities():
-        assert getattr(record, q.name).shape == (4, *q.shape), q.name
+        assert getattr(record, q.name).shape == (4, *q.dims(4)), q.name
     result = run_loop(loop, seed=0)
     K = scenario.steps
     for q in quantities():
-        assert getattr(result, q.name).shape == (K + q.sample, 4, *q.shape), q.name
+        assert getattr(result, q.name).shape == (K + q.sample, 4, *q.dims(4)), q.name
         assert getattr(result, q.name).dtype == np.dtype(q.dtype), q.name
     result.save(tmp_path)
     with np.load(tmp_path / "result.npz") as data:  # diagnostics: only when recorded

@@ -140,7 +140,8 @@ def test_a_diagnostics_study_recomputes_a_plain_run_and_stores_the_diagnostics(
     assert outcome.summary is not None and "diagnostics" in outcome.summary
     for name, dtype in DIAGNOSTIC_TRACES.items():
         assert outcome.traces[name].dtype == dtype
-        assert outcome.traces[name].shape == outcome.traces["current_estimate"].shape[:2]
+        per_pair = (4,) if name == "pair_slack" else ()  # one value per other vehicle
+        assert outcome.traces[name].shape == outcome.traces["current_estimate"].shape[:2] + per_pair
     # asking changes nothing: the same run
     np.testing.assert_array_equal(outcome.traces["errors"], plain.traces["errors"])
     assert cell.key == task.cell

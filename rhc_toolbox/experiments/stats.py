@@ -337,10 +337,11 @@ class PairedRateContrast:
         """The same contrast judged by a (Holm-)adjusted p-value."""
         return dataclasses.replace(self, p_value=p_value)
 
-    def describe(self) -> str:
-        """The sentence a report prints: "differs (…)" or "no difference detected …"."""
+    def describe(self, unit: str = "seed") -> str:
+        """The sentence a report prints: "differs (…)" or "no difference detected …";
+        ``unit`` names what is paired (a seed, or a replayed case)."""
         counts = (
-            f"{self.a.k}/{self.a.n} vs {self.b.k}/{self.b.n}; {self.only_a} seeds in the "
+            f"{self.a.k}/{self.a.n} vs {self.b.k}/{self.b.n}; {self.only_a} {unit}s in the "
             f"first only, {self.only_b} in the second only; McNemar's exact p = "
             f"{_p(self.p_value)}"
         )
@@ -350,9 +351,9 @@ class PairedRateContrast:
         reach = (
             f"; detectable at {100 * POWER:.0f} % power: a rate {sides}"
             if sides
-            else "; no rate is detectable with so few runs"
+            else f"; no rate is detectable with so few {unit}s"
         )
-        seeds = f"{self.a.n} paired seed{'' if self.a.n == 1 else 's'}"
+        seeds = f"{self.a.n} paired {unit}{'' if self.a.n == 1 else 's'}"
         return f"no difference detected with {seeds} ({counts}{reach})"
 
 

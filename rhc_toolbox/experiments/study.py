@@ -35,15 +35,12 @@ execution give bit-identical summaries (timings aside) and tables.
 
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
 import functools
 import hashlib
 import json
 import os
 import shutil
-import signal
-import time
 import traceback
 from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
 from dataclasses import replace
@@ -56,6 +53,8 @@ import numpy.typing as npt
 from rhc_toolbox.errors import ScenarioError, StudyInterrupted
 from rhc_toolbox.experiments.mechanism import write_mechanism_report
 from rhc_toolbox.experiments.paper_report import write_paper_report
+from rhc_toolbox.experiments.passes import write_passes_report
+from rhc_toolbox.experiments.pool import pool_outcomes
 from rhc_toolbox.experiments.runs import (
     MARKER,
     CellRuns,
@@ -91,6 +90,7 @@ def _loop(scenario_json: str, diagnostics: bool = False) -> Any:
 DIAGNOSTIC_TRACES = {
     "close_steps": np.int16,
     "plan_slack": np.float32,
+    "pair_slack": np.float32,
     "best_repaired": np.int8,
     "best_du0": np.float32,
     "best_domega0": np.float32,
@@ -132,80 +132,6 @@ def execute(task: RunTask) -> RunOutcome:
 
 
 Runner = Callable[[RunTask], RunOutcome]
-
-
-def _leave_ctrl_c_to_the_driver() -> None:
-    """Pool worker initializer: ignore SIGINT between runs (:func:`_interruptible` takes
-    it while a run computes). A worker interrupted while it reads the pool's queue, or
-    killed while it sends a result back, can hang the driver for good."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _interruptible(runner: Runner, task: RunTask) -> RunOutcome:
-    """Run ``task`` in a pool worker with Ctrl-C taken as :class:`KeyboardInterrupt`.
-
-    Only while the run computes: the outcome is sent back to the driver with SIGINT
-    ignored again, so an interrupt never leaves half a result in the pool's pipe (the
-    driver's reader would wait for the rest of it forever, and the interpreter joins
-    that reader at exit). An interrupted run reaches the driver as its exception.
-    """
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        return runner(task)
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-STOP_TIMEOUT_S = 10.0
-"""How long :func:`_stop_pool` waits for interrupted workers to exit before it kills
-them (s)."""
-
-_STOP_POLL_S = 0.1
-
-
-def _stop_pool(
-    pool: concurrent.futures.ProcessPoolExecutor, timeout: float = STOP_TIMEOUT_S
-) -> None:
-    """Stop a pool's runs now: cancel the queued ones and interrupt the ones in flight.
-
-    The workers are sent SIGINT (again every 0.1 s, for the few runs the pool had
-    already queued), which :func:`_interruptible` turns into the end of the current
-    run; each then exits when the pool's shutdown reaches it. Only a worker still alive
-    after ``timeout`` seconds is killed, which can leave the pool's reader waiting on a
-    half-sent result; a terminal's Ctrl-C that reached a worker before its initializer
-    ran is such a case.
-    """
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        alive = [process for process in processes if process.is_alive()]
-        if not alive:
-            return
-        for process in alive:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(process.pid, signal.SIGINT)
-        alive[0].join(timeout=_STOP_POLL_S)
-    for process in processes:
-        process.terminate()
-        process.join(timeout=5.0)
-
-
-def _pool_outcomes(tasks: list[RunTask], workers: int, runner: Runner) -> Iterator[RunOutcome]:
-    if workers == 1:
-        yield from map(runner, tasks)
-        return
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, initializer=_leave_ctrl_c_to_the_driver
-    )
-    try:
-        futures = [pool.submit(_interruptible, runner, t) for t in tasks]
-        for future in concurrent.futures.as_completed(futures):
-            yield future.result()
-    except BaseException:  # Ctrl-C, here or in the caller (GeneratorExit): stop the runs now
-        _stop_pool(pool)  # the runs in flight are lost; the finished ones are saved
-        raise
-    pool.shutdown(wait=True)
 
 
 CONNECT_TIMEOUT_S = 5.0
@@ -253,7 +179,7 @@ def _outcomes(
     if client is not None:
         yield from _dask_outcomes(tasks, client, runner)
     else:
-        yield from _pool_outcomes(tasks, workers, runner)
+        yield from pool_outcomes(tasks, workers, runner)
 
 
 def definition_hash(
@@ -527,7 +453,7 @@ def _run(
         result = StudyResult(
             spec, root, quick, collect_all(studies, root, quick), len(pending), failed
         )
-        write_report(result, studies)
+        write_report(result, studies, n_workers if client is None else 1, progress)
     except KeyboardInterrupt:  # the finished runs stay for --resume
         raise StudyInterrupted(str(root), len(planned) - len(pending) + saved) from None
     return result
@@ -555,7 +481,9 @@ def clean_staging(root: Path) -> None:
             path.unlink(missing_ok=True)
 
 
-def write_report(result: StudyResult, studies: Sequence[StudySpec]) -> None:
+def write_report(
+    result: StudyResult, studies: Sequence[StudySpec], workers: int = 1, progress: bool = False
+) -> None:
     """The runner chooses the report: each study's tables and figures
     (:func:`~rhc_toolbox.experiments.study_report.write_study_outputs`) and, for a
     ``paper`` study, one per included study plus ``report.md``
@@ -564,6 +492,9 @@ def write_report(result: StudyResult, studies: Sequence[StudySpec]) -> None:
     root = result.root
     if result.spec.report == "mechanism":
         write_mechanism_report(result)
+        return
+    if result.spec.report == "passes":  # its replays run in ``workers`` processes
+        write_passes_report(result, workers, progress)
         return
     if result.spec.report != "paper":
         write_study_outputs(result, studies[0], root)

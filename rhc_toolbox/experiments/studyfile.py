@@ -61,6 +61,7 @@ REPORTS = (
     "backends",
     "paper",
     "mechanism",
+    "passes",
 )
 _KEYS = (
     "name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers",

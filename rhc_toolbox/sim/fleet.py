@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox import solvers as solver_registry
-from rhc_toolbox.config.scenario import Scenario
+from rhc_toolbox.config.scenario import Scenario, SolverConfig
 from rhc_toolbox.control import reach
 from rhc_toolbox.control.problem import BufferedFunction, ProblemParameters, RHCProblem
 from rhc_toolbox.sim.links import Links
@@ -209,6 +209,10 @@ class ControllerFleet:
         self._frame_chunk: tuple[int, ReferenceFrames | None] = (0, None)
         self._rngs: list[np.random.Generator] = []
         self._forecast = ForecastStep.none()
+        self._margins: BufferedFunction | None = None  # pair_slack's, built on first use
+        self._changed: frozenset[int] = frozenset()  # vehicles of change_backend
+        self._changed_solver: SolverConfig | None = None
+        self._changed_backends: dict[int, Solver] = {}
 
     def problem_for(self, n_others: int) -> RHCProblem:
         """The problem whose collision terms hold ``n_others`` other vehicles (built once)."""
@@ -229,6 +233,33 @@ class ControllerFleet:
                 else solver_registry.make(s.name, problem, s.options)
             )
         return self._backends[n_others]
+
+    def change_backend(self, solver: SolverConfig, vehicles: Collection[int]) -> None:
+        """From the next step on, ``vehicles`` solve with ``solver`` (a validated
+        ``[solver]`` table), the others as before: a counterfactual replay's
+        intervention (:mod:`rhc_toolbox.sim.replay`). The plans, warm starts and random
+        streams carry over; what the old backend kept between solves (IPOPT's
+        remembered multipliers) does not. :meth:`reset` undoes the change."""
+        self._changed = frozenset(vehicles)
+        self._changed_solver = solver
+        self._changed_backends = {}
+
+    def redraw_streams(self, vehicles: Collection[int], seed: int) -> None:
+        """Give ``vehicles`` new solver random streams, drawn from ``seed`` and the
+        vehicle's index (a replay's perturbation control, :mod:`rhc_toolbox.sim.replay`)."""
+        for j in vehicles:
+            self._rngs[j] = np.random.default_rng(np.random.SeedSequence([seed, j]))
+
+    def _backend_of(self, vehicle: int, n_others: int) -> Solver:
+        """The backend ``vehicle`` solves with when its collision terms hold ``n_others``."""
+        if vehicle not in self._changed or self._changed_solver is None:
+            return self.backend_for(n_others)
+        if n_others not in self._changed_backends:
+            s = self._changed_solver
+            self._changed_backends[n_others] = solver_registry.make(
+                s.name, self.problem_for(n_others), s.options
+            )
+        return self._changed_backends[n_others]
 
     @property
     def backend(self) -> Solver:
@@ -252,6 +283,7 @@ class ControllerFleet:
             if callable(reset_backend):
                 reset_backend()
         self._rngs = rngs
+        self.change_backend(self.scenario.solver, ())
         self.broadcasts = np.repeat(eta[:, None, :], self.horizon + 1, axis=1)
         if self.links is not None:
             self.links.reset(self.broadcasts, link_rng or np.random.default_rng(0))
@@ -321,7 +353,7 @@ class ControllerFleet:
         )
         collision_others = np.zeros(N, dtype=int)
         snapshots: list[Snapshot] = []
-        groups: dict[int, list[tuple[int, FleetJob]]] = {}
+        groups: dict[tuple[int, bool], list[tuple[int, FleetJob]]] = {}
         for j, params in enumerate(every):
             # the previous plan shifted (its decision vector was kept at the last step)
             warm = None if self.plans[j] is None else problem.shift(self._plan_z[j])
@@ -332,10 +364,11 @@ class ControllerFleet:
             collision_others[j] = n_others
             packed = P[j] if solve_params is params else None
             job = FleetJob(solve_params, warm, self._rngs[j], packed, self.diagnostics)
-            groups.setdefault(n_others, []).append((j, job))
+            groups.setdefault((n_others, j in self._changed), []).append((j, job))
         solved: dict[int, SolveResult] = {}
-        for n_others, members in groups.items():  # one fleet-batched call per problem
-            batch = solve_fleet(self.backend_for(n_others), [job for _, job in members])
+        for (n_others, _), members in groups.items():  # one fleet-batched call per backend
+            backend = self._backend_of(members[0][0], n_others)
+            batch = solve_fleet(backend, [job for _, job in members])
             solved.update((j, result) for (j, _), result in zip(members, batch, strict=True))
         results = tuple(solved[j] for j in range(N))
         all_plans = np.stack([result.inputs for result in results])  # (N, M, 2)
@@ -352,6 +385,9 @@ class ControllerFleet:
             self.links.send(k, self.broadcasts)
         inputs = all_plans[:, 0].copy()
         found = [result.diagnostics for result in results]
+        diagnosed = diagnostic_values(found)
+        if self.diagnostics:
+            diagnosed["pair_slack"] = self.pair_slack(all_plans, P)
         return Decision(
             results=results,
             snapshots=tuple(snapshots),
@@ -365,9 +401,27 @@ class ControllerFleet:
                 "desired_yaw_rate_peak": horizons.omega_d_peak,
                 "collision_others": collision_others,
                 "plan_age": plan_age,
-                **diagnostic_values(found),
+                **diagnosed,
             },
         )
+
+    def pair_slack(self, all_plans: FloatArray, P: FloatArray) -> FloatArray:
+        """(N, N): ``[j, i]`` the smallest predicted distance over m = 1..M of vehicle
+        j's applied plan (``all_plans[j]``) to what j believed of vehicle i (the full
+        problem's parameters ``P[j]``), minus d_safe; NaN at i = j. The diagnostic
+        ``pair_slack``: ``plan_slack`` per other vehicle."""
+        N, M, n_o = self.n_vehicles, self.horizon, self.problem.settings.n_others
+        out = np.full((N, N), np.nan)
+        if n_o == 0:
+            return out
+        if self._margins is None:
+            self._margins = BufferedFunction(self.problem.collision_margins.map(N))
+        plans = all_plans.transpose(0, 2, 1).reshape(N, -1)  # problem.join of each plan
+        margins = self._margins(plans.T, P.T)[0].T.reshape(N, M, n_o).min(axis=1)
+        d_safe = float(self.problem.settings.d_safe)
+        slack = np.sqrt(np.maximum(margins + d_safe**2, 0.0)) - d_safe
+        np.put_along_axis(out, self._others_index, slack, axis=1)
+        return out
 
     def _received(
         self, k: int, pose: FloatArray, estimate: FloatArray

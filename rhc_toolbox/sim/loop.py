@@ -267,11 +267,16 @@ class Recorder:
     ----------
     loop
         The loop being recorded, already ``reset``: its initial state is taken now.
+    steps
+        How many of its steps will be recorded, from step 0 (default: all of them); the
+        result is then that of the scenario ending there (a replay's ``--for``).
     """
 
-    def __init__(self, loop: ClosedLoop) -> None:
-        K, N = loop.steps, loop.n_vehicles
-        self.loop = loop
+    def __init__(self, loop: ClosedLoop, steps: int | None = None) -> None:
+        K, N = loop.steps if steps is None else steps, loop.n_vehicles
+        if not 0 < K <= loop.steps:
+            raise ValueError(f"steps must be in 1..{loop.steps} (got {K})")
+        self.loop, self.steps = loop, K
         kept = [q for q in quantities() if loop.diagnostics or not q.diagnostic]
         self.arrays = {q.name: q.empty(K, N) for q in kept}
         self._filled = {q.name: q.filled(K, N) for q in quantities() if q not in kept}
@@ -285,7 +290,7 @@ class Recorder:
 
     def record(self, step: StepRecord) -> None:
         """Store one step."""
-        k, K, N = step.step, self.loop.steps, self.loop.n_vehicles
+        k, K, N = step.step, self.steps, self.loop.n_vehicles
         for name, array in self.arrays.items():
             array[k + 1 if name in self._samples else k] = getattr(step, name)
         results = step.results
@@ -316,15 +321,18 @@ class Recorder:
         """The finished run (Eq. 29 errors and distances computed here)."""
         loop = self.loop
         assert loop.seed is not None
-        time = np.arange(loop.steps + 1, dtype=np.float64) * loop.dt
+        time = np.arange(self.steps + 1, dtype=np.float64) * loop.dt
         states = self.arrays["states"]
         errors = metrics.tracking_errors(
             loop.fleet.formation, time, states, loop.scenario.metrics.error_weights
         )
+        scenario = loop.scenario
+        if self.steps < loop.steps:  # the scenario ending where the recording does
+            scenario = dataclasses.replace(scenario, duration=self.steps * loop.dt)
         arrays: dict[str, Any] = {**self.arrays, **self._filled}
         steps, histories = self.convergence()
         return SimulationResult(
-            scenario=loop.scenario,
+            scenario=scenario,
             solver=loop.solver_name,
             estimator=loop.sensing.name,
             seed=loop.seed,

@@ -30,6 +30,11 @@ QuantityValues = dict[str, npt.NDArray[Any]]
 """Per-vehicle quantities by their declared names, as a part of the loop produces them."""
 
 
+VEHICLES = -1
+"""A :attr:`Quantity.shape` entry that is the run's number of vehicles N (a per-pair
+quantity: one value per other vehicle, the vehicle itself NaN)."""
+
+
 @dataclass(frozen=True)
 class Quantity:
     """How one per-vehicle quantity is stored (the metadata of its field).
@@ -61,6 +66,7 @@ class Quantity:
 
     name: str
     shape: tuple[int, ...] = ()
+    """Per vehicle; an entry :data:`VEHICLES` is the run's number of vehicles N."""
     dtype: str = "float64"
     sample: bool = False
     fill: Any = None
@@ -68,14 +74,19 @@ class Quantity:
     summarize: Callable[[npt.NDArray[Any]], Any] | None = None
     diagnostic: bool = False
 
+    def dims(self, n_vehicles: int) -> tuple[int, ...]:
+        """The per-vehicle shape with :data:`VEHICLES` entries made N."""
+        return tuple(n_vehicles if d == VEHICLES else d for d in self.shape)
+
     def empty(self, steps: int, n_vehicles: int) -> npt.NDArray[Any]:
         """A zeroed run array: (steps [+ 1 for a sample], N, *shape)."""
-        return np.zeros((steps + self.sample, n_vehicles, *self.shape), dtype=self.dtype)
+        shape = (steps + self.sample, n_vehicles, *self.dims(n_vehicles))
+        return np.zeros(shape, dtype=self.dtype)
 
     def filled(self, steps: int, n_vehicles: int) -> npt.NDArray[Any]:
         """A read-only run array of ``fill`` that takes no memory (a broadcast view): a
         diagnostic's array in a run without diagnostics."""
-        shape = (steps + self.sample, n_vehicles, *self.shape)
+        shape = (steps + self.sample, n_vehicles, *self.dims(n_vehicles))
         return np.broadcast_to(np.asarray(self.fill, dtype=self.dtype), shape)
 
 
@@ -169,6 +180,11 @@ class VehicleQuantities:
     plan_slack
         Diagnostic (else NaN): the chosen plan's smallest predicted distance to another
         vehicle's broadcast minus d_safe, (N,).
+    pair_slack
+        Diagnostic (else NaN): the same for each other vehicle i, (N,) per vehicle j:
+        ``[k, j, i]`` is the smallest predicted distance, over m = 1..M, of the plan j
+        applied at step k to what j believed of i's plan, minus d_safe (NaN at i = j);
+        the minimum over i is ``plan_slack`` of the applied plan (a fallback's too).
     initial_spread, initial_u0_std, initial_omega0_std, initial_close_share
         Diagnostic (NaN for IPOPT): the swarm's initial particles
         (:class:`~rhc_toolbox.solvers.base.InitialSwarm`): spread of the predicted
@@ -225,6 +241,7 @@ class VehicleQuantities:
         metadata=_spec(dtype="int64", fill=-1, diagnostic=True)
     )
     plan_slack: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
+    pair_slack: FloatArray = field(metadata=_spec((VEHICLES,), fill=math.nan, diagnostic=True))
     initial_spread: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
     initial_u0_std: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
     initial_omega0_std: FloatArray = field(metadata=_spec(fill=math.nan, diagnostic=True))
@@ -296,7 +313,9 @@ def diagnostic_values(found: list[SolveDiagnostics | None]) -> QuantityValues:
     fills = {q.name: q for q in quantities() if q.diagnostic}
     if all(d is None for d in found):  # a run without diagnostics: read-only views
         return {
-            name: np.broadcast_to(np.asarray(q.fill, dtype=q.dtype), (len(found), *q.shape))
+            name: np.broadcast_to(
+                np.asarray(q.fill, dtype=q.dtype), (len(found), *q.dims(len(found)))
+            )
             for name, q in fills.items()
         }
     rows: list[dict[str, Any]] = []
@@ -322,7 +341,10 @@ def diagnostic_values(found: list[SolveDiagnostics | None]) -> QuantityValues:
     return {
         name: np.array(
             [
-                row.get(name, np.broadcast_to(np.asarray(q.fill, dtype=q.dtype), q.shape))
+                row.get(
+                    name,
+                    np.broadcast_to(np.asarray(q.fill, dtype=q.dtype), q.dims(len(found))),
+                )
                 for row in rows
             ],
             dtype=q.dtype,

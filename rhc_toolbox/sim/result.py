@@ -292,7 +292,7 @@ class SimulationResult(VehicleQuantities):
                 if q.name in data.files:
                     arrays[q.name] = data[q.name]
                 elif q.fill is not None:  # saved before this quantity was recorded
-                    shape = (steps + q.sample, n_vehicles, *q.shape)
+                    shape = (steps + q.sample, n_vehicles, *q.dims(n_vehicles))
                     arrays[q.name] = np.full(shape, q.fill, dtype=q.dtype)
                 else:
                     raise KeyError(f"{directory}: result.npz has no {q.name!r} array")

@@ -1,0 +1,202 @@
+"""The case-control audit of passes and the counterfactual replays of collisions
+(issue 33, items 2 and 3): definitions on hand-made traces, the tests' known values,
+and the quick study end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rhc_toolbox.experiments import passes
+from rhc_toolbox.experiments.passes import (
+    PLACEBO,
+    PassAudit,
+    ReplayOutcome,
+    case_control,
+    find_passes,
+    intervention_findings,
+    judge_interventions,
+)
+from rhc_toolbox.scenarios import load_scenario
+from rhc_toolbox.sim.loop import simulate
+from rhc_toolbox.sim.replay import Intervention, replay
+from tests.helpers import run_cli
+
+DT = 0.2
+
+
+def straight_traces(n_steps: int = 800) -> dict[str, np.ndarray]:
+    """Three vehicles on the paper scenario's clock (switches at 80 and 120 s): 0 and 1
+    swap sides around 85 s (1 passes 0 along x), 2 stays far to the side of both."""
+    time = np.arange(n_steps + 1) * DT
+    states = np.zeros((n_steps + 1, 3, 3))
+    states[:, 0, 0] = 0.0
+    states[:, 1, 0] = np.clip(time - 85.0, -10.0, 10.0)  # from −10 m to +10 m of vehicle 0
+    states[:, 1, 1] = 1.0
+    states[:, 2, 1] = 30.0
+    slack = np.full((n_steps, 3, 3), 5.0)
+    slack[:, np.arange(3), np.arange(3)] = np.nan
+    return {
+        "time": time,
+        "states": states,
+        "pair_slack": slack,
+        "best_repaired": np.zeros((n_steps, 3), dtype=np.int64),
+    }
+
+
+@pytest.fixture(scope="module")
+def scenario():  # type: ignore[no-untyped-def]
+    return load_scenario("paper-square", **{"solver.name": "smc-pso"})
+
+
+def test_a_pass_is_a_pair_that_swaps_sides_and_a_case_is_one_that_collides(scenario) -> None:  # type: ignore[no-untyped-def]
+    traces = straight_traces()
+    # vehicle 0 planned on d_safe of vehicle 1 at 84.0 s (0.6 s before the collision)
+    traces["pair_slack"][420, 0, 1] = 1e-6
+    # and vehicle 1 inside d_safe of 0 at 74.0 s: 10.6 s before, outside both spans
+    traces["pair_slack"][370, 1, 0] = -0.2
+    # vehicle 2's plan came inside d_safe of 0 at 70 s: another pair, another window
+    traces["pair_slack"][350, 2, 0] = -0.3
+    summary = {"seed": 7, "collision_events": [{"pair": [1, 2], "start": 84.6}]}
+    found, not_passes = find_passes(summary, traces, scenario, run=3)
+    assert not_passes == 0
+    assert [(p.pair, p.switch, p.case) for p in found] == [((0, 1), 80.0, True)]
+    (case,) = found
+    assert (case.run, case.seed, case.reference) == (3, 7, 84.6)
+    exposed = {name for name, flag in case.exposures.items() if flag}
+    assert exposed == {"plan on d_safe (0–2 s before)"}
+
+
+def test_a_control_is_referred_to_its_closest_approach_and_its_exposures_to_that(
+    scenario,  # type: ignore[no-untyped-def]
+) -> None:
+    traces = straight_traces()
+    traces["pair_slack"][410, 1, 0] = -0.1  # 1's plan inside d_safe of 0 at 82.0 s
+    traces["best_repaired"][380, 0] = 1  # 0 applied a repaired particle at 76 s
+    traces["best_repaired"][415, 2] = 1  # vehicle 2's repair is not the pair's
+    found, _ = find_passes({"seed": 1, "collision_events": []}, traces, scenario, run=0)
+    (control,) = found
+    assert not control.case and control.reference == pytest.approx(85.0)
+    exposed = {name for name, flag in control.exposures.items() if flag}
+    assert exposed == {
+        "plan inside d_safe (2–10 s before)",
+        "repaired plan applied (2–10 s before)",
+    }
+
+
+def test_a_collision_of_a_pair_that_did_not_swap_is_counted_apart(scenario) -> None:  # type: ignore[no-untyped-def]
+    traces = straight_traces()
+    summary = {"seed": 1, "collision_events": [{"pair": [1, 3], "start": 82.0}]}
+    found, not_passes = find_passes(summary, traces, scenario, run=0)
+    assert not_passes == 1 and [p.pair for p in found] == [(0, 1)]
+
+
+def synthetic(case: bool, exposed: bool, run: int = 0) -> PassAudit:
+    return PassAudit(
+        run, run, (0, 1), 80.0, case, 84.0, dict.fromkeys(passes.exposure_names(), exposed)
+    )
+
+
+def test_case_control_gives_fishers_p_holm_adjusted_over_the_exposures() -> None:
+    """8 of 10 cases and 2 of 10 controls exposed: Fisher's two-sided p = 0.0230 (the
+    textbook table), × 6 by Holm when all six exposures have it (capped at 1 above)."""
+    audits = [synthetic(True, i < 8) for i in range(10)]
+    audits += [synthetic(False, i < 2) for i in range(10)]
+    contrasts = case_control(audits)
+    assert len(contrasts) == 6
+    for contrast in contrasts:
+        c = contrast.contrast
+        assert (c.a.k, c.a.n, c.b.k, c.b.n) == (8, 10, 2, 10)
+        assert c.p_value == pytest.approx(6 * 0.02301, rel=1e-3)
+        low, high = c.odds_interval
+        assert 1 < low < c.odds_ratio < high
+    assert case_control(audits[:10]) == []  # no controls: no table
+
+
+def outcomes(avoided: dict[str, int], n: int) -> dict[tuple[str, str], ReplayOutcome]:
+    return {
+        (f"case{i}", label): ReplayOutcome(f"case{i}", label, collided=i >= k, closest_m=1.0)
+        for label, k in avoided.items()
+        for i in range(n)
+    }
+
+
+def test_each_intervention_is_judged_against_the_placebo_on_the_same_cases() -> None:
+    """repair off avoids 9 of 10, the placebo 1 of those: 8 discordant cases all one way,
+    McNemar's exact p = 2·0.5⁸ = 0.0078, × 3 by Holm (the smallest of three)."""
+    keys = [f"case{i}" for i in range(10)]
+    judged = judge_interventions(
+        keys, outcomes({"none": 0, PLACEBO: 1, "repair off": 9, "SMC off": 1, "rhpso": 2}, 10)
+    )
+    by = {j.label: j for j in judged}
+    assert by["none"].against_placebo is None and by[PLACEBO].against_placebo is None
+    repair = by["repair off"].against_placebo
+    assert repair is not None and repair.p_value == pytest.approx(3 * 2 * 0.5**8)
+    assert repair.differs and repair.direction == 1
+    smc = by["SMC off"].against_placebo
+    assert smc is not None and not smc.differs
+    lines = intervention_findings(judged)
+    assert lines[0].startswith("- The unchanged replay reproduced every collision (10 of 10)")
+    assert lines[1].startswith("- **repair off** avoids the largest share: 9 of 10")
+    assert "more than re-drawn random numbers alone do (1 of 10" in lines[1]
+
+
+def test_an_unchanged_replay_that_avoids_a_collision_says_the_table_does_not_hold() -> None:
+    keys = [f"case{i}" for i in range(4)]
+    judged = judge_interventions(
+        keys, outcomes({"none": 1, PLACEBO: 1, "repair off": 1, "SMC off": 1, "rhpso": 1}, 4)
+    )
+    assert "do not reproduce the recorded runs" in intervention_findings(judged)[0]
+
+
+def test_pair_slack_is_plan_slack_per_neighbour_for_six_vehicles() -> None:
+    run = simulate(
+        load_scenario("crossing", duration=44.0, **{"solver.particles": 20}), diagnostics=True
+    )
+    slack = run.pair_slack
+    assert slack.shape == (220, 6, 6)
+    assert np.isnan(slack[:, np.arange(6), np.arange(6)]).all()
+    assert np.array_equal(np.nanmin(slack, axis=2), run.plan_slack)  # no fallback here
+    assert run.fallbacks.sum() == 0
+    # per neighbour, not the minimum: where a plan passes close to one vehicle, others
+    # are metres further
+    close = np.nanmin(slack, axis=2) < 0.5
+    spread = np.nanmax(slack, axis=2) - np.nanmin(slack, axis=2)
+    assert close.any() and np.all(spread[close] > 1.0) and np.median(spread[close]) > 3.0
+    without = simulate(load_scenario("crossing", duration=2.0, **{"solver.particles": 20}))
+    assert without.pair_slack.shape == (10, 6, 6) and np.isnan(without.pair_slack).all()
+
+
+def test_re_drawn_random_streams_change_only_the_vehicles_they_are_drawn_for() -> None:
+    run = simulate(load_scenario("paper-square", duration=6.0, **{"solver.name": "smc-pso"}))
+    again = replay(run, at=2.0, intervention=Intervention(reseed=1, vehicles=(0, 3)))
+    k = again.start
+    assert np.array_equal(again.result.inputs[k, [1, 2]], run.inputs[k, [1, 2]])
+    assert not np.array_equal(again.result.inputs[k, 0], run.inputs[k, 0])
+    assert not np.array_equal(again.result.inputs[k, 3], run.inputs[k, 3])
+    assert Intervention(reseed=1, vehicles=(0, 3)).describe() == (
+        "random streams re-drawn (1) (vehicles 1, 4)"
+    )
+
+
+def test_the_quick_passes_study_replays_its_cases_and_resumes_them(tmp_path: Path) -> None:
+    out = tmp_path / "passes"
+    first = run_cli("study", "passes", "--quick", "--quiet", "--out", str(out))
+    assert first.returncode == 0, first.stderr
+    report = (out / "report.md").read_text()
+    assert report.startswith("# passes (quick): a smoke test of the report, not its findings")
+    assert "### Case-control: what the colliding passes had that the others did not" in report
+    assert "The unchanged replay reproduced every collision" in report
+    files = sorted((out / "replays").glob("*.json"))
+    cases = {json.loads(f.read_text())["key"] for f in files}
+    assert len(files) == len(cases) * len(passes.INTERVENTIONS) >= 5
+    stamps = [f.stat().st_mtime_ns for f in files]
+    again = run_cli("study", "passes", "--quick", "--quiet", "--resume", "--out", str(out))
+    assert again.returncode == 0, again.stderr
+    assert [f.stat().st_mtime_ns for f in files] == stamps  # read back, not replayed
+    assert (out / "report.md").read_text() == report
+    assert not math.isnan(json.loads(files[0].read_text())["closest_m"])
