@@ -191,6 +191,7 @@ def test_the_quick_passes_study_replays_its_cases_and_resumes_them(tmp_path: Pat
     assert report.startswith("# passes (quick): a smoke test of the report, not its findings")
     assert "### Case-control: what the colliding passes had that the others did not" in report
     assert "The unchanged replay reproduced every collision" in report
+    assert "![exposures and replays](passes.png)" in report and (out / "passes.png").stat().st_size
     files = sorted((out / "replays").glob("*.json"))
     cases = {json.loads(f.read_text())["key"] for f in files}
     assert len(files) == len(cases) * len(passes.INTERVENTIONS) >= 5
@@ -200,3 +201,18 @@ def test_the_quick_passes_study_replays_its_cases_and_resumes_them(tmp_path: Pat
     assert [f.stat().st_mtime_ns for f in files] == stamps  # read back, not replayed
     assert (out / "report.md").read_text() == report
     assert not math.isnan(json.loads(files[0].read_text())["closest_m"])
+
+
+def test_the_figure_draws_the_reports_shares() -> None:
+    from rhc_toolbox.plots.passes import plot_passes
+
+    fig = plot_passes(
+        {"plan on d_safe (2–10 s before)": ((35, 73, 0.36, 0.60), (285, 623, 0.42, 0.50))},
+        {"none": (0, 73, 0.0, 0.05), PLACEBO: (58, 73, 0.68, 0.88), "rhpso": (66, 73, 0.81, 0.96)},
+    )
+    left, right = fig.axes
+    heights = [round(bar.get_height(), 6) for bar in left.patches]
+    assert heights == [round(100 * 35 / 73, 6), round(100 * 285 / 623, 6)]
+    assert [round(bar.get_height(), 6) for bar in right.patches[-3:]] == [
+        0.0, round(100 * 58 / 73, 6), round(100 * 66 / 73, 6)
+    ]  # fmt: skip

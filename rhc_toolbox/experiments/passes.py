@@ -64,6 +64,8 @@ from rhc_toolbox.experiments.stats import (
     holm,
 )
 from rhc_toolbox.files import atomic_write
+from rhc_toolbox.plots.passes import Share, plot_passes
+from rhc_toolbox.plots.style import save_png
 from rhc_toolbox.progress import Progress
 from rhc_toolbox.sim.replay import Intervention, continue_run
 from rhc_toolbox.sim.result import ON_D_SAFE
@@ -473,6 +475,14 @@ def passes_report(result: StudyResult, workers: int = 1, progress: bool = False)
             outcomes = replay_cases(result.root, tasks, workers, progress)
             keys = list(dict.fromkeys(t.key for t in tasks))
             judged = judge_interventions(keys, outcomes)
+            figure = "passes.png" if len(result.cells) == 1 else f"passes-{cell.key[:8]}.png"
+            save_png(
+                plot_passes(
+                    {c.exposure: (_share(c.contrast.a), _share(c.contrast.b)) for c in contrasts},
+                    {j.label: _share(j.avoided) for j in judged},
+                ),
+                result.root / figure,
+            )
             lines += [
                 "### Counterfactual replays: which single change avoids the collision",
                 "",
@@ -486,8 +496,15 @@ def passes_report(result: StudyResult, workers: int = 1, progress: bool = False)
                 "",
                 *intervention_findings(judged),
                 "",
+                f"![exposures and replays]({figure})",
+                "",
             ]
     return lines
+
+
+def _share(rate: Rate) -> Share:
+    low, high = rate.interval()
+    return rate.k, rate.n, low, high
 
 
 def _intervention_row(judged: InterventionResult) -> str:
