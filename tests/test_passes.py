@@ -141,8 +141,11 @@ def test_each_intervention_is_judged_against_the_placebo_on_the_same_cases() -> 
     assert smc is not None and not smc.differs
     lines = intervention_findings(judged)
     assert lines[0].startswith("- The unchanged replay reproduced every collision (10 of 10)")
-    assert lines[1].startswith("- **repair off** avoids the largest share: 9 of 10")
-    assert "more than re-drawn random numbers alone do (1 of 10" in lines[1]
+    assert lines[1].startswith(
+        "- Re-drawn random numbers alone, with nothing else changed, avoid 1 of 10"
+    )
+    assert lines[2].startswith("- **repair off** avoids the largest share: 9 of 10")
+    assert "more than re-drawn random numbers alone do (1 of 10" in lines[2]
 
 
 def test_an_unchanged_replay_that_avoids_a_collision_says_the_table_does_not_hold() -> None:

@@ -12,15 +12,18 @@ from scipy import stats as scipy_stats
 
 from rhc_toolbox.experiments.stats import (
     Rate,
+    compare_means,
     compare_paired,
     compare_paired_rates,
     compare_rates,
     fisher_p_values,
     fisher_power,
     holm,
+    holm_adjusted,
     mcnemar,
     mean_interval,
     minimum_detectable,
+    verdict,
 )
 
 
@@ -197,3 +200,47 @@ def test_paired_rates_are_judged_by_mcnemar_and_worded_by_it() -> None:
         .startswith("no difference detected with 1 paired seed (")
     )
     assert compare_paired_rates([False, True], [True, False]).direction == 0
+
+
+def test_independent_cells_separated_completely_give_mann_whitneys_exact_p() -> None:
+    """Five runs against five, every value of a below every value of b: of the C(10, 5)
+    = 252 equally likely rankings, this one and its mirror are the most extreme, so the
+    two-sided exact p = 2/252; the mean difference is −5 and its interval excludes 0."""
+    c = compare_means([1.0, 2.0, 3.0, 4.0, 5.0], [6.0, 7.0, 8.0, 9.0, 10.0])
+    assert c.p_value == pytest.approx(2 / 252)
+    assert c.mean_difference == -5.0 and c.direction == -1 and c.differs
+    low, high = c.interval
+    assert low < -5.0 < high < 0.0
+    assert c.describe().startswith("differs (3 vs 8; difference -5, 95 % CI")
+    assert c.describe().endswith("Mann–Whitney p = 0.0079; 5 runs per cell)")
+    assert (
+        compare_means([1.0, 2.0], [1.0, 2.0, 3.0])
+        .describe()
+        .startswith("no difference detected with 2 and 3 runs (1.5 vs 2;")
+    )
+    flat = compare_means([2.0, 2.0], [1.0, 1.0])
+    assert flat.interval == (1.0, 1.0)
+    with pytest.raises(ValueError, match="≥ 2 values each"):
+        compare_means([1.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="finite"):
+        compare_means([1.0, math.inf], [1.0, 2.0])
+
+
+def test_a_claim_is_reproduced_only_when_every_contrast_differs_its_way() -> None:
+    """Holm over (0.01, 0.04, 0.03) gives (0.03, 0.06, 0.06): one contrast stays
+    significant. "a collides more" is then reproduced by it alone, not shown by the
+    three (two no longer differ), and contradicted by one that differs the other way;
+    no contrast at all shows nothing."""
+    up = compare_rates(Rate(9, 10), Rate(1, 10))  # p ≈ 0.0011
+    down = compare_rates(Rate(1, 10), Rate(9, 10))
+    flat = compare_rates(Rate(5, 10), Rate(5, 10))
+    assert up.direction == 1 and down.direction == -1 and flat.direction == 0
+    assert verdict([up]) == "**reproduced**"
+    assert verdict([up], expected=-1) == "**contradicted**"
+    assert verdict([up, flat]) == "**not shown**"
+    assert verdict([up, down]) == "**contradicted**"
+    assert verdict([]) == "**not shown**"
+    adjusted = holm_adjusted([up.adjusted(0.01), up.adjusted(0.04), up.adjusted(0.03)])
+    assert [c.p_value for c in adjusted] == pytest.approx([0.03, 0.06, 0.06])
+    assert verdict(adjusted[:1]) == "**reproduced**" and verdict(adjusted) == "**not shown**"
+    assert adjusted[0].a == up.a and adjusted[0].odds_ratio == up.odds_ratio

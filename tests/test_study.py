@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from rhc_toolbox.errors import ScenarioError, StudyInterrupted
+from rhc_toolbox.experiments.runs import CellRuns
 from rhc_toolbox.experiments.study import (
     TIMING_KEYS,
     RunOutcome,
@@ -24,8 +25,8 @@ from rhc_toolbox.experiments.study import (
     run_seed,
     run_study,
 )
+from rhc_toolbox.experiments.study_report import cell_row, run_interval
 from rhc_toolbox.experiments.studyfile import bundled_studies, read_study, study_from_dict
-from rhc_toolbox.experiments.tables import bootstrap_interval
 from tests.helpers import assert_one_line_error, run_cli
 
 TINY: dict[str, Any] = {
@@ -184,14 +185,28 @@ def test_a_truncated_file_is_not_counted_as_done(serial: Path, tmp_path: Path) -
     assert without_timing(root) == without_timing(serial)
 
 
-def test_bootstrap_interval_of_a_bernoulli_sample_covers_its_mean() -> None:
+def test_a_cells_p_ca_interval_is_the_mean_collisions_interval_turned_over() -> None:
+    """p_ca = 100 (1 − mean collisions per run / windows): its interval is the mean's
+    (bootstrap over runs) mapped through that line, so the high end of the collisions
+    gives the low end of p_ca; a single run has no interval."""
     rng = np.random.default_rng(0)
-    sample = (rng.random(200) < 0.3).astype(float)
-    low, high = bootstrap_interval(sample)
-    assert low < sample.mean() < high
-    assert 0.2 < low < 0.3 < high < 0.4  # about ±1.96·√(p(1−p)/n) = ±0.064
-    assert bootstrap_interval(sample) == (low, high)  # deterministic
-    assert bootstrap_interval(np.ones(10)) == (1.0, 1.0)
+    per_run = rng.integers(0, 3, 40).astype(float)  # 0–2 of 3 windows per run
+    low, high = run_interval(per_run)
+    assert low < per_run.mean() < high
+    summaries = [
+        {"collisions_per_window": [int(k > 0), int(k > 1), 0], "steady_error": 0.05 + 0.001 * i}
+        | {"mean_error": 0.1, "min_distance": 1.0, "collision_events": [], "seed": i}
+        for i, k in enumerate(per_run)
+    ]
+    cell = CellRuns(
+        study_from_dict(TINY).cells(False)[0], 40, tuple(summaries), tuple(range(40)), ()
+    )
+    row = cell_row(cell)
+    assert row["p_ca"] == pytest.approx(100 * (1 - per_run.sum() / 120))
+    assert row["p_ca_low"] == pytest.approx(100 * (1 - high / 3))
+    assert row["p_ca_high"] == pytest.approx(100 * (1 - low / 3))
+    assert row["steady_low"] < row["steady_error"] < row["steady_high"]
+    assert all(math.isnan(v) for v in run_interval([1.0]))
 
 
 @pytest.mark.parametrize(
@@ -233,6 +248,17 @@ def test_bundled_studies_validate_and_the_paper_study_runs_quick(tmp_path: Path)
     report = (tmp_path / "report.md").read_text()
     for heading in ("Table 1", "Fig. 8", "Ablation", "Fig. 9", "Figs. 6, 7 and 10"):
         assert heading in report
+    # every claim is a tested line with its verdict (issue 33)
+    for claim in (
+        "*At 0.4 m/s the paper's claim p_ca(proposed) > p_ca(RHPSO)* — **",
+        "*The proposed method shows the minimum error* — **",
+        "*More generations lower the conventional PSO's error* — **",
+        "*warm start on lowers N_co* — **",
+        "*repair on lowers the steady error* — **",
+    ):
+        assert claim in report, claim
+    assert "Our cells against the paper's published counts" in report
+    assert "refuted" not in report and "Measured ordering" not in report
     # quick mode says so: title, a line under it, every section; each study's table too
     assert report.startswith("# paper (quick): a smoke test of the report, not the paper's")
     assert "\n**Quick mode** (`--quick`): every included study ran its `[quick]`" in report
@@ -390,3 +416,69 @@ def test_the_published_cells_keep_their_keys_and_so_their_seeds() -> None:
     assert cells[("rhpso", "shared", 0.2)] == "ad846982fae54e8e"
     assert cells[("pso", "tracking", 0.4)] != cells[("pso", "shared", 0.4)]
     assert len(set(cells.values())) == len(cells)
+
+
+def _table1_row(name: str, objective: str, speed: float, n_co: int) -> dict[str, Any]:
+    return {
+        "solver.name": name,
+        "solver.objective": objective,
+        "current.speed": speed,
+        "N_co": n_co,
+        "N_total": 90,
+        "p_ca": 100 * (1 - n_co / 90),
+        "p_ca_low": math.nan,
+        "p_ca_high": math.nan,
+    }
+
+
+def test_table_1s_claim_is_judged_by_fishers_test_holm_adjusted_over_the_speeds() -> None:
+    """smc-pso against rhpso: 0 vs 30 of 90 windows at 0.2 m/s (fewer: the paper's claim
+    reproduced), 6 vs 6 at 0.3 (not shown, never "refuted"), 19 vs 1 at 0.4 (more:
+    contradicted). The smallest p is multiplied by 3 (Holm over the three speeds)."""
+    from scipy.stats import fisher_exact
+
+    from rhc_toolbox.experiments.paper_report import table1_section
+
+    counts = {0.2: (0, 30), 0.3: (6, 6), 0.4: (19, 1)}
+    rows = [
+        _table1_row(name, "shared", speed, pair[i])
+        for speed, pair in counts.items()
+        for i, name in enumerate(("smc-pso", "rhpso"))
+    ]
+    lines = {line.split("*")[1]: line for line in table1_section(rows) if line.startswith("- *")}
+    low = lines["At 0.2 m/s the paper's claim p_ca(proposed) > p_ca(RHPSO)"]
+    same = lines["At 0.3 m/s the paper's claim p_ca(proposed) > p_ca(RHPSO)"]
+    high = lines["At 0.4 m/s the paper's claim p_ca(proposed) > p_ca(RHPSO)"]
+    assert "— **reproduced** here" in low and "— **contradicted** here" in high
+    assert "— **not shown** here" in same
+    assert "no difference detected with 90 corner windows per cell (6/90 vs 6/90" in same
+    p_low = fisher_exact([[0, 90], [30, 60]]).pvalue
+    assert f"p = {3 * p_low:.1e}" in low  # the smallest of three, × 3
+    text = "\n".join(table1_section(rows))
+    assert "rhpso at 0.4 m/s against the paper's RHPSO: differs (1/90 vs 30/90" in text
+    assert "refuted" not in text
+
+
+def test_a_steady_error_contrast_is_paired_only_on_the_same_seeds() -> None:
+    """Cells on the same seeds are compared seed by seed (Wilcoxon): a constant shift of
+    0.01 is then found with 8 pairs even though the spread between seeds (0.1) hides
+    it from Mann–Whitney, which the cells on other seeds get."""
+    from rhc_toolbox.experiments.paper_report import steady_contrast
+    from rhc_toolbox.experiments.stats import MeanContrast, PairedContrast
+
+    cell = study_from_dict(TINY).cells(False)[0]
+
+    def runs(values: list[float], seeds: list[int]) -> CellRuns:
+        summaries = tuple(
+            {"seed": k, "steady_error": v} for k, v in zip(seeds, values, strict=True)
+        )
+        return CellRuns(cell, len(values), summaries, tuple(range(len(values))), ())
+
+    base = [0.1 * i for i in range(8)]
+    shifted = [v + 0.01 for v in base]
+    paired = steady_contrast(runs(shifted, list(range(8))), runs(base, list(range(8))))
+    assert isinstance(paired, PairedContrast) and paired.differs
+    assert paired.mean_difference == pytest.approx(0.01)
+    apart = steady_contrast(runs(shifted, list(range(8))), runs(base, list(range(8, 16))))
+    assert isinstance(apart, MeanContrast) and not apart.differs
+    assert steady_contrast(runs([0.1], [0]), runs(base, list(range(8)))) is None

@@ -45,7 +45,9 @@ from rhc_toolbox.experiments.stats import (
     compare_paired_rates,
     detectable_rates,
     holm,
+    holm_adjusted,
     minimum_detectable,
+    verdict,
 )
 from rhc_toolbox.experiments.study_report import QUICK
 from rhc_toolbox.experiments.tables import format_value
@@ -483,7 +485,8 @@ def identical_runs(a: CellAudit, b: CellAudit) -> tuple[int, int]:
 
 def _verdict(holds: bool) -> str:
     """The verdict on a universal claim checked against every case (one counterexample
-    refutes it); a comparison of cells is judged by :func:`_judged` instead."""
+    refutes it); a comparison of cells is judged by
+    :func:`~rhc_toolbox.experiments.stats.verdict` instead."""
     return "**reproduced**" if holds else "**refuted**"
 
 
@@ -496,24 +499,6 @@ def paired_contrast(a: CellAudit, b: CellAudit) -> PairedRateContrast:
     """Colliding runs of two cells on their paired seeds (McNemar's exact test)."""
     n = min(len(a.runs), len(b.runs))
     return compare_paired_rates(colliding(a)[:n], colliding(b)[:n])
-
-
-def holm_adjusted(contrasts: Sequence[PairedRateContrast]) -> list[PairedRateContrast]:
-    """The contrasts judged by their Holm-adjusted p-values (a report's several claims)."""
-    return [
-        c.adjusted(p) for c, p in zip(contrasts, holm([c.p_value for c in contrasts]), strict=True)
-    ]
-
-
-def _judged(contrasts: Sequence[PairedRateContrast], expected: int = 1) -> str:
-    """The verdict on "the first cell collides more" (``expected`` = 1) over contrasts:
-    reproduced when every one differs in that direction, contradicted when any differs
-    in the other, and otherwise not shown: a non-significant contrast never refutes."""
-    if all(c.differs and c.direction == expected for c in contrasts):
-        return "**reproduced**"
-    if any(c.differs and c.direction == -expected for c in contrasts):
-        return "**contradicted**"
-    return "**not shown**"
 
 
 def _rate_verdict(rate: Rate, above: float) -> str:
@@ -634,7 +619,7 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
         ]  # fmt: skip
         same = identical_runs(smc_sweep[raised[0]], smc_sweep[raised[1]])
         out.append(
-            f"2. *The penalty scale is not the cause* — {_judged(contrasts)} (rule: at every "
+            f"2. *The penalty scale is not the cause* — {verdict(contrasts)} (rule: at every "
             "penalty tested smc-pso's runs collide more often than rhpso's and pso "
             f"(shared)'s, McNemar's exact test on the paired seeds, Holm-adjusted over the "
             f"{len(contrasts)} contrasts): {counts}. "
@@ -707,7 +692,7 @@ def findings(audits: Sequence[CellAudit]) -> list[str]:
             contrast = paired_contrast(narrow, wide)
             out.append(
                 "   - *and that narrowness is what collides* — "
-                f"{_judged([contrast])} (rule: the runs at the narrowest kernel, σ = "
+                f"{verdict([contrast])} (rule: the runs at the narrowest kernel, σ = "
                 f"{float(sigmas[0]):g} m, collide more often than at the widest, σ = "
                 f"{float(sigmas[-1]):g} m, McNemar's exact test on the paired seeds): "
                 f"{contrast.describe()}; N_co "

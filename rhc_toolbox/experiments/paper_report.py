@@ -22,6 +22,17 @@ from typing import Any
 import numpy as np
 
 from rhc_toolbox.experiments.runs import CellRuns, StudyResult
+from rhc_toolbox.experiments.stats import (
+    MeanContrast,
+    PairedContrast,
+    Rate,
+    RateContrast,
+    compare_means,
+    compare_paired,
+    compare_rates,
+    holm_adjusted,
+    verdict,
+)
 from rhc_toolbox.experiments.study_report import QUICK
 from rhc_toolbox.experiments.tables import PAPER_TABLE1, format_value, interval
 from rhc_toolbox.files import atomic_write
@@ -75,7 +86,9 @@ def _ci(row: dict[str, Any] | None) -> str:
 
 
 def table1_section(rows: list[dict[str, Any]]) -> list[str]:
-    """Table 1 beside the paper's, and what it says."""
+    """Table 1 beside the paper's, and what it says: each claim judged by Fisher's exact
+    test with the corner windows as trials (the paper's own unit), Holm-adjusted over
+    the speeds, never by the counts alone."""
     lines = [
         "## Table 1: collisions at the corners (N_co / N_total, p_ca with 95 % CI)",
         "",
@@ -84,7 +97,8 @@ def table1_section(rows: list[dict[str, Any]]) -> list[str]:
         + " | RHPSO (paper) | proposed (paper) |",
         "|---|" + "---|" * (len(METHODS) + 2),
     ]
-    claims = []
+    ordering: list[tuple[float, RateContrast]] = []
+    against_paper: list[tuple[str, RateContrast]] = []
     for speed, (r_n, r_p, p_n, p_p) in PAPER_TABLE1.items():
         ours = {m: _row(rows, m, **{"current.speed": speed}) for m in METHODS}
         lines.append(
@@ -92,9 +106,13 @@ def table1_section(rows: list[dict[str, Any]]) -> list[str]:
             + " | ".join(_ci(ours[m]) for m in METHODS)
             + f" | {r_n}/90, {r_p} % | {p_n}/90, {p_p} % |"
         )
-        smc, rh = ours["smc-pso"], ours["rhpso"]
+        smc, rh = _corner_rate(ours["smc-pso"]), _corner_rate(ours["rhpso"])
         if smc and rh:
-            claims.append((speed, smc["p_ca"], rh["p_ca"]))
+            ordering.append((speed, compare_rates(smc, rh)))
+        for method, paper_n, paper in (("rhpso", r_n, "RHPSO"), ("smc-pso", p_n, "proposed")):
+            if rate := _corner_rate(ours[method]):
+                label = f"{method} at {speed} m/s against the paper's {paper}"
+                against_paper.append((label, compare_rates(rate, Rate(paper_n, PAPER_WINDOWS))))
     lines += [
         "",
         "Columns: the paper's conventional PSO does not take collisions into account "
@@ -102,58 +120,141 @@ def table1_section(rows: list[dict[str, Any]]) -> list[str]:
         "alone); `pso (shared)` ranks by the one cost, collision penalty included; "
         "every cell is judged by the shared cost and the same collision count.",
         "",
+        "Tests: Fisher's exact test on N_co of N_total with the corner windows as trials "
+        "(the paper's unit; the windows of one run are not independent, so the p-values "
+        "lean small), Holm-adjusted over the contrasts of each list "
+        "(`rhc_toolbox.experiments.stats`).",
+        "",
     ]
-    for speed, smc_p, rh_p in claims:
-        verdict = (
-            "reproduced"
-            if smc_p > rh_p
-            else "not separated (equal rates)"
-            if smc_p == rh_p
-            else "not reproduced"
-        )
+    adjusted = holm_adjusted([c for _, c in ordering])
+    for (speed, _), contrast in zip(ordering, adjusted, strict=True):
         lines.append(
-            f"- At {speed} m/s the paper's claim p_ca(proposed) > p_ca(RHPSO) is **{verdict}** "
-            f"here: {smc_p:.1f} % vs {rh_p:.1f} %."
+            f"- *At {speed} m/s the paper's claim p_ca(proposed) > p_ca(RHPSO)* — "
+            f"{verdict([contrast], expected=-1)} here: smc-pso against rhpso "
+            f"{contrast.describe(WINDOW)}."
         )
+    if against_paper:
+        lines += ["", "Our cells against the paper's published counts (of 90 windows):", ""]
+        judged = holm_adjusted([c for _, c in against_paper])
+        for (label, _), contrast in zip(against_paper, judged, strict=True):
+            lines.append(f"- {label}: {contrast.describe(WINDOW)}.")
     return lines
+
+
+WINDOW = "corner window"
+"""The trials of a Table 1 contrast."""
+PAPER_WINDOWS = 90
+"""N_total of every cell of the paper's Table 1 (three corners × 30 runs)."""
+
+
+def _corner_rate(row: Mapping[str, Any] | None) -> Rate | None:
+    """N_co of N_total of a Table 1 row (None without one, or without windows)."""
+    if row is None or not row["N_total"]:
+        return None
+    return Rate(int(row["N_co"]), int(row["N_total"]))
 
 
 def fig8_section(out: Mapping[str, Any]) -> list[str]:
-    """Fig. 8: the ordering of the mean errors as measured."""
+    """Fig. 8: the steady error of every cell, and the paper's two claims about it
+    judged by tests over runs (:func:`steady_contrast`), Holm-adjusted over each
+    claim's contrasts."""
     rows = out["rows"]
-    ranked = sorted(rows, key=lambda r: r["steady_error"])
+    runs = {c.cell.key: c for c in out["cells"]}
     lines = ["## Fig. 8: mean e(t) over runs at 0.4 m/s", "", *_figure("fig8", out)]
     lines.append("| cell | runs | steady_error [95 % CI] | mean_error |")
     lines.append("|---|---|---|---|")
-    for r in ranked:
-        label = ", ".join(
-            f"{k}={r[k]}"
-            for k in ("solver.name", "solver.objective", "solver.generations")
-            if k in r
-        )
+    for r in sorted(rows, key=lambda r: r["steady_error"]):
         lines.append(
-            f"| {label} | {r['runs']} "
+            f"| {_fig8_label(r)} | {r['runs']} "
             f"| {interval(r['steady_error'], r['steady_low'], r['steady_high'])} "
             f"| {format_value(r['mean_error'])} |"
         )
-    order = " < ".join(
-        f"{method_of(r) or r.get('solver.name')}"
-        + (f" (L={r['solver.generations']})" if "solver.generations" in r else "")
-        for r in ranked
-    )
-    lines += ["", f"Measured ordering of the steady error (lowest first): {order}."]
-    best = ranked[0] if ranked else None
-    if best is not None:
-        claim = best.get("solver.name") == "smc-pso"
-        lines.append(
-            "The paper's claim that the proposed method shows the minimum error is "
-            + ("**reproduced**." if claim else "**not reproduced** here.")
+    by_label = {_fig8_label(r): runs[r["cell"]] for r in rows if r["cell"] in runs}
+    proposed = next((k for k in by_label if k.startswith("smc-pso")), None)
+    paper_methods = [k for k in by_label if k.startswith(("rhpso", "conventional PSO"))]
+    claims = []
+    if proposed is not None and paper_methods:
+        claims.append(
+            (
+                "The proposed method shows the minimum error",
+                [(f"smc-pso against {k}", by_label[proposed], by_label[k]) for k in paper_methods],
+            )
         )
+    short = [k for k in paper_methods if k.startswith("conventional PSO") and "L=50" in k]
+    long = [k for k in paper_methods if k.startswith("conventional PSO") and "L=100" in k]
+    if short and long:
+        claims.append(
+            (
+                "More generations lower the conventional PSO's error",
+                [("L = 100 against L = 50", by_label[long[0]], by_label[short[0]])],
+            )
+        )
+    if claims:
+        lines += [
+            "",
+            "Tests: Mann–Whitney U on the runs' steady errors (Wilcoxon's signed-rank where "
+            "two cells share their seeds), bootstrap 95 % interval of the difference of "
+            "the means, Holm-adjusted over each claim's contrasts.",
+            "",
+        ]
+    for claim, pairs in claims:
+        contrasts = [steady_contrast(a, b) for _, a, b in pairs]
+        if any(c is None for c in contrasts):
+            lines.append(f"- *{claim}* — **not shown** (a cell has fewer than 2 runs).")
+            continue
+        judged = holm_adjusted([c for c in contrasts if c is not None])
+        details = "; ".join(
+            f"{label}: {c.describe()}" for (label, _, _), c in zip(pairs, judged, strict=True)
+        )
+        lines.append(f"- *{claim}* — {verdict(judged, expected=-1)}: {details}.")
     return lines
 
 
+def _fig8_label(row: Mapping[str, Any]) -> str:
+    """A Fig. 8 cell by its method and, for the conventional PSO, its generations."""
+    name = method_of(row) or str(row.get("solver.name"))
+    if name.startswith("conventional PSO"):
+        name = "conventional PSO"
+    generations = row.get("solver.generations")
+    return name + (f" (L={generations})" if generations is not None else "")
+
+
+def steady_contrast(a: CellRuns, b: CellRuns) -> PairedContrast | MeanContrast | None:
+    """Two cells' steady errors: Wilcoxon's signed-rank test when they ran the same
+    seeds (paired), Mann–Whitney U otherwise; None when a cell has fewer than 2 runs."""
+    x = {s["seed"]: s["steady_error"] for s in a.summaries}
+    y = {s["seed"]: s["steady_error"] for s in b.summaries}
+    if len(x) < 2 or len(y) < 2:
+        return None
+    if x.keys() == y.keys():
+        seeds = sorted(x)
+        return compare_paired([x[k] for k in seeds], [y[k] for k in seeds])
+    return compare_means(list(x.values()), list(y.values()))
+
+
+ABLATION_FACTORS = {
+    "SMC initialisation": "solver.smc_iterations",
+    "repair": "solver.repair",
+    "warm start": "solver.warm_start",
+}
+"""The ablation's factors by name: the label key (a true or non-zero value turns it on)."""
+ABLATION_DEFAULTS = {"solver.smc_iterations": 1, "solver.repair": True, "solver.warm_start": False}
+
+
+def _switches(label: Mapping[str, Any]) -> tuple[bool, ...]:
+    """Which of :data:`ABLATION_FACTORS` a cell has on."""
+    return tuple(bool(label.get(key, ABLATION_DEFAULTS[key])) for key in ABLATION_FACTORS.values())
+
+
+def _off(key: tuple[bool, ...], i: int) -> tuple[bool, ...]:
+    """``key`` with factor ``i`` off."""
+    return (*key[:i], False, *key[i + 1 :])
+
+
 def ablation_section(out: Mapping[str, Any]) -> list[str]:
-    """Which part of SMC-PSO buys what."""
+    """Which part of SMC-PSO buys what: the table, and for each part, in every pairing
+    of the others, on against off (Fisher's exact test on N_co, Mann–Whitney U or
+    Wilcoxon on the steady error), Holm-adjusted over the pairings."""
     lines = ["## Ablation of SMC-PSO at 0.4 m/s", ""]
     lines.append(
         "| SMC initialisation | repair | warm start | runs | N_co / N_total | p_ca (%) [95 % CI] "
@@ -162,13 +263,65 @@ def ablation_section(out: Mapping[str, Any]) -> list[str]:
     lines.append("|---|---|---|---|---|---|---|")
     for r in out["rows"]:
         lines.append(
-            f"| {'on' if r.get('solver.smc_iterations', 1) else 'off'} "
-            f"| {'on' if r.get('solver.repair', True) else 'off'} "
-            f"| {'on' if r.get('solver.warm_start', False) else 'off'} | {r['runs']} "
-            f"| {r['N_co']} / {r['N_total']} "
+            "| "
+            + " | ".join("on" if on else "off" for on in _switches(r))
+            + f" | {r['runs']} | {r['N_co']} / {r['N_total']} "
             f"| {interval(r['p_ca'], r['p_ca_low'], r['p_ca_high'], 1)} "
             f"| {interval(r['steady_error'], r['steady_low'], r['steady_high'])} |"
         )
+    cells = {_switches(c.cell.label): c for c in out.get("cells", ())}
+    rows = {_switches(r): r for r in out["rows"]}
+    findings = []
+    for i, factor in enumerate(ABLATION_FACTORS):
+        pairs = [
+            (k, _off(k, i)) for k in sorted(cells, reverse=True) if k[i] and _off(k, i) in cells
+        ]
+        if not pairs:
+            continue
+        others = [n for n in ABLATION_FACTORS if n != factor]
+
+        def pairing(key: tuple[bool, ...], skip: int = i, names: list[str] = others) -> str:
+            rest = key[:skip] + key[skip + 1 :]
+            return ", ".join(
+                f"{n} {'on' if on else 'off'}" for n, on in zip(names, rest, strict=True)
+            )
+
+        rates = [(_corner_rate(rows[on]), _corner_rate(rows[off])) for on, off in pairs]
+        collisions = holm_adjusted(
+            [compare_rates(a, b) for a, b in rates if a is not None and b is not None]
+        )
+        if len(collisions) == len(pairs):
+            details = "; ".join(
+                f"{pairing(on)}: {c.describe(WINDOW)}"
+                for (on, _), c in zip(pairs, collisions, strict=True)
+            )
+            findings.append(
+                f"- *{factor} on lowers N_co* — {verdict(collisions, expected=-1)}: {details}."
+            )
+        steady = [steady_contrast(cells[on], cells[off]) for on, off in pairs]
+        if all(c is not None for c in steady):
+            judged = holm_adjusted([c for c in steady if c is not None])
+            details = "; ".join(
+                f"{pairing(on)}: {c.describe()}" for (on, _), c in zip(pairs, judged, strict=True)
+            )
+            findings.append(
+                f"- *{factor} on lowers the steady error* — {verdict(judged, expected=-1)}: "
+                f"{details}."
+            )
+        else:
+            findings.append(
+                f"- *{factor} on lowers the steady error* — **not shown** (a cell has fewer "
+                "than 2 runs)."
+            )
+    if findings:
+        lines += [
+            "",
+            "Each part on against off, in every pairing of the other two (Fisher's exact "
+            "test on N_co with the windows as trials; Mann–Whitney U on the steady error; "
+            "Holm-adjusted over the pairings of each line):",
+            "",
+            *findings,
+        ]
     return lines
 
 
@@ -299,7 +452,7 @@ def write_paper_report(result: StudyResult, outputs: Mapping[str, Mapping[str, A
         f"{sum(len(c.summaries) for c in result.cells)} runs in "
         f"{len(result.cells)} cells{' (quick mode)' if result.quick else ''}; "
         f"{result.computed} computed by this invocation, {result.failed} failed. "
-        "Intervals are percentile-bootstrap 95 % intervals over runs.",
+        "Intervals are bootstrap (BCa) 95 % intervals over runs.",
         "",
     ]
     incomplete = [c for c in result.cells if not c.complete]

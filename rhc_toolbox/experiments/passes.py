@@ -41,7 +41,6 @@ so an interrupted report resumes.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 import math
@@ -62,6 +61,7 @@ from rhc_toolbox.experiments.stats import (
     compare_paired_rates,
     compare_rates,
     holm,
+    holm_adjusted,
 )
 from rhc_toolbox.files import atomic_write
 from rhc_toolbox.plots.passes import Share, plot_passes
@@ -226,14 +226,8 @@ def case_control(passes: Sequence[PassAudit]) -> list[ExposureContrast]:
         a = Rate(sum(p.exposures[name] for p in cases), len(cases))
         b = Rate(sum(p.exposures[name] for p in controls), len(controls))
         raw.append((name, compare_rates(a, b)))
-    adjusted = holm([c.p_value for _, c in raw])
-    return [
-        ExposureContrast(name, _with_p(c, p)) for (name, c), p in zip(raw, adjusted, strict=True)
-    ]
-
-
-def _with_p(contrast: RateContrast, p_value: float) -> RateContrast:
-    return dataclasses.replace(contrast, p_value=p_value)
+    adjusted = holm_adjusted([c for _, c in raw])
+    return [ExposureContrast(name, c) for (name, _), c in zip(raw, adjusted, strict=True)]
 
 
 # --- counterfactual replays ------------------------------------------------------------

@@ -16,18 +16,23 @@ beside the smallest difference those runs could detect, never "refuted".
   :func:`compare_paired_rates` for colliding / not per seed, and :func:`compare_paired`
   (Wilcoxon signed-rank, with a paired bootstrap interval of the mean difference) for a
   per-seed value such as the steady error.
+- Independent cells' per-run values: :func:`compare_means` (Mann–Whitney U, with a
+  bootstrap interval of the difference of the means).
 - :func:`mean_interval`: a bootstrap interval of a mean (``scipy.stats.bootstrap``,
   BCa, a fixed seed so a report is the same each time it is written).
-- :func:`holm`: Holm's step-down adjustment, where a report makes several contrasts.
+- :func:`holm`: Holm's step-down adjustment, where a report makes several contrasts;
+  :func:`holm_adjusted` applies it to contrasts, and :func:`verdict` turns them into a
+  claim's verdict (reproduced, contradicted or not shown; never "refuted").
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
+from typing import Any, Protocol, Self, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -37,10 +42,13 @@ from scipy.stats.contingency import odds_ratio
 __all__ = [
     "ALPHA",
     "POWER",
+    "Contrast",
+    "MeanContrast",
     "PairedContrast",
     "PairedRateContrast",
     "Rate",
     "RateContrast",
+    "compare_means",
     "compare_paired",
     "compare_paired_rates",
     "compare_rates",
@@ -48,9 +56,11 @@ __all__ = [
     "fisher_p_values",
     "fisher_power",
     "holm",
+    "holm_adjusted",
     "mcnemar",
     "mean_interval",
     "minimum_detectable",
+    "verdict",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -149,8 +159,18 @@ class RateContrast:
         """Whether the test tells the cells apart at :attr:`alpha`."""
         return self.p_value < self.alpha
 
-    def describe(self) -> str:
-        """The sentence a report prints: "differs (…)" or "no difference detected …"."""
+    @property
+    def direction(self) -> int:
+        """+1 when a's rate is the higher, −1 when b's, 0 when equal."""
+        return int(np.sign(self.a.k * self.b.n - self.b.k * self.a.n))
+
+    def adjusted(self, p_value: float) -> RateContrast:
+        """The same contrast judged by a (Holm-)adjusted p-value."""
+        return dataclasses.replace(self, p_value=p_value)
+
+    def describe(self, unit: str = "run") -> str:
+        """The sentence a report prints: "differs (…)" or "no difference detected …";
+        ``unit`` names the trials (a run, a corner window, a pass)."""
         counts = f"{self.a.k}/{self.a.n} vs {self.b.k}/{self.b.n}"
         test = f"Fisher's exact p = {_p(self.p_value)}"
         if self.differs:
@@ -160,15 +180,15 @@ class RateContrast:
                 f"95 % CI {_num(low)}–{_num(high)})"
             )
         sizes = (
-            f"{self.a.n} run{'' if self.a.n == 1 else 's'} per cell"
+            f"{self.a.n} {unit}{'' if self.a.n == 1 else 's'} per cell"
             if self.a.n == self.b.n
-            else f"{self.a.n} and {self.b.n} runs"
+            else f"{self.a.n} and {self.b.n} {unit}s"
         )
         sides = detectable_rates(self.detectable)
         reach = f"; detectable at {100 * POWER:.0f} % power: a rate {sides}"
         return (
             f"no difference detected with {sizes} ({counts}; {test}"
-            f"{reach if sides else '; no rate is detectable with so few runs'})"
+            f"{reach if sides else f'; no rate is detectable with so few {unit}s'})"
         )
 
 
@@ -392,6 +412,15 @@ class PairedContrast:
     def differs(self) -> bool:
         return self.p_value < self.alpha
 
+    @property
+    def direction(self) -> int:
+        """+1 when a's mean is the higher, −1 when b's, 0 when equal."""
+        return int(np.sign(self.mean_difference))
+
+    def adjusted(self, p_value: float) -> PairedContrast:
+        """The same contrast judged by a (Holm-)adjusted p-value."""
+        return dataclasses.replace(self, p_value=p_value)
+
     def describe(self, unit: str = "") -> str:
         low, high = self.interval
         what = (
@@ -417,7 +446,150 @@ def compare_paired(a: Sequence[float], b: Sequence[float], alpha: float = ALPHA)
     return PairedContrast(float(d.mean()), mean_interval(d), p, int(d.size), alpha)
 
 
-def mean_interval(values: Sequence[float], confidence: float = 1 - ALPHA) -> tuple[float, float]:
+@dataclass(frozen=True)
+class MeanContrast:
+    """A per-run value (the steady error, …) of two independent cells.
+
+    Attributes
+    ----------
+    a_mean, b_mean
+        Each cell's mean.
+    interval
+        The bootstrap interval (95 %, BCa, each cell resampled on its own) of the
+        difference of the means, a − b.
+    p_value
+        The Mann–Whitney U test's two-sided p-value (Holm-adjusted where the report says
+        so).
+    n_a, n_b
+        The runs of each cell.
+    """
+
+    a_mean: float
+    b_mean: float
+    interval: tuple[float, float]
+    p_value: float
+    n_a: int
+    n_b: int
+    alpha: float = ALPHA
+
+    @property
+    def mean_difference(self) -> float:
+        """a's mean − b's."""
+        return self.a_mean - self.b_mean
+
+    @property
+    def differs(self) -> bool:
+        return self.p_value < self.alpha
+
+    @property
+    def direction(self) -> int:
+        """+1 when a's mean is the higher, −1 when b's, 0 when equal."""
+        return int(np.sign(self.mean_difference))
+
+    def adjusted(self, p_value: float) -> MeanContrast:
+        """The same contrast judged by a (Holm-)adjusted p-value."""
+        return dataclasses.replace(self, p_value=p_value)
+
+    def describe(self, unit: str = "") -> str:
+        """ "differs (…)" or "no difference detected with n runs per cell (…)"."""
+        low, high = self.interval
+        same = self.n_a == self.n_b
+        sizes = f"{self.n_a} runs per cell" if same else f"{self.n_a} and {self.n_b} runs"
+        what = (
+            f"{_num(self.a_mean)}{unit} vs {_num(self.b_mean)}{unit}; difference "
+            f"{_num(self.mean_difference)}{unit}, 95 % CI {_num(low)}–{_num(high)}{unit}; "
+            f"Mann–Whitney p = {_p(self.p_value)}"
+        )
+        if self.differs:
+            return f"differs ({what}; {sizes})"
+        return f"no difference detected with {sizes} ({what})"
+
+
+def compare_means(a: Sequence[float], b: Sequence[float], alpha: float = ALPHA) -> MeanContrast:
+    """The Mann–Whitney U test of two independent cells' per-run values and the
+    bootstrap interval of the difference of their means (``scipy.stats``)."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.ndim != 1 or y.ndim != 1 or x.size < 2 or y.size < 2:
+        raise ValueError(
+            f"compare_means: a and b must be 1-D with ≥ 2 values each (got {x.shape}, {y.shape})"
+        )
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError("compare_means: every value must be finite")
+    p = float(stats.mannwhitneyu(x, y, alternative="two-sided").pvalue)
+    difference = float(x.mean() - y.mean())
+    if np.all(x == x[0]) and np.all(y == y[0]):
+        interval = (difference, difference)
+    else:
+        interval = _bootstrap((x, y), _difference_of_means)
+    return MeanContrast(float(x.mean()), float(y.mean()), interval, p, x.size, y.size, alpha)
+
+
+def _difference_of_means(u: FloatArray, v: FloatArray, axis: int = -1) -> FloatArray:
+    """mean(u) − mean(v) along ``axis`` (vectorised, as ``scipy.stats.bootstrap`` calls it)."""
+    return np.asarray(np.mean(u, axis=axis) - np.mean(v, axis=axis), dtype=float)
+
+
+class Contrast(Protocol):
+    """What :func:`holm_adjusted` and :func:`verdict` need of a contrast."""
+
+    @property
+    def p_value(self) -> float: ...
+
+    @property
+    def differs(self) -> bool: ...
+
+    @property
+    def direction(self) -> int: ...
+
+    def adjusted(self, p_value: float) -> Self: ...
+
+
+C = TypeVar("C", bound=Contrast)
+
+
+def holm_adjusted(contrasts: Sequence[C]) -> list[C]:
+    """The contrasts judged by their Holm-adjusted p-values (a report's several claims)."""
+    adjusted = holm([c.p_value for c in contrasts])
+    return [c.adjusted(p) for c, p in zip(contrasts, adjusted, strict=True)]
+
+
+def verdict(contrasts: Sequence[Contrast], expected: int = 1) -> str:
+    """The verdict on a claim that every contrast's first cell is the higher
+    (``expected`` = 1) or the lower (−1): ``**reproduced**`` when every one differs in
+    that direction, ``**contradicted**`` when any differs in the other, and otherwise
+    ``**not shown**``: a non-significant contrast never refutes."""
+    if contrasts and all(c.differs and c.direction == expected for c in contrasts):
+        return "**reproduced**"
+    if any(c.differs and c.direction == -expected for c in contrasts):
+        return "**contradicted**"
+    return "**not shown**"
+
+
+def _bootstrap(
+    samples: tuple[FloatArray, ...],
+    statistic: Callable[..., Any],
+    confidence: float = 1 - ALPHA,
+) -> tuple[float, float]:
+    """``scipy.stats.bootstrap``'s BCa interval (:data:`BOOTSTRAP_RESAMPLES`, fixed
+    seed), the percentile interval where BCa degenerates."""
+    for method in ("BCa", "percentile"):
+        result = stats.bootstrap(
+            samples,
+            statistic,
+            confidence_level=confidence,
+            n_resamples=BOOTSTRAP_RESAMPLES,
+            method=method,
+            rng=np.random.default_rng(BOOTSTRAP_SEED),
+        )
+        low, high = result.confidence_interval
+        if math.isfinite(low) and math.isfinite(high):
+            break
+    return float(low), float(high)
+
+
+def mean_interval(
+    values: Sequence[float] | FloatArray, confidence: float = 1 - ALPHA
+) -> tuple[float, float]:
     """The bootstrap (BCa, :data:`BOOTSTRAP_RESAMPLES`, fixed seed) interval of the mean
     of ``values``; a single point when they are all equal."""
     x = np.asarray(values, dtype=float)
@@ -427,22 +599,7 @@ def mean_interval(values: Sequence[float], confidence: float = 1 - ALPHA) -> tup
         raise ValueError("mean_interval: every value must be finite")
     if np.all(x == x[0]):
         return float(x[0]), float(x[0])
-    result = stats.bootstrap(
-        (x,),
-        np.mean,
-        confidence_level=confidence,
-        n_resamples=BOOTSTRAP_RESAMPLES,
-        method="BCa",
-        rng=np.random.default_rng(BOOTSTRAP_SEED),
-    )
-    low, high = result.confidence_interval
-    if not (math.isfinite(low) and math.isfinite(high)):  # BCa degenerate: percentile
-        result = stats.bootstrap(
-            (x,), np.mean, confidence_level=confidence, n_resamples=BOOTSTRAP_RESAMPLES,
-            method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED),
-        )  # fmt: skip
-        low, high = result.confidence_interval
-    return float(low), float(high)
+    return _bootstrap((x,), np.mean, confidence)
 
 
 def holm(p_values: Sequence[float]) -> list[float]:

@@ -3,13 +3,13 @@
 
 Per cell: the runs done out of those expected (a cell with missing or failed runs is
 marked incomplete), N_co and N_total = windows × runs, p_ca = (1 − N_co/N_total)·100 %
-with a percentile-bootstrap 95 % interval over runs, the mean steady error with its
-interval, the mean error, the smallest distance, the collision events and, with an
-estimator other than truth, the current RMSE. Timings (which differ between
-executions) go to ``timing.csv`` only, so ``table.csv`` is identical whichever way the
-runs were executed. Every table has a ``mode`` column (``quick`` or ``full``); in
-``--quick`` mode the Markdown tables' titles, a line under them (:func:`quick_note`) and
-the figures' titles say so too.
+with a bootstrap 95 % interval over runs (BCa, :mod:`rhc_toolbox.experiments.stats`),
+the mean steady error with its interval, the mean error, the smallest distance, the
+collision events and, with an estimator other than truth, the current RMSE. Timings
+(which differ between executions) go to ``timing.csv`` only, so ``table.csv`` is
+identical whichever way the runs were executed. Every table has a ``mode`` column
+(``quick`` or ``full``); in ``--quick`` mode the Markdown tables' titles, a line under
+them (:func:`quick_note`) and the figures' titles say so too.
 
 Reports by kind: ``table`` (Table 1, ablations, estimators), ``timeseries`` (Fig. 8:
 mean e(t) with a 10–90 % band over runs), ``timing`` (Fig. 9: per-vehicle solve time
@@ -34,8 +34,9 @@ from matplotlib.figure import Figure
 
 from rhc_toolbox.experiments.report import corner_collisions
 from rhc_toolbox.experiments.runs import CellRuns, StudyResult
+from rhc_toolbox.experiments.stats import mean_interval
 from rhc_toolbox.experiments.studyfile import StudySpec
-from rhc_toolbox.experiments.tables import bootstrap_interval, format_value, interval
+from rhc_toolbox.experiments.tables import format_value, interval
 from rhc_toolbox.files import atomic_write, atomic_write_csv
 from rhc_toolbox.plots.studies import plot_error_bands, plot_scaling, plot_solve_times
 from rhc_toolbox.plots.style import mark_titles, save_png
@@ -63,6 +64,15 @@ def _heading(study: StudySpec, quick: bool) -> str:
     return f"# {study.name}{QUICK}\n\n{quick_note(study)}" if quick else f"# {study.name}"
 
 
+NO_INTERVAL = (math.nan, math.nan)
+
+
+def run_interval(values: Sequence[float] | FloatArray) -> tuple[float, float]:
+    """The bootstrap 95 % interval of the mean over runs
+    (:func:`~rhc_toolbox.experiments.stats.mean_interval`); NaNs for fewer than two."""
+    return mean_interval(values) if len(values) >= 2 else NO_INTERVAL
+
+
 def cell_row(cell_runs: CellRuns) -> dict[str, Any]:
     """One table row: the cell's axes, completeness and statistics (no timings)."""
     summaries = cell_runs.summaries
@@ -81,13 +91,13 @@ def cell_row(cell_runs: CellRuns) -> dict[str, Any]:
     n_co = int(per_run.sum())
     row["N_co"], row["N_total"] = n_co, n_total
     row["p_ca"] = success_rate(n_co, n_total) if n_total else math.nan
-    low, high = bootstrap_interval(
-        per_run, lambda x: 100 * (1 - x.sum() / (n_windows * x.size)) if n_windows else math.nan
+    low, high = run_interval(per_run)  # p_ca = 100 (1 − mean per run / windows)
+    row["p_ca_low"], row["p_ca_high"] = (
+        (100 * (1 - high / n_windows), 100 * (1 - low / n_windows)) if n_windows else NO_INTERVAL
     )
-    row["p_ca_low"], row["p_ca_high"] = low, high
     steady = [s["steady_error"] for s in summaries]
     row["steady_error"] = float(np.mean(steady)) if steady else math.nan
-    row["steady_low"], row["steady_high"] = bootstrap_interval(steady)
+    row["steady_low"], row["steady_high"] = run_interval(steady)
     row["mean_error"] = float(np.mean([s["mean_error"] for s in summaries])) if steady else math.nan
     distances = [s["min_distance"] for s in summaries if s["min_distance"] is not None]
     row["min_distance"] = min(distances) if distances else math.nan

@@ -1,4 +1,5 @@
-"""Numbers for tables: the paper's Table 1, bootstrap intervals, cell formatting.
+"""Numbers for tables: the paper's Table 1 and cell formatting (the intervals are
+:mod:`rhc_toolbox.experiments.stats`').
 
 Shared by the study tables (:mod:`rhc_toolbox.experiments.study_report`) and the
 paper report (:mod:`rhc_toolbox.experiments.paper_report`).
@@ -7,7 +8,6 @@ paper report (:mod:`rhc_toolbox.experiments.paper_report`).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -21,28 +21,6 @@ PAPER_TABLE1 = {  # V_c: (RHPSO N_co, p_ca %, proposed N_co, p_ca %), N_total = 
     0.4: (30, 67.7, 15, 83.3),
 }
 """The paper's Table 1."""
-
-BOOTSTRAP_SAMPLES = 2000
-
-
-def bootstrap_interval(
-    values: Sequence[float] | FloatArray,
-    statistic: Callable[[FloatArray], float] = lambda x: float(np.mean(x)),
-    level: float = 0.95,
-    samples: int = BOOTSTRAP_SAMPLES,
-    seed: int = 0,
-) -> tuple[float, float]:
-    """Percentile-bootstrap interval of ``statistic`` over ``values`` (resampled with
-    replacement ``samples`` times; deterministic for a seed). NaNs for no values."""
-    data = np.asarray(values, dtype=float)
-    if data.size == 0:
-        return math.nan, math.nan
-    rng = np.random.default_rng(seed)
-    index = rng.integers(0, data.size, size=(samples, data.size))
-    stats = np.array([statistic(data[row]) for row in index])
-    tail = 100 * (1 - level) / 2
-    low, high = np.percentile(stats, [tail, 100 - tail])
-    return float(low), float(high)
 
 
 def format_value(value: Any, digits: int = 3) -> str:
