@@ -51,6 +51,12 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
         assert paired["median_ms"][name] > 0 and paired["limit_ms"][name] > 0
         assert paired["vs_limit"][name] > 0
     assert paired["smc_pso_vs_pso"] > 0
+    # safe-pso against smc-pso as the swarm grows: the generated layouts' problems hold
+    # every other vehicle, and the ratio is of the two medians of the same run
+    vehicles = report["vehicles"]
+    assert [(r["vehicles"], r["others"]) for r in vehicles] == [(4, 3), (7, 6)]
+    for r in vehicles:
+        assert r["ratio"] == pytest.approx(r["safe_pso_ms"] / r["smc_pso_ms"])
 
 
 def test_bench_without_smc_pso_still_times_the_paper_run(

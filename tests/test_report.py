@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
 
 from rhc_toolbox.cli import main
 from rhc_toolbox.experiments.report import aggregate, find_summaries, markdown_table
+from rhc_toolbox.experiments.stats import Rate
 
 
 def fake(solver: str, seed: int, windows: list[int], steady: float) -> dict:
@@ -33,7 +35,14 @@ def test_aggregate_counts_window_observations() -> None:
     assert a.p_ca == pytest.approx(50.0) and a.steady_error == pytest.approx(0.2)
     assert a.min_distance == 0.5 and a.collision_events == 3 and a.median_solve_ms == 1.5
     assert (b.n_co, b.p_ca) == (0, 100.0)
-    assert markdown_table(rows).count("\n") == 3
+    table = markdown_table(rows)
+    assert table.count("\n") == 3
+    # runs with a collision event and their exact (Clopper–Pearson) interval: 2 of 2 runs
+    # give [2.5^(1/2), 1] = [16, 100] %; 0 of 1 gives [0, 1 − 0.025] = [0, 98] %
+    assert a.colliding == Rate(2, 2) and b.colliding == Rate(0, 1)
+    assert "| 2/2 [16, 100] % |" in table and "| 0/1 [0, 98] % |" in table
+    assert a.steady_interval[0] <= 0.2 <= a.steady_interval[1]
+    assert all(math.isnan(v) for v in b.steady_interval)  # one run: no interval
 
 
 def test_summarize_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -42,7 +51,7 @@ def test_summarize_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
         (tmp_path / f"r{i}" / "summary.json").write_text(json.dumps(fake("pso", i, windows, 0.1)))
     assert len(find_summaries([tmp_path])) == 2
     assert main(["summarize", str(tmp_path)]) == 0
-    assert "| 2 | 1 / 6 | 83.3 |" in capsys.readouterr().out
+    assert "| 2 | 1 / 6 | 83.3 | 1/2 [1, 99] % | 0.100 [0.100, 0.100] |" in capsys.readouterr().out
     assert main(["summarize", str(tmp_path / "nothing")]) == 2
 
 

@@ -632,6 +632,14 @@ class PlantConfig:
             )
 
 
+NEIGHBOUR_PREDICTIONS = ("plan", "pose")
+"""Values of ``controller.neighbour_prediction``."""
+COLLISION_SCOPES = ("all", "graph")
+"""Values of ``controller.collision_scope``."""
+READING_DEFAULTS = {"neighbour_prediction": "plan", "collision_scope": "all"}
+"""The paper scenario's readings (issue 33, item 6): left out of a scenario's data."""
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """RHC parameters: horizon M, δt, weights of Eq. 10, gains of Eq. 19, d_safe.
@@ -641,6 +649,18 @@ class ControllerConfig:
     within d_safe over the horizon are left out, exactly (:mod:`rhc_toolbox.control.reach`),
     and a step with more reachable vehicles than slots uses the full problem. Slots
     ≥ N − 1 hold every vehicle anyway: no pruning (a study may vary N under one value).
+
+    Two readings of the paper's RHPSO (issue 33, item 6) change what every vehicle's
+    collision terms see, for every backend, and nothing else (collisions are counted
+    between the true poses as always):
+
+    - ``neighbour_prediction``: ``"plan"`` (default: each other vehicle where its last
+      broadcast plan, shifted one step, puts it) or ``"pose"`` (held over the horizon at
+      the position that plan gives for now: the others as static obstacles);
+    - ``collision_scope``: ``"all"`` (default: every other vehicle) or ``"graph"``
+      (only the vehicle's own graph neighbours N_j, Alg. 1's "best particles of
+      neighbors"; the others are moved :data:`rhc_toolbox.sim.fleet.FAR_AWAY` off, out of
+      every penalty).
     """
 
     horizon: int
@@ -653,8 +673,31 @@ class ControllerConfig:
     K_psi: float
     d_safe: float
     collision_slots: int = 0
+    neighbour_prediction: str = "plan"
+    collision_scope: str = "all"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (TOML layout) with the readings left out at their defaults, so a
+        scenario's data and hash (and a study cell's key, and its seeds) are what they
+        were before the readings existed."""
+        data: dict[str, Any] = to_plain(self)
+        for name, default in READING_DEFAULTS.items():
+            if data[name] == default:
+                del data[name]
+        return data
 
     def __post_init__(self) -> None:
+        check(
+            self.neighbour_prediction in NEIGHBOUR_PREDICTIONS,
+            "neighbour_prediction",
+            f"must be one of {', '.join(NEIGHBOUR_PREDICTIONS)} "
+            f"(got {self.neighbour_prediction!r})",
+        )
+        check(
+            self.collision_scope in COLLISION_SCOPES,
+            "collision_scope",
+            f"must be one of {', '.join(COLLISION_SCOPES)} (got {self.collision_scope!r})",
+        )
         check(
             1 <= self.horizon <= MAX_HORIZON,
             "horizon",
@@ -846,6 +889,7 @@ class Scenario:
         :func:`rhc_toolbox.scenarios.scenario_from_dict` reads back."""
         data: dict[str, Any] = to_plain(self)
         data["current"] = self.current.to_dict()
+        data["controller"] = self.controller.to_dict()
         data["solver"] = self.solver.to_dict()
         data["estimator"] = self.estimator.to_dict()
         for key, cls in OPTIONAL_TABLES.items():

@@ -29,6 +29,10 @@ smc-pso/pso and solve/limit ratios.
 snapshots, with the rollout steps each samples per second and its time relative to pso
 (and, for the gradient backends, to ipopt) in the same run.
 
+**Vehicles** (:func:`bench_vehicles`): safe-pso against smc-pso on the same snapshots
+for N = 4, 7 and 16 vehicles of the paper scenario with generated patterns (issue 33's
+fairness cell: safe-pso's clearance term grows with the neighbours).
+
 **Forecast** (:func:`bench_forecast`): the per-solve time with a ``[forecast]`` (the
 field sampled along the predicted trajectory) against the paper's constant-current
 prediction, on the same snapshots, alternately, for smc-pso and ipopt.
@@ -320,6 +324,72 @@ def bench_backends(
     return {"snapshots": len(snaps), "rounds": rounds, "horizon": M, "rows": rows}
 
 
+VEHICLE_COUNTS = (4, 7, 16)
+"""The swarm sizes of :func:`bench_vehicles`."""
+VEHICLE_BACKENDS = ("smc-pso", "safe-pso")
+"""The backends :func:`bench_vehicles` compares (the second's time over the first's)."""
+
+
+def generated_paper_square(count: int, **overrides: Any) -> Scenario:
+    """The paper scenario with ``count`` vehicles in generated patterns: single file
+    (P1), line abreast (P2) and a grid (P3), 3 m apart, a chain graph with every vehicle
+    seeing the reference, starting 4 m behind P1 (:mod:`rhc_toolbox.config.layout`)."""
+    spacing = 3.0
+    return load_scenario(
+        "paper-square",
+        **{
+            "vehicles.count": count,
+            "formation.patterns.P1": {"shape": "column", "spacing": spacing},
+            "formation.patterns.P2": {"shape": "line", "spacing": spacing},
+            "formation.patterns.P3": {"shape": "grid", "spacing": spacing},
+            "vehicles.initial": {"pattern": "P1", "behind": 4.0},
+            "formation.graph": {"kind": "chain", "reference": "all"},
+            **overrides,
+        },
+    )
+
+
+def bench_vehicles(
+    snapshots: int,
+    rounds: int,
+    counts: Sequence[int] = VEHICLE_COUNTS,
+    duration: float | None = None,
+) -> list[dict[str, Any]]:
+    """safe-pso's solve time against smc-pso's as the swarm grows, on identical problems.
+
+    For each N of ``counts``, :func:`bench_backends` times both on the same
+    ``snapshots`` problems of one closed-loop smc-pso run of
+    :func:`generated_paper_square` (``duration`` shortens it: quick mode), ``rounds``
+    times, interleaved. Both run as configured: safe-pso keeps its plan
+    (``keep_plan``), smc-pso runs cold, as in the paper scenario.
+
+    Returns
+    -------
+    list of dict
+        Per N: ``vehicles``, ``others`` (the other vehicles in each vehicle's problem),
+        ``smc_pso_ms``, ``safe_pso_ms`` (median per-vehicle solve) and ``ratio`` =
+        safe-pso / smc-pso, measured in the same run.
+    """
+    out = []
+    for count in counts:
+        scenario = generated_paper_square(
+            count, **({"duration": duration} if duration is not None else {})
+        )
+        timed = bench_backends(scenario, snapshots, rounds, VEHICLE_BACKENDS)
+        median = {r["solver"]: r["median_ms"] for r in timed["rows"]}
+        first, second = VEHICLE_BACKENDS
+        out.append(
+            {
+                "vehicles": count,
+                "others": RHCProblem.from_scenario(scenario).settings.n_others,
+                "smc_pso_ms": median[first],
+                "safe_pso_ms": median[second],
+                "ratio": median[second] / median[first],
+            }
+        )
+    return out
+
+
 FORECAST_CASES: dict[str, tuple[str, dict[str, Any]]] = {
     "vortex, perfect": ("forecast-vortex", {"forecast.kind": "truth"}),
     "gyre, perfect": ("forecast-gyre", {"forecast.kind": "truth"}),
@@ -577,6 +647,9 @@ def run_bench(
         "pyswarms": bench_pyswarms(scenario, 3 if quick else 20),
         "paired": bench_paired(scenario, 10 if quick else 50, 2 if quick else 20),
         "backends": bench_backends(scenario, 5 if quick else 50, 1 if quick else 10, backends),
+        "vehicles": bench_vehicles(2, 1, counts=(4, 7), duration=2.0)
+        if quick
+        else bench_vehicles(20, 5),
         "forecast": bench_forecast(3, 1, cases=("vortex, perfect",), duration=4.0)
         if quick
         else bench_forecast(20, 5),
@@ -650,6 +723,22 @@ def format_table(report: dict[str, Any]) -> str:
                 f"| {r['rollout_steps_per_s'] / 1e6:.2f} M "
                 f"| {'—' if r['vs_pso'] is None else format(r['vs_pso'], '.2f')} "
                 f"| {'—' if r['vs_ipopt'] is None else format(r['vs_ipopt'], '.2f')} |"
+            )
+        lines.append("")
+    vehicles = report.get("vehicles")
+    if vehicles:
+        lines += [
+            "",
+            "safe-pso against smc-pso on the same snapshots as the swarm grows "
+            "(generated patterns):",
+            "",
+            "| N | others per problem | smc-pso (ms) | safe-pso (ms) | safe-pso / smc-pso |",
+            "|---|---|---|---|---|",
+        ]
+        for r in vehicles:
+            lines.append(
+                f"| {r['vehicles']} | {r['others']} | {r['smc_pso_ms']:.2f} "
+                f"| {r['safe_pso_ms']:.2f} | {r['ratio']:.2f} |"
             )
         lines.append("")
     forecast = report.get("forecast")

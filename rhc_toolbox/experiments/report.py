@@ -36,6 +36,8 @@ import numpy.typing as npt
 
 from rhc_toolbox.errors import SummaryWarning
 from rhc_toolbox.experiments.runs import RunStore
+from rhc_toolbox.experiments.stats import Rate, mean_interval
+from rhc_toolbox.experiments.tables import interval
 from rhc_toolbox.sim.metrics import success_rate
 
 FloatArray = npt.NDArray[np.float64]
@@ -73,6 +75,10 @@ class SolverRow:
     n_total: int
     p_ca: float
     steady_error: float
+    colliding: Rate
+    """Runs with a collision event, of the runs (exact interval: :meth:`Rate.interval`)."""
+    steady_interval: tuple[float, float]
+    """Bootstrap 95 % interval of the mean steady error (NaNs for one run)."""
     current_rmse: float | None
     mean_error: float
     min_distance: float
@@ -214,6 +220,8 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
                 n_total=n_total,
                 p_ca=success_rate(n_co, n_total) if n_total else float("nan"),
                 steady_error=float(np.mean([run["steady_error"] for run in runs])),
+                colliding=Rate(sum(bool(run["collision_events"]) for run in runs), len(runs)),
+                steady_interval=_steady_interval([run["steady_error"] for run in runs]),
                 current_rmse=_mean_current_rmse(runs),
                 mean_error=float(np.mean([run["mean_error"] for run in runs])),
                 min_distance=_min_distance(runs),
@@ -222,6 +230,14 @@ def aggregate(summaries: Sequence[dict[str, Any]]) -> list[SolverRow]:
             )
         )
     return rows
+
+
+def _steady_interval(values: Sequence[float]) -> tuple[float, float]:
+    """:func:`~rhc_toolbox.experiments.stats.mean_interval` of the runs' steady errors;
+    NaNs for fewer than two runs or a non-finite value."""
+    if len(values) < 2 or not np.isfinite(values).all():
+        return math.nan, math.nan
+    return mean_interval(values)
 
 
 def corner_collisions(summaries: Sequence[dict[str, Any]]) -> tuple[FloatArray, int]:
@@ -284,20 +300,28 @@ def markdown_table(rows: Sequence[SolverRow]) -> str:
     """The aggregate as a Markdown table."""
     head = (
         "| solver | estimator | V_c (m/s) | σ_pos (m) | M | cell | differs in | runs "
-        "| N_co / N_total | p_ca (%) | steady_error (mean) | current RMSE (m/s) | mean_error "
-        "| min distance (m) | collision events | median solve (ms) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| N_co / N_total | p_ca (%) | runs colliding [95 % CI] | steady_error [95 % CI] "
+        "| current RMSE (m/s) | mean_error | min distance (m) | collision events "
+        "| median solve (ms) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     lines = [
         f"| {r.solver} | {r.estimator} | {_number(r.current_speed)} | {_number(r.position_std)} "
         f"| {_number(r.horizon)} | {r.cell[:8]} | {r.differs} | {r.runs} | {r.n_co} / {r.n_total} "
-        f"| {r.p_ca:.1f} | {r.steady_error:.3f} | "
+        f"| {r.p_ca:.1f} | {_colliding(r.colliding)} "
+        f"| {interval(r.steady_error, *r.steady_interval)} | "
         f"{'' if r.current_rmse is None else f'{r.current_rmse:.4f}'} | {r.mean_error:.3f} | "
         f"{r.min_distance:.2f} | "
         f"{r.collision_events} | {r.median_solve_ms:.1f} |"
         for r in rows
     ]
     return "\n".join([head, *lines])
+
+
+def _colliding(rate: Rate) -> str:
+    """``3/10 [7, 65] %``: the runs with a collision event and the exact interval."""
+    low, high = rate.interval()
+    return f"{rate.k}/{rate.n} [{100 * low:.0f}, {100 * high:.0f}] %"
 
 
 def _number(value: float | None) -> str:

@@ -42,6 +42,7 @@ import json
 import os
 import shutil
 import traceback
+import types
 from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -51,10 +52,12 @@ import numpy as np
 import numpy.typing as npt
 
 from rhc_toolbox.errors import ScenarioError, StudyInterrupted
+from rhc_toolbox.experiments.fairness import write_fairness_report
 from rhc_toolbox.experiments.mechanism import write_mechanism_report
 from rhc_toolbox.experiments.paper_report import write_paper_report
 from rhc_toolbox.experiments.passes import write_passes_report
 from rhc_toolbox.experiments.pool import pool_outcomes
+from rhc_toolbox.experiments.readings import write_readings_report
 from rhc_toolbox.experiments.runs import (
     MARKER,
     CellRuns,
@@ -481,6 +484,13 @@ def clean_staging(root: Path) -> None:
             path.unlink(missing_ok=True)
 
 
+ReportWriter = Callable[[StudyResult, StudySpec, Mapping[str, Any]], None]
+REPORT_WRITERS: Mapping[str, ReportWriter] = types.MappingProxyType(
+    {"fairness": write_fairness_report, "readings": write_readings_report}
+)
+"""The reports that write ``report.md`` beside a study's tables, by ``report`` kind."""
+
+
 def write_report(
     result: StudyResult, studies: Sequence[StudySpec], workers: int = 1, progress: bool = False
 ) -> None:
@@ -495,6 +505,10 @@ def write_report(
         return
     if result.spec.report == "passes":  # its replays run in ``workers`` processes
         write_passes_report(result, workers, progress)
+        return
+    if result.spec.report in REPORT_WRITERS:  # report.md beside the study's tables
+        outputs = write_study_outputs(result, studies[0], root)
+        REPORT_WRITERS[result.spec.report](result, studies[0], outputs)
         return
     if result.spec.report != "paper":
         write_study_outputs(result, studies[0], root)

@@ -62,6 +62,8 @@ REPORTS = (
     "paper",
     "mechanism",
     "passes",
+    "fairness",
+    "readings",
 )
 _KEYS = (
     "name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers",

@@ -44,6 +44,11 @@ FRAME_CHUNK = 64
 """Control steps whose reference frames the fleet computes at once."""
 
 
+FAR_AWAY = 1.0e6
+"""Metres by which ``collision_scope = "graph"`` moves a vehicle that is not a graph
+neighbour off in each direction: beyond any d_safe, so it enters no penalty."""
+
+
 def believed_positions(broadcasts: FloatArray, horizon: int) -> FloatArray:
     """Positions every vehicle is believed to have at steps 0..M+1 (Alg. 1 line 1).
 
@@ -201,6 +206,12 @@ class ControllerFleet:
         self._others_index = np.array(
             [[i for i in range(N) if i != j] for j in range(N)], dtype=np.intp
         ).reshape(N, N - 1)
+        # the graph reading (collision_scope = "graph"): which others each vehicle sees
+        neighbours = [set(n) for n in self.formation.neighbors]
+        self._unseen = np.array(
+            [[i not in neighbours[j] for i in row] for j, row in enumerate(self._others_index)],
+            dtype=bool,
+        ).reshape(N, N - 1)
         self.broadcasts = np.zeros((N, self.horizon + 1, 3))
         comm = scenario.communication
         self.links = None if comm.perfect else Links(comm, N)
@@ -341,6 +352,7 @@ class ControllerFleet:
             plan_age = np.ones(N, dtype=np.int64)
         else:
             horizons, reachable, others, plan_age = self._received(k, pose, estimate)
+        others = self._read_others(others)
         P, every = problem.pack_fleet(
             pose,
             horizons.eta_d,
@@ -404,6 +416,20 @@ class ControllerFleet:
                 **diagnosed,
             },
         )
+
+    def _read_others(self, others: FloatArray) -> FloatArray:
+        """The other vehicles' predicted positions (N, N−1, M+1, 2) as the scenario's
+        reading of the paper has its collision terms see them
+        (:class:`~rhc_toolbox.config.scenario.ControllerConfig`): held at their position
+        now (``neighbour_prediction = "pose"``), and only the graph neighbours in reach
+        (``collision_scope = "graph"``: the rest :data:`FAR_AWAY` off)."""
+        controller = self.scenario.controller
+        if controller.neighbour_prediction == "pose":
+            others = np.repeat(others[:, :, :1], others.shape[2], axis=2)
+        if controller.collision_scope == "graph" and self._unseen.any():
+            others = others.copy()
+            others[self._unseen] += FAR_AWAY
+        return others
 
     def pair_slack(self, all_plans: FloatArray, P: FloatArray) -> FloatArray:
         """(N, N): ``[j, i]`` the smallest predicted distance over m = 1..M of vehicle
