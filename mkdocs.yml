@@ -117,5 +117,7 @@ nav:
       - paper_study_report.md
       - mechanism/report.md
       - passes/report.md
+      - fairness/report.md
+      - readings/report.md
   - Design notes: design.md
   - Changelog: changelog.md

@@ -57,7 +57,10 @@ def test_the_readmes_table_1_contrast_names_its_test() -> None:
     start = readme.index("The paper's ordering (proposed ≤ RHPSO)")
     paragraph = " ".join(readme[start:].split("\n\n")[0].split())
     assert "Fisher's exact test" in paragraph and "Holm" in paragraph
-    assert "p = 0.029, 0.0014, 4.6e-5" in paragraph
+    assert "p = 0.0021 and 0.0072" in paragraph and "p = 0.059, no difference" in paragraph
+    report = GENERATED_REPORTS["paper"].read_text(encoding="utf-8")
+    for p in ("p = 0.059", "p = 0.0021", "p = 0.0072"):  # the README quotes the report
+        assert f"Fisher's exact {p}" in report, p
 
 
 PASSES = ROOT / "docs" / "passes" / "report.md"
@@ -82,3 +85,45 @@ def test_the_passes_report_gives_every_exposure_and_intervention_its_test() -> N
         assert "95 % CI" in row
         assert ("McNemar" in row) == (label not in ("none", passes.PLACEBO)), row
     assert "The unchanged replay reproduced every collision" in text
+
+
+GENERATED_REPORTS = {
+    "paper": ROOT / "docs" / "paper_study_report.md",
+    "fairness": ROOT / "docs" / "fairness" / "report.md",
+}
+TESTS = ("Fisher's exact p = ", "Mann–Whitney p = ", "Wilcoxon p = ", "McNemar's exact p = ")
+
+
+def test_every_claim_of_the_generated_study_reports_carries_its_test() -> None:
+    """docs/paper_study_report.md and docs/fairness/report.md, as ``rhc-toolbox study
+    paper`` and ``study fairness`` write them: every claim line has a verdict, and every
+    contrast in it names its test and p-value; none says "refuted", and the paper report
+    no longer orders means without a test."""
+    for name, path in GENERATED_REPORTS.items():
+        text = path.read_text(encoding="utf-8")
+        assert "refuted" not in text, name
+        claims = [line for line in text.splitlines() if re.match(r"- \*.+\* — ", line)]
+        assert len(claims) >= (8 if name == "paper" else 4), name
+        for line in claims:
+            assert any(v in line for v in VERDICTS), line
+            assert any(t in line for t in TESTS), line
+        contrasts = re.findall(r"(?:differs|no difference detected)[^;]*\(", text)
+        assert contrasts, name
+    paper = GENERATED_REPORTS["paper"].read_text(encoding="utf-8")
+    assert "Measured ordering" not in paper and "percentile-bootstrap" not in paper
+    assert "Our cells against the paper's published counts" in paper
+
+
+def test_the_readings_report_says_which_reading_comes_within_the_papers_columns() -> None:
+    text = (ROOT / "docs" / "readings" / "report.md").read_text(encoding="utf-8")
+    rows = [
+        line
+        for line in text.splitlines()
+        if line.startswith("| rhpso |") or line.startswith("| smc-pso |")
+    ]
+    assert len(rows) == 24
+    for row in rows:
+        assert "95 % CI" in row and "Fisher's exact p = " in row
+        assert row.rstrip().endswith(("| yes |", "| no |"))
+    verdicts = text[text.index("## Which reading, if any") :]
+    assert "**rhpso**" in verdicts and "**smc-pso**" in verdicts

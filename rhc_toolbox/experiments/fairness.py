@@ -109,12 +109,12 @@ def _claims(
 
 def d_safe_findings(cells: Mapping[CellKey, CellRuns], base: float) -> list[str]:
     """Every method cold at the paper's d_safe against the same method at ``base``."""
-    pairs = [
-        (method_label(name, objective), cells[key], cells[(name, objective, base, False)])
-        for key in cells
-        for name, objective, d_safe, warm in [key]
-        if d_safe == PAPER_D_SAFE and not warm and (name, objective, base, False) in cells
-    ]
+    pairs = []
+    for name, objective, d_safe, warm in cells:
+        own = (name, objective, base, False)
+        if d_safe == PAPER_D_SAFE and not warm and own in cells:
+            paper = cells[name, objective, d_safe, warm]
+            pairs.append((method_label(name, objective), paper, cells[own]))
     return _claims(f"d_safe = {PAPER_D_SAFE:g} m against {base:g} m", pairs, expected=1)
 
 
