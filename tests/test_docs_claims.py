@@ -116,9 +116,10 @@ def test_every_claim_of_the_generated_study_reports_carries_its_test() -> None:
 
 def test_the_readings_report_says_which_reading_comes_within_the_papers_columns() -> None:
     text = (ROOT / "docs" / "readings" / "report.md").read_text(encoding="utf-8")
+    cells = text[: text.index("## Which reading, if any")]
     rows = [
         line
-        for line in text.splitlines()
+        for line in cells.splitlines()
         if line.startswith("| rhpso |") or line.startswith("| smc-pso |")
     ]
     assert len(rows) == 24
@@ -127,3 +128,7 @@ def test_the_readings_report_says_which_reading_comes_within_the_papers_columns(
         assert row.rstrip().endswith(("| yes |", "| no |"))
     verdicts = text[text.index("## Which reading, if any") :]
     assert "**rhpso**" in verdicts and "**smc-pso**" in verdicts
+    pairs = text[text.index("## Which pairs collide under each scope") :].splitlines()
+    table = [line for line in pairs if line.startswith(("| rhpso |", "| smc-pso |"))]
+    assert len(table) == 4  # each method: linked and unlinked pairs, graph against all
+    assert all("Fisher's exact p = " in line for line in table)

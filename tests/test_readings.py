@@ -9,6 +9,8 @@ and ``controller.collision_scope`` change what the collision terms see, nothing 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -153,3 +155,48 @@ def test_the_readings_report_names_a_reading_only_when_it_is_within_at_every_spe
     ]
     ours = next(r for r in table if r["reading"] == ("plan", "all") and r["speed"] == 0.4)
     assert ours["contrast"].differs  # 1 vs 30 of 90
+
+
+def test_the_pairs_the_graph_links_are_those_one_vehicle_lists() -> None:
+    """Fig. 2's tree links 1–2, 1–3 and 2–4; 1–4, 2–3 and 3–4 are in no vehicle's
+    collision terms under the graph reading."""
+    from rhc_toolbox.experiments.readings import linked_pairs
+
+    neighbors = load_scenario("paper-square").formation.graph.neighbors
+    assert linked_pairs(neighbors) == {frozenset(p) for p in ((1, 2), (1, 3), (2, 4))}
+    assert linked_pairs([[2, 3], [1], [1]]) == {frozenset((1, 2)), frozenset((1, 3))}
+
+
+def _cell(scope: str, events: list[list[list[int]]], method: str = "rhpso") -> Any:
+    """A stored cell of the readings study: one run per entry of ``events`` (the
+    colliding pairs of that run)."""
+    from types import SimpleNamespace
+
+    scenario = load_scenario(
+        "paper-square", **{"solver.name": method, "controller.collision_scope": scope}
+    )
+    summaries = tuple({"collision_events": [{"pair": p} for p in run]} for run in events)
+    return SimpleNamespace(cell=SimpleNamespace(scenario=scenario), summaries=summaries)
+
+
+def test_the_pair_contrast_tells_unlinked_from_linked_pairs_and_adjusts() -> None:
+    """Graph: 9 of 10 runs collide on 1–4 (unlinked), 1 on 1–2 (linked); all: 1 of 10
+    on 1–4 and 1 on 1–2. Unlinked 9/10 vs 1/10: Fisher's exact p = 0.0011 (two-sided,
+    by hand: the tables as or more extreme have probability 2·(C(10,9)C(10,1) +
+    C(10,10)C(10,0))/C(20,10) = 2·101/184756), Holm ×2; linked 1/10 vs 1/10: p = 1."""
+    from rhc_toolbox.experiments.readings import pair_contrasts, pair_section
+
+    graph = _cell("graph", [[[1, 4]]] * 9 + [[[1, 2]]])
+    every = _cell("all", [[[1, 4]]] + [[[1, 2]]] + [[]] * 8)
+    rows = {r["kind"]: r for r in pair_contrasts([graph, every])}
+    assert (rows["unlinked"]["graph"].k, rows["unlinked"]["all"].k) == (9, 1)
+    assert (rows["linked"]["graph"].k, rows["linked"]["all"].k) == (1, 1)
+    assert rows["unlinked"]["contrast"].p_value == pytest.approx(2 * 2 * 101 / 184756)
+    assert rows["linked"]["contrast"].p_value == 1.0
+    text = "\n".join(pair_section(list(rows.values())))
+    assert "| rhpso | a pair the graph does not link | 9/10" in text
+    # a run colliding on both kinds counts for both; a method without "all" cells: no row
+    both = _cell("graph", [[[1, 4], [1, 2]]])
+    rows = {r["kind"]: r for r in pair_contrasts([both, _cell("all", [[]])])}
+    assert rows["linked"]["graph"].k == rows["unlinked"]["graph"].k == 1
+    assert pair_contrasts([_cell("graph", [[[1, 4]]], "smc-pso")]) == []

@@ -11,15 +11,18 @@ and reading, whether the paper's count lies inside our cell's exact 95 % interva
 (Clopper–Pearson on N_co of N_total, the windows as trials) at every speed, beside
 Fisher's exact test of the two counts. Lying inside is consistency, not identity: "no
 difference detected" with 90 windows a side still leaves the detectable rates printed.
+Where the graph reading collides, the report tells the pairs the graph links from those
+it does not (:func:`pair_contrasts`): the scope is the intervention, the kind of pair
+its control.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from rhc_toolbox.experiments.runs import CellRuns, StudyResult
-from rhc_toolbox.experiments.stats import Rate, compare_rates
+from rhc_toolbox.experiments.stats import Rate, compare_rates, holm_adjusted
 from rhc_toolbox.experiments.study_report import QUICK, quick_note
 from rhc_toolbox.experiments.studyfile import StudySpec
 from rhc_toolbox.experiments.tables import PAPER_TABLE1
@@ -105,6 +108,88 @@ def findings(table: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+Pair = frozenset[int]
+"""Two vehicles, 1-based as summaries number them."""
+
+
+def linked_pairs(neighbors: Sequence[Sequence[int]]) -> set[Pair]:
+    """The pairs the formation graph links (1-based ``neighbors`` lists, Eq. 2): one of
+    the two lists the other. Under ``collision_scope = "graph"`` these are the pairs
+    whose collision terms are still in some vehicle's problem; every other pair is
+    seen by neither of its vehicles."""
+    return {frozenset((j + 1, i)) for j, nbrs in enumerate(neighbors) for i in nbrs}
+
+
+def runs_by_pair_kind(cell: CellRuns, linked: set[Pair]) -> tuple[list[bool], list[bool]]:
+    """Per run of ``cell``: whether it has a collision event on a linked pair, and
+    whether on a pair the graph does not link."""
+    on_linked, on_unlinked = [], []
+    for summary in cell.summaries:
+        pairs = {frozenset(event["pair"]) for event in summary["collision_events"]}
+        on_linked.append(bool(pairs & linked))
+        on_unlinked.append(bool(pairs - linked))
+    return on_linked, on_unlinked
+
+
+def pair_contrasts(cells: Sequence[CellRuns]) -> list[dict[str, Any]]:
+    """Per method and kind of pair (linked by the graph or not): the runs with an event
+    on such a pair under ``collision_scope = "graph"`` against ``"all"``, pooled over
+    the speeds and predictions (independent cells: Fisher's exact test on runs, Holm
+    over every contrast made).
+
+    The intervention is the scope; the control is the kind of pair: if the graph reading
+    collides because the pairs it leaves out of every problem go unchecked, the runs
+    colliding on unlinked pairs rise under it and those on linked pairs do not.
+    """
+    counts: dict[tuple[str, str, str], list[bool]] = {}
+    for cell in cells:
+        scenario = cell.cell.scenario
+        linked = linked_pairs(scenario.formation.graph.neighbors)
+        on_linked, on_unlinked = runs_by_pair_kind(cell, linked)
+        scope = scenario.controller.collision_scope
+        for kind, runs in (("linked", on_linked), ("unlinked", on_unlinked)):
+            counts.setdefault((scenario.solver.name, kind, scope), []).extend(runs)
+    found: list[tuple[str, str, Rate, Rate]] = []
+    for (method, kind, scope), graph in sorted(counts.items()):
+        every = counts.get((method, kind, "all"))
+        if scope == "graph" and every and graph:
+            found.append((method, kind, Rate(sum(graph), len(graph)), Rate(sum(every), len(every))))
+    adjusted = holm_adjusted([compare_rates(a, b) for _, _, a, b in found])
+    return [
+        {"method": method, "kind": kind, "graph": a, "all": b, "contrast": contrast}
+        for (method, kind, a, b), contrast in zip(found, adjusted, strict=True)
+    ]
+
+
+PAIR_KIND = {
+    "linked": "a pair the graph links (one lists the other)",
+    "unlinked": "a pair the graph does not link",
+}
+
+
+def pair_section(contrasts: Sequence[dict[str, Any]]) -> list[str]:
+    """The report's section on which pairs collide under each scope."""
+    if not contrasts:
+        return []
+    lines = [
+        "## Which pairs collide under each scope",
+        "",
+        "Runs with a collision event on each kind of pair, pooled over the speeds and "
+        "the two predictions; graph neighbours only against every other vehicle "
+        "(Fisher's exact test on runs, Holm over the rows). Under *graph neighbours "
+        "only*, a pair the graph does not link is in neither vehicle's problem.",
+        "",
+        "| method | event on | graph neighbours only | every other vehicle | graph against all |",
+        "|---|---|---|---|---|",
+    ]
+    for row in contrasts:
+        lines.append(
+            f"| {row['method']} | {PAIR_KIND[row['kind']]} | {row['graph'].describe()} "
+            f"| {row['all'].describe()} | {row['contrast'].describe('run')} |"
+        )
+    return [*lines, ""]
+
+
 def cell_reading(cell: CellRuns) -> Reading:
     """A cell's reading."""
     controller = cell.cell.scenario.controller
@@ -145,6 +230,7 @@ def write_readings_report(
             f"| {r['contrast'].describe('corner window')} | {'yes' if r['within'] else 'no'} |"
         )
     lines += ["", "## Which reading, if any", "", *findings(table), ""]
+    lines += pair_section(pair_contrasts(outputs["cells"]))
     if result.quick:
         lines = [f"{line}{QUICK}" if line.startswith("## ") else line for line in lines]
     text = "\n".join(lines)
