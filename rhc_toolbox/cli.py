@@ -6,19 +6,26 @@ Bad input (an invalid scenario field, an unknown name, an output folder that can
 written) is reported in one line naming the field and what is allowed, with exit code 2
 and nothing written; it is found before any solver is built or any run starts. ``check-gains``
 exits 1 when a stability condition (Eq. 21, 24, 25) fails, naming it. Ctrl-C ends any
-command with one line and exit code 130; outputs are staged and moved into place only
-when complete, so nothing partial is left — except that ``study`` keeps every finished
-run for ``--resume`` and says how many (``interrupted: N runs kept in DIR``).
+command with one line and exit code 130, SIGTERM likewise with exit code 143; outputs are
+staged and moved into place only when complete, so nothing partial is left — except that
+``study`` keeps every finished run for ``--resume`` and says how many (``interrupted: N
+runs kept in DIR``). A full disk is one line and exit code 2, with nothing partial left.
+Error lines are always one line: control characters are shown escaped.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import json
 import os
+import re
+import signal
 import sys
+import threading
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -26,14 +33,15 @@ from rhc_toolbox import __version__, solvers
 from rhc_toolbox.config import registry
 from rhc_toolbox.config.convert import seed_value
 from rhc_toolbox.config.scenario import MAX_HORIZON, Scenario
-from rhc_toolbox.errors import ScenarioError, StabilityWarning, StudyInterrupted
+from rhc_toolbox.errors import ScenarioError, StabilityWarning, StudyInterrupted, Terminated
 from rhc_toolbox.estimation.estimators import available_estimators
-from rhc_toolbox.files import check_writable, staged_directory
+from rhc_toolbox.files import check_writable, output_lock, staged_directory
 from rhc_toolbox.scenarios import bundled, load_scenario, parse_assignment
 
 EXIT_BAD_INPUT = 2
 EXIT_CONDITION_FAILED = 1
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
+EXIT_TERMINATED = 143  # 128 + SIGTERM
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -67,14 +75,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         *(("animation.gif",) if args.animate else ()),
     )
     check_writable(out, "--out", files=files, staged=True)
-    result = simulate(scenario, progress=not args.quiet, diagnostics=args.diagnostics)
-    with staged_directory(out) as staging:
-        result.save(staging)
-        names = list(RUN_FILES)
-        if args.plot:
-            names += [path.name for path in save_figures(result, staging)]
-        if args.animate:
-            names.append(animate(result, staging / "animation.gif").name)
+    _announce_long_run(scenario)
+    with output_lock(out, "--out"):
+        result = simulate(scenario, progress=not args.quiet, diagnostics=args.diagnostics)
+        with staged_directory(out) as staging:
+            result.save(staging)
+            names = list(RUN_FILES)
+            if args.plot:
+                names += [path.name for path in save_figures(result, staging)]
+            if args.animate:
+                names.append(animate(result, staging / "animation.gif").name)
     written = [out / name for name in names]
     summary = result.summary()
     brief = {k: summary[k] for k in HEADLINE_KEYS}
@@ -82,6 +92,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for path in written:
         print(f"wrote {path}")
     return 0
+
+
+def _announce_long_run(scenario: Scenario) -> None:
+    """One line on stderr before a run estimated to take over a minute
+    (:func:`~rhc_toolbox.experiments.budget.estimated_run_seconds`), as before a long
+    compile: 10,000 particles × 10,000 generations should not start in silence."""
+    from rhc_toolbox.experiments.budget import (
+        ESTIMATE_NOTICE_SECONDS,
+        SECONDS_PER_EVALUATION_STEP,
+        describe_seconds,
+        estimated_run_seconds,
+    )
+
+    seconds = estimated_run_seconds(scenario)
+    if seconds is not None and seconds > ESTIMATE_NOTICE_SECONDS:
+        print(
+            f"rhc-toolbox: this run takes about {describe_seconds(seconds)} "
+            f"({scenario.steps} steps × {scenario.vehicles.count} solves of "
+            f"{seconds / (scenario.steps * scenario.vehicles.count):.3g} s, at "
+            f"{SECONDS_PER_EVALUATION_STEP * 1e9:.0f} ns per evaluated horizon step; "
+            "machines differ by 2×); Ctrl-C stops it with nothing written",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def _load_run(folder: str) -> Any:
@@ -130,17 +164,18 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if bad:
         raise ScenarioError("--vehicle", f"must be vehicles 1..{n} of the run (got {bad})")
     vehicles = None if not args.vehicle else tuple(sorted({v - 1 for v in args.vehicle}))
-    if args.reseed is not None and args.reseed < 0:
-        raise ScenarioError("--reseed", f"must be an integer >= 0 (got {args.reseed})")
+    if args.reseed is not None:
+        seed_value(args.reseed, "--reseed")
     intervention = Intervention(
         solver=args.solver, changes=changes, vehicles=vehicles, reseed=args.reseed
     )
     check_replay(recorded, args.at, args.for_, intervention)  # before anything is built
     out = Path(args.out) if args.out else Path(args.run_dir) / f"replay-at{args.at:g}"
     check_writable(out, "--out", files=RUN_FILES, staged=True)
-    done = replay(recorded, args.at, args.for_, intervention, progress=not args.quiet)
-    with staged_directory(out) as staging:
-        done.result.save(staging)
+    with output_lock(out, "--out"):
+        done = replay(recorded, args.at, args.for_, intervention, progress=not args.quiet)
+        with staged_directory(out) as staging:
+            done.result.save(staging)
     dt = recorded.scenario.controller.dt
     print(
         f"replay of {args.run_dir} from {done.start * dt:g} s to {done.end * dt:g} s "
@@ -187,9 +222,15 @@ def _cmd_summarize(args: argparse.Namespace) -> int:
 
 def _solver_list(text: str, flag: str) -> tuple[str, ...]:
     """Comma-separated backend names, each checked against the registry (``all``: every
-    registered backend)."""
+    registered backend).
+
+    Raises
+    ------
+    ScenarioError
+        For ``flag`` when a name is unknown or repeated, or none is given.
+    """
     if text == "all":
-        return solvers.available()
+        return tuple(solvers.available())
     names = tuple(n for n in text.split(",") if n)
     unknown = [n for n in names if n not in solvers.available()]
     if unknown or not names:
@@ -199,43 +240,77 @@ def _solver_list(text: str, flag: str) -> tuple[str, ...]:
             if unknown
             else f"name at least one of {', '.join(solvers.available())}",
         )
+    twice = next((n for i, n in enumerate(names) if n in names[:i]), None)
+    if twice is not None:
+        raise ScenarioError(flag, f"{twice!r} is named twice; name each backend once")
     return names
+
+
+def _source_name(text: str) -> str:
+    """The backend of ``--source``: exactly one registered name.
+
+    Parameters
+    ----------
+    text
+        The flag's value.
+
+    Returns
+    -------
+    str
+        The backend's name.
+
+    Raises
+    ------
+    ScenarioError
+        For ``--source`` when ``text`` is not one registered backend (``all``, a list or
+        an unknown name).
+    """
+    if text not in solvers.available():
+        raise ScenarioError(
+            "--source",
+            f"must be exactly one backend (got {text!r}); one of: {', '.join(solvers.available())}",
+        )
+    return text
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from rhc_toolbox.experiments.budget import Budget
-    from rhc_toolbox.experiments.compare import compare_solvers, snapshot_steps
+    from rhc_toolbox.experiments.compare import check_budgets, compare_solvers, snapshot_steps
 
     names = _solver_list(args.solvers, "--solvers")
-    budgets = [Budget.parse(text) for text in args.budget or ()]
-    source = _solver_list(args.source, "--source")[0]
+    budgets = [Budget.parse(text, "--budget") for text in args.budget or ()]
+    source = _source_name(args.source)
     scenario = _scenario(args)
     snapshot_steps(scenario.steps, args.snapshots)  # validate before any solver is built
+    check_budgets(scenario, names, budgets, "--budget")  # ... and before the recording run
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-compare-{source}"
     files = (*COMPARE_FILES, *(("pareto.png",) if budgets else ()))
     check_writable(out, "--out", files=files, staged=True)
-    comparison = compare_solvers(
-        scenario,
-        names,
-        args.snapshots,
-        source,
-        scenario.seed,
-        progress=not args.quiet,
-        budgets=budgets,
-    )
-    if budgets:  # {budget: {solver: options}}
-        plain: Any = {
-            b: {k: dict(v) for k, v in o.items()} for b, o in comparison.budget_options.items()
-        }
-    else:
-        plain = {k: dict(v) for k, v in comparison.options.items()}
-    with staged_directory(out) as staging:
-        comparison.to_csv(staging / "compare.csv")
-        (staging / "options.json").write_text(json.dumps(plain, indent=2) + "\n", encoding="utf-8")
-        comparison.plot().savefig(staging / "compare.png", dpi=120)
-        comparison.plot_convergence(0).savefig(staging / "convergence.png", dpi=120)
-        if budgets:
-            comparison.plot_pareto().savefig(staging / "pareto.png", dpi=120)
+    with output_lock(out, "--out"):
+        comparison = compare_solvers(
+            scenario,
+            names,
+            args.snapshots,
+            source,
+            scenario.seed,
+            progress=not args.quiet,
+            budgets=budgets,
+        )
+        if budgets:  # {budget: {solver: options}}
+            plain: Any = {
+                b: {k: dict(v) for k, v in o.items()} for b, o in comparison.budget_options.items()
+            }
+        else:
+            plain = {k: dict(v) for k, v in comparison.options.items()}
+        with staged_directory(out) as staging:
+            comparison.to_csv(staging / "compare.csv")
+            (staging / "options.json").write_text(
+                json.dumps(plain, indent=2) + "\n", encoding="utf-8"
+            )
+            comparison.plot().savefig(staging / "compare.png", dpi=120)
+            comparison.plot_convergence(0).savefig(staging / "convergence.png", dpi=120)
+            if budgets:
+                comparison.plot_pareto().savefig(staging / "pareto.png", dpi=120)
     written = [out / name for name in files]
     print(comparison.table())
     for path in written:
@@ -604,24 +679,77 @@ def _show_warning(
     print(f"rhc-toolbox: warning: {message}", file=sys.stderr)
 
 
+_LONG_NUMBER = re.compile(r"\d{41,}")
+
+
+def one_line(text: str) -> str:
+    """``text`` as one printable line: control characters (a newline in a name that
+    would start a forged ``rhc-toolbox: error:`` line, a NUL) shown escaped, and a run of
+    more than 40 digits shortened to its first and last digits and its length."""
+
+    def shorten(match: re.Match[str]) -> str:
+        digits = match.group()
+        return f"{digits[:6]}…{digits[-3:]} ({len(digits)} digits)"
+
+    printable = "".join(
+        c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text
+    )
+    return _LONG_NUMBER.sub(shorten, printable)
+
+
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM's handler: :class:`Terminated`, unless an interrupt is already being
+    cleaned up (a second signal then would break the clean-up it interrupts)."""
+    if isinstance(sys.exc_info()[1], KeyboardInterrupt):
+        return
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Take SIGTERM as :class:`Terminated` while a command runs (in the main thread of
+    the main interpreter only, where Python allows a handler), then restore the old one."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rhc-toolbox`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _sigterm_as_interrupt():
             warnings.simplefilter("default", StabilityWarning)
             warnings.showwarning = _show_warning
             return int(args.func(args))
     except ScenarioError as error:
-        print(f"rhc-toolbox: error: {error}", file=sys.stderr)
+        print(f"rhc-toolbox: error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except StudyInterrupted as interrupt:  # the finished runs are kept for --resume
         print(f"rhc-toolbox: interrupted: {interrupt}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if interrupt.terminated else EXIT_INTERRUPTED
+    except Terminated:
+        print("rhc-toolbox: terminated; nothing partial was written", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("rhc-toolbox: interrupted; nothing partial was written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as error:
+        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        where = f" writing {error.filename}" if error.filename else ""
+        print(
+            f"rhc-toolbox: error: disk full{where}: {error.strerror}; nothing partial was "
+            "written (a study keeps its finished runs for --resume)",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     except BrokenPipeError:  # output piped into e.g. `head`, which closed it: not an error
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

@@ -47,6 +47,13 @@ class StabilityWarning(UserWarning):
     """
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, taken like Ctrl-C (issue 34): the command line turns the signal into this
+    :class:`KeyboardInterrupt`, so every clean-up written for an interrupt runs (a study's
+    pool workers ended and joined, staging folders removed, finished runs kept); the exit
+    code is 143, as shells report SIGTERM."""
+
+
 class StudyInterrupted(KeyboardInterrupt):
     """Ctrl-C during a study: the runs finished so far are kept for ``--resume``.
 
@@ -61,11 +68,14 @@ class StudyInterrupted(KeyboardInterrupt):
     kept
         The done runs of the study in ``root`` (earlier invocations' included), which
         ``--resume`` skips.
+    terminated
+        It was SIGTERM (:class:`Terminated`), not Ctrl-C.
     """
 
-    def __init__(self, root: str, kept: int) -> None:
+    def __init__(self, root: str, kept: int, terminated: bool = False) -> None:
         self.root = root
         self.kept = kept
+        self.terminated = terminated
         super().__init__(
             f"{kept} run{'' if kept == 1 else 's'} kept in {root}; continue with --resume"
         )

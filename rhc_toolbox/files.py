@@ -87,6 +87,47 @@ def staged_directory(target: Path) -> Iterator[Path]:
         shutil.rmtree(staging, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def output_lock(target: Path, field: str) -> Iterator[None]:
+    """Hold ``target`` for this process while the ``with`` block writes into it: a second
+    command given the same output folder meanwhile refuses, in one line, before any work.
+
+    The lock is an exclusive, non-blocking ``flock`` on ``.NAME.lock`` beside
+    ``target`` (in its parent, created if missing, as :func:`staged_directory` does): the
+    kernel releases it when the process ends however it ends, so a killed command never
+    leaves a folder locked. The lock file is removed on the way out.
+
+    Raises
+    ------
+    ScenarioError
+        Under ``field``: another process holds ``target``.
+    """
+    import fcntl  # POSIX; the toolbox runs on Linux (DESIGN.md §1)
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    path = target.parent / f".{target.name}.lock"
+    while True:  # until the file locked is the one at ``path`` (not one just removed)
+        handle = path.open("a+b")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            raise ScenarioError(
+                field,
+                f"another rhc-toolbox command is writing {str(target)!r}; wait for it to "
+                "end or give another folder",
+            ) from None
+        with contextlib.suppress(FileNotFoundError):
+            if os.stat(path).st_ino == os.fstat(handle.fileno()).st_ino:
+                break
+        handle.close()
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+        handle.close()
+
+
 def _nearest_existing(path: Path) -> Path:
     """``path`` or its nearest ancestor that exists (a broken link counts as existing)."""
     existing = path

@@ -254,9 +254,9 @@ def test_load_scenario_of_a_file_that_is_not_utf8(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "line"),
     [
-        (["run", "--seed", "-1"], "seed: must be an integer ≥ 0 (got -1)"),
-        (["compare-solvers", "--seed", "-3"], "seed: must be an integer ≥ 0 (got -3)"),
-        (["check-gains", "--seed", "-1"], "--seed: must be an integer ≥ 0 (got -1)"),
+        (["run", "--seed", "-1"], "seed: must be an integer in 0..2**64 - 1 (got -1)"),
+        (["compare-solvers", "--seed", "-3"], "seed: must be an integer in 0..2**64 - 1 (got -3)"),
+        (["check-gains", "--seed", "-1"], "--seed: must be an integer in 0..2**64 - 1 (got -1)"),
     ],
 )
 def test_negative_seeds(args: list[str], line: str, tmp_path: Path) -> None:
@@ -319,11 +319,11 @@ def test_bad_seeds_are_refused_before_anything_is_built(
     monkeypatch.setattr(loop_module, "ClosedLoop", never)
     with pytest.raises(ScenarioError) as caught:
         rhc_toolbox.simulate(short, seed=seed)
-    assert str(caught.value) == f"seed: must be an integer ≥ 0 (got {seed!r})"
+    assert str(caught.value) == f"seed: must be an integer in 0..2**64 - 1 (got {seed!r})"
     assert caught.value.field == "seed"
-    with pytest.raises(ScenarioError, match=r"^seed: must be an integer ≥ 0"):
+    with pytest.raises(ScenarioError, match=r"^seed: must be an integer in 0\.\.2\*\*64 - 1"):
         rhc_toolbox.check_gains(short, seed=seed, symbolic_points=0)
-    with pytest.raises(ScenarioError, match=r"^seed: must be an integer ≥ 0"):
+    with pytest.raises(ScenarioError, match=r"^seed: must be an integer in 0\.\.2\*\*64 - 1"):
         rhc_toolbox.compare_solvers(short, "pso", seed=seed)
 
 
@@ -331,7 +331,9 @@ def test_closed_loop_reset_checks_the_seed(short: Scenario) -> None:
     from rhc_toolbox.sim.loop import ClosedLoop
 
     loop = ClosedLoop(short, solver="pso")
-    with pytest.raises(ScenarioError, match=r"^seed: must be an integer ≥ 0 \(got -2\)"):
+    with pytest.raises(
+        ScenarioError, match=r"^seed: must be an integer in 0\.\.2\*\*64 - 1 \(got -2\)"
+    ):
         loop.reset(-2)
     loop.reset(np.uint8(7))
     assert loop.seed == 7 and type(loop.seed) is int
@@ -372,8 +374,8 @@ def test_numpy_values_count_as_the_numbers_they_hold() -> None:
         ({"controller.dt": np.float64("nan")}, "controller.dt: must be a finite number"),
         ({"controller.Q": np.array([0.2, np.inf, 0.1])}, "controller.Q[1]: must be a finite"),
         ({"controller.Q": np.zeros((2, 2))}, "controller.Q: must have exactly 3 entries"),
-        ({"seed": np.int64(-1)}, "seed: must be an integer ≥ 0 (got -1)"),
-        ({"duration": np.bool_(True)}, "duration: must be a number of seconds (got True)"),
+        ({"seed": np.int64(-1)}, "seed: must be an integer in 0..2**64 - 1 (got -1)"),
+        ({"duration": np.bool_(True)}, "duration: must be a number (got True)"),
     ],
 )
 def test_numpy_values_are_still_validated(overrides: dict[str, object], message: str) -> None:

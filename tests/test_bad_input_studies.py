@@ -315,9 +315,13 @@ duration = 20.0
 """
 
 
-def interrupt_study(tmp_path: Path, workers: int, group: bool) -> tuple[int, str, Path]:
-    """Start ``study`` on a long study, send SIGINT once 2 runs are done (to the whole
-    process group as a terminal's Ctrl-C does, or to the driver alone)."""
+def interrupt_study(
+    tmp_path: Path, workers: int, group: bool, sig: int = signal.SIGINT
+) -> tuple[int, str, Path, int]:
+    """Start ``study`` on a long study in a session of its own, send ``sig`` once 2 runs
+    are done (to the whole process group as a terminal's Ctrl-C does, or to the driver
+    alone, as ``kill`` does); return the exit code, the output, the folder and the
+    session's process group."""
     spec = tmp_path / "long.toml"
     spec.write_text(LONG)
     out = tmp_path / "out"
@@ -327,7 +331,7 @@ def interrupt_study(tmp_path: Path, workers: int, group: bool) -> tuple[int, str
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=os.environ | {"PYTHONFAULTHANDLER": "1"},  # a hang's stacks, on SIGABRT
-        start_new_session=group,
+        start_new_session=True,  # its own process group, to signal or to look into
         # as from a terminal: SIGINT not ignored (a shell's background jobs ignore it)
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
@@ -343,11 +347,11 @@ def interrupt_study(tmp_path: Path, workers: int, group: bool) -> tuple[int, str
         if done and max(done) >= 2:
             break
     if group:
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, sig)
     else:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
     rest = ended(proc)[1]
-    return proc.returncode, (seen + rest).decode(), out
+    return proc.returncode, (seen + rest).decode(), out, proc.pid
 
 
 def ended(proc: subprocess.Popen[bytes]) -> tuple[bytes, bytes]:
@@ -361,12 +365,35 @@ def ended(proc: subprocess.Popen[bytes]) -> tuple[bytes, bytes]:
         raise AssertionError(f"hangs after {HANG_GUARD_S:.0f} s:\n{stacks[-6000:]}") from None
 
 
-@pytest.mark.parametrize(("workers", "group"), [(1, False), (2, True)])
+def group_alive(pgid: int) -> bool:
+    """Whether any process is left in process group ``pgid``."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover (a process of another user took the id)
+        return True
+    return True
+
+
+@pytest.mark.parametrize(
+    ("workers", "group", "sig", "code"),
+    [
+        (1, False, signal.SIGINT, 130),
+        (2, True, signal.SIGINT, 130),
+        (2, False, signal.SIGTERM, 143),  # `kill PID`: the driver alone gets it (issue 34)
+    ],
+    ids=["ctrl-c-serial", "ctrl-c-pool", "sigterm-pool"],
+)
 def test_ctrl_c_during_a_study_says_how_many_runs_are_kept(
-    tmp_path: Path, workers: int, group: bool
+    tmp_path: Path, workers: int, group: bool, sig: int, code: int
 ) -> None:
-    code, text, out = interrupt_study(tmp_path, workers, group)
-    assert code == 130, text[-800:]
+    exit_code, text, out, pgid = interrupt_study(tmp_path, workers, group, sig)
+    assert exit_code == code, text[-800:]
+    deadline = time.monotonic() + HANG_GUARD_S  # the workers were joined before the exit
+    while group_alive(pgid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not group_alive(pgid), "a worker outlived the study"
     assert "Traceback" not in text
     lines = [line for line in text.replace("\r", "\n").splitlines() if "rhc-toolbox:" in line]
     assert len(lines) == 1, lines

@@ -133,7 +133,7 @@ def test_repair_off_changes_the_run_only_from_the_first_repair_after_t() -> None
         ),
         (
             {"at": 2.0, "intervention": Intervention(reseed=-3)},
-            "reseed: must be an integer >= 0 (got -3)",
+            "reseed: must be an integer in 0..2**64 - 1 (got -3)",
         ),
         (
             {"at": 2.0, "intervention": Intervention(solver="nope")},
@@ -222,7 +222,10 @@ def test_replay_with_a_change_for_one_vehicle_says_what_differs(run_dir: Path) -
         (["--at", "2", "--vehicle", "0"], "--vehicle: must be vehicles 1..4 of the run (got [0])"),
         (["--at", "2", "--set", "solver.repair=3"], "solver.repair: must be true or false (got 3)"),
         (["--at", "2.1"], "at: must be a multiple of the control step δt = 0.2 s (got 2.1)"),
-        (["--at", "2", "--reseed", "-1"], "--reseed: must be an integer >= 0 (got -1)"),
+        (
+            ["--at", "2", "--reseed", "-1"],
+            "--reseed: must be an integer in 0..2**64 - 1 (got -1)",
+        ),
     ],
 )
 def test_a_bad_replay_command_is_one_line_and_writes_nothing(

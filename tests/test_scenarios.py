@@ -108,7 +108,7 @@ BAD = [
     ({"solver.candidates": 10}, "solver.candidates", "≥ particles = 50"),
     ({"solver.kernel_sigma": 0.0}, "solver.kernel_sigma", "> 0"),
     ({"estimator.name": "oracle"}, "estimator.name", "truth"),
-    ({"seed": -1}, "seed", "≥ 0"),
+    ({"seed": -1}, "seed", "0..2**64 - 1"),
     ({"duration": 0.1}, "duration", "at least one step"),
     ({"controller.d_safe": "far"}, "controller.d_safe", "number"),
 ]

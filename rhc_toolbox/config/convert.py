@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import types
 import typing
 from collections.abc import Mapping
@@ -33,6 +34,11 @@ SeedLike: TypeAlias = int | np.integer[Any]
 
 
 def _describe(value: object) -> str:
+    """``value`` for a message: its repr, cut to 60 characters; an integer too long to
+    show (or beyond Python's 4,300-digit ``repr``) by its size."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        digits = math.floor(value.bit_length() * math.log10(2)) + 1
+        return f"an integer of about {digits} digits"
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
@@ -52,17 +58,50 @@ def plain_data(value: object) -> Any:
     return value
 
 
-def seed_value(value: object, field: str = "seed") -> int:
-    """``value`` as a random seed: an integer ≥ 0 (a numpy integer too; not a bool).
+def finite_number(value: object, path: str) -> float:
+    """``value`` (an int or a float, not a bool) as a finite float.
+
+    An integer beyond float range (309 digits and more) is refused like an infinity,
+    not passed on to fail as an :class:`OverflowError` somewhere later.
 
     Raises
     ------
     ScenarioError
-        Under ``field``: ``must be an integer ≥ 0 (got …)``.
+        Under ``path``: ``must be a number`` or ``must be a finite number``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(path, f"must be a number (got {_describe(value)})")
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not math.isfinite(number):
+        shown = _describe(value)
+        limit = f"±{sys.float_info.max:.3g}"
+        raise ScenarioError(path, f"must be a finite number, within {limit} (got {shown})")
+    return number
+
+
+SEED_LIMIT = 2**64
+"""Seeds are integers below 2⁶⁴: numpy's generators and the compiled drivers take 64-bit
+seeds, so a larger one would alias a smaller one (2⁷⁰ would run as 0)."""
+
+
+def seed_value(value: object, field: str = "seed") -> int:
+    """``value`` as a random seed: an integer in 0..2⁶⁴ − 1 (a numpy integer too; not a
+    bool; :data:`SEED_LIMIT` says why the bound).
+
+    Raises
+    ------
+    ScenarioError
+        Under ``field``: ``must be an integer in 0..2**64 - 1 (got …)``.
     """
     number = value.tolist() if isinstance(value, np.generic) else value
-    if isinstance(number, bool) or not isinstance(number, int) or number < 0:
-        raise ScenarioError(field, f"must be an integer ≥ 0 (got {_describe(value)})")
+    if isinstance(number, bool) or not isinstance(number, int) or not 0 <= number < SEED_LIMIT:
+        raise ScenarioError(
+            field,
+            f"must be an integer in 0..2**64 - 1 (got {_describe(value)})",
+        )
     return number
 
 
@@ -77,12 +116,7 @@ def _convert(value: object, annotation: Any, path: str) -> Any:
         (inner,) = (a for a in args if a is not type(None))
         return _convert(value, inner, path)
     if annotation is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ScenarioError(path, f"must be a number (got {_describe(value)})")
-        number = float(value)
-        if not math.isfinite(number):
-            raise ScenarioError(path, f"must be a finite number (got {value})")
-        return number
+        return finite_number(value, path)
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(path, f"must be an integer (got {_describe(value)})")

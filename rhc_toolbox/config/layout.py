@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rhc_toolbox.config.convert import finite_number
 from rhc_toolbox.config.scenario import MAX_VEHICLES
 from rhc_toolbox.errors import ScenarioError
 
@@ -62,10 +63,7 @@ def _number(table: Mapping[str, Any], key: str, path: str, default: float | None
         if default is None:
             raise ScenarioError(f"{path}.{key}", "missing required field")
         return default
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ScenarioError(f"{path}.{key}", f"must be a finite number (got {value!r})")
-    return float(value)
+    return finite_number(table[key], f"{path}.{key}")
 
 
 def _integer(table: Mapping[str, Any], key: str, path: str, default: int) -> int:

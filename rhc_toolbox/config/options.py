@@ -14,6 +14,8 @@ with ``related`` (see :func:`rhc_toolbox.config.scenario.parse_named_table`).
 
 from __future__ import annotations
 
+import ctypes
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -414,6 +416,56 @@ LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
 """IPOPT's linear solvers; CasADi's wheels ship ``mumps`` (the others need HSL/Pardiso)."""
 
 
+_SHARED_LIBRARIES = {
+    "ma27": ("libhsl.so", "ma27ad_"),
+    "ma57": ("libhsl.so", "ma57ad_"),
+    "ma77": ("libhsl.so", "ma77_analyse_d"),
+    "ma86": ("libhsl.so", "ma86_analyse_d"),
+    "ma97": ("libhsl.so", "ma97_analyse_d"),
+    "pardiso": ("libpardiso.so", "pardisoinit"),
+}
+"""Where IPOPT 3.14 finds each linear solver other than MUMPS at run time: the shared
+library of its ``hsllib``/``pardisolib`` default and a routine it loads from it."""
+
+
+@functools.cache
+def linear_solver_loads(name: str) -> bool:
+    """Whether the IPOPT of the installed CasADi can load linear solver ``name``.
+
+    ``mumps`` is asked of CasADi (:func:`casadi.has_linsol`: its MUMPS plugin, built on
+    the MUMPS its IPOPT links). The others IPOPT loads at run time from a shared library
+    (:data:`_SHARED_LIBRARIES`), so the same library is opened and the routine looked up.
+    Not by a probe solve: IPOPT asked for an HSL solver it cannot load ends
+    ``Invalid_Option`` on every solve, and for ``ma97`` crashes the process. Cached: a
+    few milliseconds once per name and process.
+
+    Parameters
+    ----------
+    name
+        One of :data:`LINEAR_SOLVERS`.
+
+    Returns
+    -------
+    bool
+        True when IPOPT can load it.
+    """
+    if name == "mumps":
+        import casadi as ca  # only when an IPOPT option is validated
+
+        return bool(ca.has_linsol("mumps"))
+    library, routine = _SHARED_LIBRARIES[name]
+    try:
+        loaded = ctypes.CDLL(library)
+    except OSError:
+        return False
+    return hasattr(loaded, routine)
+
+
+def available_linear_solvers() -> tuple[str, ...]:
+    """The :data:`LINEAR_SOLVERS` the installed IPOPT can load (:func:`linear_solver_loads`)."""
+    return tuple(name for name in LINEAR_SOLVERS if linear_solver_loads(name))
+
+
 @dataclass(frozen=True)
 class NLPOptions:
     """The options every gradient backend reads (``ipopt``, ``ipopt-ms``, ``sqp``,
@@ -500,6 +552,13 @@ class IpoptOptions(NLPOptions):
             self.linear_solver in LINEAR_SOLVERS,
             "linear_solver",
             f"must be one of {', '.join(LINEAR_SOLVERS)} (got {self.linear_solver!r})",
+        )
+        check(
+            linear_solver_loads(self.linear_solver),
+            "linear_solver",
+            f"{self.linear_solver!r} cannot be loaded by this CasADi's IPOPT (HSL's need "
+            "libhsl.so, pardiso libpardiso.so on the library path); available: "
+            f"{', '.join(available_linear_solvers()) or 'none'}",
         )
 
 
@@ -633,6 +692,11 @@ POSITION_STD_FLOOR = 1e-3
 """m: the Kalman filter's R floor when ``measurement.position_std`` is 0 (noise-free)."""
 
 
+MAX_NOISE_ENTRY = 1e6
+"""The largest entry of an explicit Kalman ``Q`` or ``R`` (m², (m/s)²): a variance of
+1e6 is a standard deviation of 1 km; with 1e308 the predicted covariance overflows."""
+
+
 def _symmetric_positive_definite(values: tuple[float, ...], size: int, field: str) -> None:
     """Check that ``values`` (``size`` diagonal or size² row-major entries) are SPD."""
     check(
@@ -643,6 +707,14 @@ def _symmetric_positive_definite(values: tuple[float, ...], size: int, field: st
     )
     if not values:
         return
+    largest = max(abs(v) for v in values)
+    check(
+        largest <= MAX_NOISE_ENTRY,
+        field,
+        f"entries must be within ±{MAX_NOISE_ENTRY:g}, a standard deviation of 1 km "
+        "(or 1 km/s) per step: the filter's covariance arithmetic loses the measurements "
+        f"beyond it (got {largest:g})",
+    )
     matrix = np.diag(values) if len(values) == size else np.reshape(values, (size, size))
     check(bool(np.allclose(matrix, matrix.T)), field, "must be symmetric")
     check(
@@ -682,14 +754,14 @@ class KalmanOptions:
 
     def __post_init__(self) -> None:
         check(
-            self.position_std_floor > 0,
+            0 < self.position_std_floor <= 1e3,
             "position_std_floor",
-            f"must be > 0 m (got {self.position_std_floor})",
+            f"must be in (0, 1e3] m (got {self.position_std_floor})",
         )
         check(
-            self.initial_current_std > 0,
+            0 < self.initial_current_std <= 10,
             "initial_current_std",
-            f"must be > 0 m/s (got {self.initial_current_std})",
+            f"must be in (0, 10] m/s, beyond any ocean current (got {self.initial_current_std})",
         )
         _symmetric_positive_definite(self.Q, 4, "Q")
         _symmetric_positive_definite(self.R, 2, "R")

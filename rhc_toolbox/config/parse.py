@@ -9,12 +9,17 @@ generated problem's size, the run's record). Checks that need the world's maths 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
 from rhc_toolbox.config import layout
-from rhc_toolbox.config.convert import check, from_mapping, plain_data, seed_value
+from rhc_toolbox.config.convert import (
+    check,
+    finite_number,
+    from_mapping,
+    plain_data,
+    seed_value,
+)
 from rhc_toolbox.config.scenario import (
     CORE_TABLES,
     OPTIONAL_TABLES,
@@ -71,6 +76,51 @@ the limit admits 24 h with up to 9 vehicles, 12.9 h with 16 and 1.9 h with 64.
 """
 
 
+MAX_NAME_BYTES = 100
+"""The longest scenario ``name`` in UTF-8 bytes: it becomes part of a folder name
+(``runs/<name>-<solver>-seed<N>``), and file systems allow 255 bytes."""
+
+NAME_PUNCTUATION = "._+-"
+"""What a scenario ``name`` may hold beside letters and digits."""
+
+
+def scenario_name(value: object) -> str:
+    """``value`` as a scenario name that is safe in a file name.
+
+    Letters and digits (any script), and ``._+-`` after the first character; at most
+    :data:`MAX_NAME_BYTES` bytes. So a name cannot leave an output folder (no ``/`` and
+    no leading ``.``), forge a line on a terminal (no control character) or fail as a
+    file name after the work (no NUL, not too long).
+
+    Raises
+    ------
+    ScenarioError
+        Under ``name``, saying which character or what length is not allowed.
+    """
+    if not isinstance(value, str) or not value:
+        raise ScenarioError("name", "must be a non-empty string")
+    bad = [c for c in value if not (c.isalnum() or c in NAME_PUNCTUATION)]
+    if bad:
+        raise ScenarioError(
+            "name",
+            f"must hold only letters, digits and {' '.join(NAME_PUNCTUATION)}, as it becomes "
+            f"a folder name (got the character {bad[0]!r})",
+        )
+    if not value[0].isalnum():
+        raise ScenarioError(
+            "name",
+            f"must start with a letter or digit, as it becomes a folder name (got {value[0]!r})",
+        )
+    size = len(value.encode("utf-8"))
+    if size > MAX_NAME_BYTES:
+        raise ScenarioError(
+            "name",
+            f"must be at most {MAX_NAME_BYTES} bytes, as it becomes part of a folder name "
+            f"(got {size})",
+        )
+    return value
+
+
 def record_bytes(steps: int, n_vehicles: int) -> int:
     """Bytes of a run's record: its per-vehicle quantities, the pairwise distances and
     the time and error series, for ``steps`` control steps of ``n_vehicles`` vehicles."""
@@ -102,13 +152,9 @@ def parse_scenario(data: Mapping[str, Any]) -> Scenario:
     for key in TOP_LEVEL:
         if key not in data:
             raise ScenarioError(key, "missing required field")
-    name = data["name"]
-    if not isinstance(name, str) or not name:
-        raise ScenarioError("name", "must be a non-empty string")
-    duration = data["duration"]
-    if isinstance(duration, bool) or not isinstance(duration, int | float):
-        raise ScenarioError("duration", f"must be a number of seconds (got {duration!r})")
-    if not math.isfinite(duration) or not 0 < duration <= MAX_DURATION:
+    name = scenario_name(data["name"])
+    duration = finite_number(data["duration"], "duration")
+    if not 0 < duration <= MAX_DURATION:
         raise ScenarioError(
             "duration",
             f"must be a number in (0, {MAX_DURATION:g}] s, at most 24 h of simulated time "
@@ -201,6 +247,16 @@ def _check_consistency(s: Scenario) -> None:
         s.duration >= dt,
         "duration",
         f"must be at least one step, controller.dt = {dt} s (got {s.duration})",
+    )
+    refresh = s.forecast.refresh
+    check(
+        refresh == 0 or refresh >= dt,
+        "forecast.refresh",
+        f"must be 0 (one forecast per run) or at least controller.dt = {dt} s: a forecast "
+        f"is read once per control step, so a shorter refresh only draws forecasts that no "
+        f"step reads, {s.duration / refresh:.3g} of them (got {refresh:g})"
+        if refresh
+        else "",
     )
     _check_sizes(s)
 

@@ -44,6 +44,27 @@ from rhc_toolbox.world.forecast import Forecast, resolve_forecast
 
 FloatArray = npt.NDArray[np.float64]
 
+_REAL_KINDS = frozenset("biuf")  # bool, signed and unsigned integers, floats
+
+
+def real_array(values: npt.ArrayLike, where: str) -> FloatArray:
+    """``values`` as a float64 array, refusing what is not real numbers.
+
+    ``numpy.asarray(..., dtype=float)`` drops the imaginary part of complex values with
+    only a ``ComplexWarning``, and fails inside numpy on strings; a problem's
+    parameters, decision vectors and plans are real, so anything but booleans,
+    integers and floats is refused here, naming the call.
+
+    Raises
+    ------
+    ValueError
+        ``WHERE: expected real numbers (got dtype …)``.
+    """
+    array = np.asarray(values)
+    if array.dtype.kind not in _REAL_KINDS:
+        raise ValueError(f"{where}: expected real numbers (got dtype {array.dtype})")
+    return array.astype(np.float64, copy=False)
+
 
 @dataclass(frozen=True)
 class ProblemSettings:
@@ -255,7 +276,12 @@ class RHCProblem:
                 raise ValueError(
                     f"ProblemParameters.{name}: expected shape {shape}, got {np.shape(array)}"
                 )
-        return np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
+        return np.concatenate(
+            [
+                real_array(a, f"ProblemParameters.{name}").ravel()
+                for a, (name, _) in zip(parts, self._fields, strict=True)
+            ]
+        )
 
     def pack_fleet(
         self,
@@ -329,13 +355,13 @@ class RHCProblem:
 
     def split(self, z: npt.ArrayLike) -> FloatArray:
         """Decision vector (2M,) → inputs (M × 2) with columns [u, ω]."""
-        z = np.asarray(z, dtype=float)
+        z = real_array(z, "RHCProblem.split")
         return np.column_stack([z[: self.horizon], z[self.horizon :]])
 
     @staticmethod
     def join(inputs: npt.ArrayLike) -> FloatArray:
         """Inputs (M × 2) → decision vector (2M,) of Eq. 17."""
-        return np.asarray(inputs, dtype=float).T.ravel().copy()
+        return real_array(inputs, "RHCProblem.join").T.ravel().copy()
 
     @staticmethod
     def shift(z: npt.ArrayLike, blocks: int = 2) -> FloatArray:
@@ -345,7 +371,7 @@ class RHCProblem:
         [u; ω] of Eq. 17 by default; each block drops its first entry and repeats its
         last.
         """
-        parts = np.asarray(z, dtype=float).reshape(blocks, -1)
+        parts = real_array(z, "RHCProblem.shift").reshape(blocks, -1)
         return np.concatenate([parts[:, 1:], parts[:, -1:]], axis=1).ravel()
 
     # -- symbolic construction ------------------------------------------------------
@@ -486,7 +512,7 @@ class RHCProblem:
 
     def trajectory(self, z: npt.ArrayLike, p: FloatArray) -> FloatArray:
         """Predicted poses η^0..η^M for decision vector ``z``, shape (M+1, 3)."""
-        return np.asarray(self.rollout(np.asarray(z, dtype=float), p)).T
+        return np.asarray(self.rollout(real_array(z, "RHCProblem.trajectory"), p)).T
 
     def terminal_plan(self, params: ProblemParameters) -> FloatArray:
         """The terminal controller of Eq. 19 (with the current compensation of Eq. 5) at
@@ -560,6 +586,7 @@ class BufferedFunction:
             if not function.sparsity_out(i).is_dense():
                 raise ValueError(f"{function.name()}: output {i} is not dense")
         self.function = function
+        self._name = function.name()
         self.inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         self._in_shapes = [function.size_in(i)[::-1] for i in range(function.n_in())]
@@ -582,7 +609,7 @@ class BufferedFunction:
     def __call__(self, *args: npt.ArrayLike) -> list[FloatArray]:
         """``function(*args)`` as numpy arrays of the Function's output shapes."""
         for buf, shape, arg in zip(self.inputs, self._in_shapes, args, strict=True):
-            np.copyto(buf.reshape(shape), np.asarray(arg, dtype=float).T)
+            np.copyto(buf.reshape(shape), real_array(arg, self._name).T)
         self._trigger()
         return [
             out.reshape(shape).T.copy()

@@ -46,11 +46,13 @@ from matplotlib.figure import Figure
 from rhc_toolbox import solvers
 from rhc_toolbox.config import registry
 from rhc_toolbox.config.convert import SeedLike, options_of, seed_value
+from rhc_toolbox.config.scenario import Scenario
 from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.experiments.budget import (
     Budget,
     budget_options,
+    check_budget,
     needs_calibration,
     per_iteration_ms,
 )
@@ -338,6 +340,52 @@ def snapshot_steps(total_steps: int, count: int) -> list[int]:
     return [int(k) for k in np.linspace(1, total_steps - 1, count).round()]
 
 
+def repeated(items: Sequence[str]) -> str | None:
+    """The first item of ``items`` that occurs earlier too, or None."""
+    seen: set[str] = set()
+    for item in items:
+        if item in seen:
+            return item
+        seen.add(item)
+    return None
+
+
+def check_budgets(
+    scenario: Scenario,
+    solver_names: Sequence[str],
+    budgets: Sequence[Budget],
+    field: str = "budget",
+) -> None:
+    """Refuse, before anything is recorded or built, a budget given twice or one that a
+    backend in ``solver_names`` cannot spend (:func:`~rhc_toolbox.experiments.budget.
+    check_budget`: an evaluation budget outside its range; a time budget is checked for
+    its range when it is made).
+
+    Parameters
+    ----------
+    scenario
+        The validated scenario (its ``[solver]`` table and horizon).
+    solver_names
+        The backends to compare.
+    budgets
+        The budgets.
+    field
+        The field an error names (``--budget`` from the CLI).
+
+    Raises
+    ------
+    ScenarioError
+        For ``field``, naming the budget and, for one out of range, the backend.
+    """
+    twice = repeated([b.label for b in budgets])
+    if twice is not None:
+        raise ScenarioError(field, f"{twice} is given twice; give each budget once")
+    n_z = 2 * scenario.controller.horizon  # RHCProblem.n_z, without building it
+    for budget in budgets:
+        for name in solver_names:
+            check_budget(name, scenario.solver.options_for(name), budget, n_z, field)
+
+
 def record_snapshots(
     scenario: ScenarioLike,
     count: int,
@@ -407,7 +455,7 @@ def compare_solvers(
     source
         The backend that drives the recording run.
     seed
-        Seed of the recording run, an integer ≥ 0 (the scenario's by default); snapshot
+        Seed of the recording run, an integer in 0..2**64 - 1 (the scenario's by default); snapshot
         i is solved by every stochastic backend with ``default_rng([seed, i])``.
     active_tol
         Distance (m) beyond d_safe within which a collision constraint counts as active.
@@ -425,8 +473,9 @@ def compare_solvers(
     Raises
     ------
     ScenarioError
-        Before anything is built: an unknown backend, an invalid scenario, seed or
-        snapshot count.
+        Before anything is built or recorded: an unknown or repeated backend, an invalid
+        scenario, seed or snapshot count, a repeated budget or one a backend cannot
+        spend (:func:`check_budgets`).
     """
     if isinstance(solver_names, str):
         solver_names = (solver_names,)
@@ -437,10 +486,15 @@ def compare_solvers(
         )
     if not solver_names:
         raise ScenarioError("solvers", "name at least one backend")
+    twice = repeated(solver_names)
+    if twice is not None:
+        raise ScenarioError("solvers", f"{twice!r} is named twice; name each backend once")
     scenario = as_scenario(scenario)
     for name in (source, *solver_names):  # every backend's options, before any is built
         scenario.solver.options_for(name)
     seed = scenario.seed if seed is None else seed_value(seed)
+    snapshot_steps(scenario.steps, snapshots)
+    check_budgets(scenario, solver_names, budgets)
     recorded = record_snapshots(scenario, snapshots, source, seed, progress)
     problem = RHCProblem.from_scenario(scenario)
     defaults = {name: scenario.solver.options_for(name) for name in solver_names}
@@ -456,7 +510,9 @@ def compare_solvers(
             (
                 budget.label,
                 {
-                    name: budget_options(name, defaults[name], budget, problem, per[name])
+                    name: budget_options(
+                        name, defaults[name], budget, problem, per[name], clamp=True
+                    )
                     for name in solver_names
                 },
             )

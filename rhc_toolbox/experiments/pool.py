@@ -22,8 +22,11 @@ from typing import TypeVar
 def _leave_ctrl_c_to_the_driver() -> None:
     """Pool worker initializer: ignore SIGINT between runs (:func:`_interruptible` takes
     it while a run computes). A worker interrupted while it reads the pool's queue, or
-    killed while it sends a result back, can hang the driver for good."""
+    killed while it sends a result back, can hang the driver for good. SIGTERM gets its
+    default action back: the driver takes SIGTERM like Ctrl-C and stops the pool
+    (:func:`_stop_pool`), whose last resort, ``terminate``, must end a worker."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the command line's (forked) handler
 
 
 TaskT = TypeVar("TaskT")
@@ -43,6 +46,25 @@ def _interruptible(runner: Callable[[TaskT], OutcomeT], task: TaskT) -> OutcomeT
         return runner(task)
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+WORKERS_PER_CORE = 4
+"""The most worker processes per core :func:`max_workers` admits: a study's runs are
+CPU-bound, so more processes than cores only share them, and each process holds its own
+compiled solvers and record."""
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask where the system has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1  # pragma: no cover (not Linux)
+
+
+def max_workers() -> int:
+    """The most local worker processes a study may ask for: :data:`WORKERS_PER_CORE`
+    per usable core."""
+    return WORKERS_PER_CORE * usable_cores()
 
 
 STOP_TIMEOUT_S = 10.0
@@ -86,11 +108,11 @@ def pool_outcomes(
     """``runner`` over ``tasks`` in ``workers`` processes (in this one for 1), outcomes
     in the order they finish; Ctrl-C (or leaving the loop) stops the pool's runs at once
     (:func:`_stop_pool`). ``runner`` and the tasks must pickle."""
-    if workers == 1:
+    if workers == 1 or len(tasks) <= 1:
         yield from map(runner, tasks)
         return
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, initializer=_leave_ctrl_c_to_the_driver
+    pool = concurrent.futures.ProcessPoolExecutor(  # no idle process for fewer tasks
+        max_workers=min(workers, len(tasks)), initializer=_leave_ctrl_c_to_the_driver
     )
     try:
         futures = [pool.submit(_interruptible, runner, t) for t in tasks]
@@ -102,4 +124,4 @@ def pool_outcomes(
     pool.shutdown(wait=True)
 
 
-__all__ = ["STOP_TIMEOUT_S", "pool_outcomes"]
+__all__ = ["STOP_TIMEOUT_S", "WORKERS_PER_CORE", "max_workers", "pool_outcomes", "usable_cores"]

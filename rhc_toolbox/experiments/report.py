@@ -2,9 +2,11 @@
 
 The summaries are those of single runs (``summary.json``, written by ``rhc-toolbox run``)
 and those of study runs (``runs/<cell>/<i>.json`` in a study folder), found below the
-folders given, in any mix. A file that is not valid JSON (truncated) or not a run summary
-(:data:`REQUIRED_KEYS` missing or of the wrong kind) is skipped with one
-:class:`~rhc_toolbox.errors.SummaryWarning` naming it; it never aborts the table.
+folders given, in any mix; files in hidden folders below them (a writer's staging folder,
+``.<name>.XXXX``) are not. A file that is not valid JSON (truncated) or not a run summary
+(:data:`REQUIRED_KEYS` missing, or an entry not as :data:`SUMMARY_SCHEMA` declares) is
+skipped with one :class:`~rhc_toolbox.errors.SummaryWarning` naming it and the entry; it
+never aborts the table.
 
 Runs are grouped by study cell — the ``config_hash`` of their summary (the resolved
 scenario without the seed, with the backend and estimator that ran and their options
@@ -26,7 +28,7 @@ import math
 import re
 import warnings
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rhc_toolbox.config.convert import SEED_LIMIT
 from rhc_toolbox.errors import SummaryWarning
 from rhc_toolbox.experiments.runs import RunStore
 from rhc_toolbox.experiments.stats import Rate, mean_interval
@@ -42,16 +45,162 @@ from rhc_toolbox.sim.metrics import success_rate
 
 FloatArray = npt.NDArray[np.float64]
 
-REQUIRED_KEYS = (
-    "solver",
-    "seed",
-    "collisions_per_window",
-    "collision_events",
-    "steady_error",
-    "mean_error",
-    "min_distance",
-    "solve_time_ms",
-)
+LARGEST = 1e15
+"""The largest magnitude of a number the table reads (errors in m, times in ms, speeds,
+the horizon): far beyond any run, and small enough that sums, means and the bootstrap
+over any number of runs stay finite (1e308 would overflow them)."""
+MAX_DEPTH = 32
+"""How deeply the entries of a run summary may nest lists and objects (they nest 3 or 4
+levels); deeper ones would exhaust the stack of whatever prints or compares them."""
+MAX_DIGITS = 100
+"""The most digits of an integer in a run summary (a seed has at most 20); longer ones
+are not converted (Python refuses beyond 4300 digits)."""
+
+Check = Callable[[object], str | None]
+"""Whether an entry fits: ``None`` when it does, else what it is instead (``'abc'``)."""
+
+
+@dataclass(frozen=True)
+class SummaryField:
+    """How one entry of a run summary that ``summarize`` reads must look.
+
+    Attributes
+    ----------
+    expected
+        What the entry must be, as the warning on a skipped file says it.
+    check
+        ``None`` when a value fits, else what the value is instead (:data:`Check`).
+    required
+        Whether a summary without the entry is skipped (the others may be absent).
+    """
+
+    expected: str
+    check: Check
+    required: bool = False
+
+
+class _LongInteger:
+    """An integer literal of more than :data:`MAX_DIGITS` digits, left unconverted."""
+
+    def __init__(self, digits: int) -> None:
+        self.digits = digits
+
+
+def _shown(value: object) -> str:
+    """A short description of a JSON value for a warning (never its full text)."""
+    if isinstance(value, _LongInteger):
+        return f"an integer of {value.digits} digits"
+    if value is None or isinstance(value, bool):
+        return json.dumps(value)
+    if isinstance(value, int) and abs(value) >= 10**20:
+        return f"an integer of {len(str(abs(value)))} digits"
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        return repr(value) if len(value) <= 30 else f"{value[:27]!r}..."
+    if isinstance(value, list):
+        return f"a list of {len(value)} item{'' if len(value) == 1 else 's'}"
+    return "an object" if isinstance(value, dict) else type(value).__name__
+
+
+def _number_in(
+    low: float, high: float = LARGEST, *, integer: bool = False, null: bool = False
+) -> Check:
+    """An integer (``integer``) or finite number in ``low..high`` (``null``: or null)."""
+
+    def check(value: object) -> str | None:
+        if value is None and null:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return _shown(value)
+        if integer and not isinstance(value, int):
+            return _shown(value)
+        return None if low <= value <= high else _shown(value)
+
+    return check
+
+
+def _string(*, null: bool = False) -> Check:
+    """A string (``null``: or null)."""
+    return lambda value: (
+        None if isinstance(value, str) or (null and value is None) else _shown(value)
+    )
+
+
+def _list_of(item: Check | None = None) -> Check:
+    """A list whose items each fit ``item`` (any items without it)."""
+
+    def check(value: object) -> str | None:
+        if not isinstance(value, list):
+            return _shown(value)
+        for i, entry in enumerate(value if item else ()):
+            wrong = item(entry) if item else None
+            if wrong is not None:
+                return f"a list whose item {i} is {wrong}"
+        return None
+
+    return check
+
+
+def _object_with(key: str | None = None, entry: Check | None = None) -> Check:
+    """An object whose ``key`` fits ``entry`` (absent counts as null; any object without
+    ``key``)."""
+
+    def check(value: object) -> str | None:
+        if not isinstance(value, dict):
+            return _shown(value)
+        wrong = entry(value.get(key)) if key is not None and entry is not None else None
+        return None if wrong is None else f"an object whose {key} is {wrong}"
+
+    return check
+
+
+def _observation(value: object) -> str | None:
+    """A collision observation of a corner window: 0 or 1 (not a bool)."""
+    return None if not isinstance(value, bool) and value in (0, 1) else _shown(value)
+
+
+_MEASURE = f"a finite number in 0..{LARGEST:g}"
+SUMMARY_SCHEMA: dict[str, SummaryField] = {
+    "solver": SummaryField("a string", _string(), required=True),
+    "seed": SummaryField(
+        "an integer in 0..2**64 - 1", _number_in(0, SEED_LIMIT - 1, integer=True), required=True
+    ),
+    "collisions_per_window": SummaryField(
+        "a list of 0/1 observations", _list_of(_observation), required=True
+    ),
+    "collision_events": SummaryField("a list of events", _list_of(), required=True),
+    "steady_error": SummaryField(_MEASURE, _number_in(0), required=True),
+    "mean_error": SummaryField(_MEASURE, _number_in(0), required=True),
+    "min_distance": SummaryField(
+        f"null (no pairs) or {_MEASURE}", _number_in(0, null=True), required=True
+    ),
+    "solve_time_ms": SummaryField(
+        f"an object whose median is {_MEASURE}",
+        _object_with("median", _number_in(0)),
+        required=True,
+    ),
+    "estimator": SummaryField("a string", _string()),
+    "config_hash": SummaryField("null or a string", _string(null=True)),
+    "solver_options": SummaryField("an object", _object_with()),
+    "estimator_options": SummaryField("an object", _object_with()),
+    "current_rmse": SummaryField(
+        f"an object whose mean is null or {_MEASURE}",
+        _object_with("mean", _number_in(0, null=True)),
+    ),
+    "current_speed": SummaryField(f"null or {_MEASURE}", _number_in(0, null=True)),
+    "position_std": SummaryField(f"null or {_MEASURE}", _number_in(0, null=True)),
+    "horizon": SummaryField(
+        f"null or an integer in 1..{LARGEST:g}", _number_in(1, integer=True, null=True)
+    ),
+    "duration": SummaryField(f"null or {_MEASURE}", _number_in(0, null=True)),
+}
+"""The schema of a run summary (``summary.json``, a study's ``runs/<cell>/<i>.json``;
+:meth:`~rhc_toolbox.sim.result.SimulationResult.summary` writes them): every entry
+``summarize`` reads, with what it must be. Other entries may be anything, nested at most
+:data:`MAX_DEPTH` deep with integers of at most :data:`MAX_DIGITS` digits."""
+
+REQUIRED_KEYS = tuple(key for key, field in SUMMARY_SCHEMA.items() if field.required)
 """The entries of a run summary the table reads; a JSON file without them is skipped."""
 
 _STUDY_RUN = re.compile(r"[0-9]+\.json")
@@ -99,7 +248,9 @@ def find_summaries(paths: Iterable[str | Path]) -> list[Path]:
     """Run summaries given directly or found below the given folders: ``summary.json``
     files and study runs (``runs/<cell>/<i>.json``), each once. Below a folder, in path
     order, a study's runs in the order of its table (the cells as its ``study.json``
-    lists them, then the run index)."""
+    lists them, then the run index). Below a folder, a file or folder whose name starts
+    with ``.`` is never one, nor anything in it: a writer's staging (``.<name>.XXXX``,
+    :func:`~rhc_toolbox.files.staged_directory`) or temporary file."""
     found: dict[Path, None] = {}
     ranks: dict[Path, dict[str, int]] = {}
 
@@ -108,8 +259,9 @@ def find_summaries(paths: Iterable[str | Path]) -> list[Path]:
             return (str(p.parent), 0, 0, p.name, 0)
         root = p.parents[2]
         if root not in ranks:
-            cells = (RunStore(root).marker() or {}).get("cells")
-            ranks[root] = {c: i for i, c in enumerate(cells)} if isinstance(cells, list) else {}
+            cells = (_study_marker(root) or {}).get("cells")
+            listed = [c for c in cells if isinstance(c, str)] if isinstance(cells, list) else []
+            ranks[root] = {c: i for i, c in enumerate(listed)}
         rank = ranks[root].get(p.parent.name, len(ranks[root]))
         return (str(root), 1, rank, p.parent.name, int(p.stem))
 
@@ -120,7 +272,8 @@ def find_summaries(paths: Iterable[str | Path]) -> list[Path]:
         below = [
             p
             for p in path.rglob("*.json")
-            if not p.name.startswith(".") and (p.name == "summary.json" or is_study_run(p))
+            if not any(part.startswith(".") for part in p.relative_to(path).parts)
+            and (p.name == "summary.json" or is_study_run(p))
         ]
         for p in sorted(below, key=order):
             found.setdefault(p)
@@ -132,37 +285,114 @@ def quick_studies(paths: Iterable[Path]) -> list[tuple[Path, str]]:
     ``study.json`` says they were run ``--quick``."""
     out: dict[Path, str] = {}
     for root in {p.parent.parent.parent for p in paths if is_study_run(p)}:
-        marker = RunStore(root).marker()
+        marker = _study_marker(root)
         if marker and marker.get("quick"):
-            out[root] = str(marker.get("name", "?"))
+            name = marker.get("name")
+            out[root] = name if isinstance(name, str) else "?"
     return sorted(out.items())
 
 
-def summary_problem(data: object) -> str | None:
-    """What keeps parsed JSON from being a run summary the table can read, or None."""
+def _study_marker(root: Path) -> dict[str, Any] | None:
+    """The ``study.json`` of ``root`` (:meth:`RunStore.marker`); None for one nested too
+    deeply to be read, too."""
+    try:
+        return RunStore(root).marker()
+    except RecursionError:
+        return None
+
+
+def summary_problem(data: object, detail: bool = False) -> str | None:
+    """What keeps parsed JSON from being a run summary the table can read, or None.
+
+    Parameters
+    ----------
+    data
+        Parsed JSON (:func:`parse_summary`).
+    detail
+        Say, for each entry of the wrong kind, what :data:`SUMMARY_SCHEMA` expects and
+        what it is (``wrong kind of seed: expected an integer in 0..2**64 - 1, got
+        'x'``); without, only name the entries (``wrong kind of seed, steady_error``).
+
+    Returns
+    -------
+    str or None
+        ``a JSON list, not an object``, ``missing KEY, ...`` (:data:`REQUIRED_KEYS`),
+        ``wrong kind of KEY, ...``, or None for a summary the table can read.
+    """
     if not isinstance(data, dict):
         return f"a JSON {type(data).__name__}, not an object"
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         return f"missing {', '.join(missing)}"
+    wrong = summary_errors(data)
+    if not wrong:
+        return None
+    if detail:
+        return "wrong kind of " + "; ".join(f"{key}: {why}" for key, why in wrong)
+    return f"wrong kind of {', '.join(key for key, _ in wrong)}"
 
-    def number(value: object) -> bool:
-        return isinstance(value, int | float) and not isinstance(value, bool)
 
-    checks = {
-        "solver": isinstance(data["solver"], str),
-        "seed": isinstance(data["seed"], int) and not isinstance(data["seed"], bool),
-        "collisions_per_window": isinstance(data["collisions_per_window"], list)
-        and all(isinstance(w, int | float) for w in data["collisions_per_window"]),
-        "collision_events": isinstance(data["collision_events"], list),
-        "steady_error": number(data["steady_error"]),
-        "mean_error": number(data["mean_error"]),
-        "min_distance": data["min_distance"] is None or number(data["min_distance"]),
-        "solve_time_ms": isinstance(data["solve_time_ms"], dict)
-        and number(data["solve_time_ms"].get("median")),
-    }
-    wrong = [k for k, ok in checks.items() if not ok]
-    return f"wrong kind of {', '.join(wrong)}" if wrong else None
+def summary_errors(data: dict[str, Any]) -> list[tuple[str, str]]:
+    """The entries of a summary that are not as :data:`SUMMARY_SCHEMA` declares (those
+    present), then those nested deeper than :data:`MAX_DEPTH` or holding an integer of
+    more than :data:`MAX_DIGITS` digits: ``(key, "expected ..., got ...")`` each, in
+    the schema's order, then the summary's."""
+    wrong = []
+    for key, field in SUMMARY_SCHEMA.items():
+        got = field.check(data[key]) if key in data else None
+        if got is not None:
+            wrong.append((key, f"expected {field.expected}, got {got}"))
+    named = {key for key, _ in wrong}
+    for key, value in data.items():
+        got = _unreadable(value)
+        if got is not None and key not in named:
+            wrong.append(
+                (
+                    key,
+                    f"expected lists and objects nested at most {MAX_DEPTH} deep and integers "
+                    f"of at most {MAX_DIGITS} digits, got {got}",
+                )
+            )
+    return wrong
+
+
+def _unreadable(value: object) -> str | None:
+    """What in ``value`` is nested deeper than :data:`MAX_DEPTH` or an integer too long
+    (:class:`_LongInteger`), or None; walked without recursion."""
+    stack = [(value, 0)]
+    while stack:
+        entry, depth = stack.pop()
+        if isinstance(entry, _LongInteger):
+            return _shown(entry)
+        if isinstance(entry, dict | list):
+            if depth == MAX_DEPTH:
+                return f"entries nested deeper than {MAX_DEPTH} levels"
+            items = entry.values() if isinstance(entry, dict) else entry
+            stack.extend((item, depth + 1) for item in items)
+    return None
+
+
+def _parse_int(text: str) -> int | _LongInteger:
+    """An integer literal of JSON; one of more than :data:`MAX_DIGITS` digits is left
+    unconverted (:class:`_LongInteger`), for :func:`summary_errors` to name its entry."""
+    digits = len(text.lstrip("-"))
+    return int(text) if digits <= MAX_DIGITS else _LongInteger(digits)
+
+
+def parse_summary(text: str) -> Any:
+    """The JSON value of a summary file's ``text``, its integers of more than
+    :data:`MAX_DIGITS` digits left unconverted (:func:`summary_errors` names them).
+
+    Raises
+    ------
+    json.JSONDecodeError
+        ``text`` is not JSON (e.g. truncated).
+    RecursionError
+        ``text`` nests lists or objects too deeply for the parser.
+    ValueError
+        Any other reason ``text`` cannot be read as JSON.
+    """
+    return json.loads(text, parse_int=_parse_int)
 
 
 def _cell_settings(summary: dict[str, Any]) -> dict[str, Any]:
@@ -266,20 +496,27 @@ def read_summaries(
     paths: Iterable[str | Path],
 ) -> tuple[list[dict[str, Any]], list[tuple[Path, str]]]:
     """Every run summary below ``paths`` (:func:`find_summaries`), and the files skipped
-    with the reason: not readable, not valid JSON (e.g. truncated), not a run summary
-    (:func:`summary_problem`)."""
+    with the reason, one line: not readable, not valid JSON (e.g. truncated, or nested
+    too deeply), not a run summary (:func:`summary_problem`: an entry missing or not as
+    :data:`SUMMARY_SCHEMA` declares, named with what it must be)."""
     summaries: list[dict[str, Any]] = []
     skipped: list[tuple[Path, str]] = []
     for path in find_summaries(paths):
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = parse_summary(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError) as error:
             skipped.append((path, f"not readable ({error.__class__.__name__})"))
             continue
         except json.JSONDecodeError as error:
             skipped.append((path, f"not valid JSON, truncated? ({error})"))
             continue
-        problem = summary_problem(data)
+        except RecursionError:
+            skipped.append((path, "not valid JSON (lists or objects nested too deeply)"))
+            continue
+        except ValueError as error:
+            skipped.append((path, f"not valid JSON ({error})"))
+            continue
+        problem = summary_problem(data, detail=True)
         if problem:
             skipped.append((path, f"not a run summary ({problem})"))
         else:

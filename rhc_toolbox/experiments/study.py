@@ -39,7 +39,6 @@ import contextlib
 import functools
 import hashlib
 import json
-import os
 import shutil
 import traceback
 import types
@@ -51,12 +50,18 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from rhc_toolbox.errors import ScenarioError, StudyInterrupted
+from rhc_toolbox.config.parse import record_bytes
+from rhc_toolbox.errors import ScenarioError, StudyInterrupted, Terminated
 from rhc_toolbox.experiments.fairness import write_fairness_report
 from rhc_toolbox.experiments.mechanism import write_mechanism_report
 from rhc_toolbox.experiments.paper_report import write_paper_report
 from rhc_toolbox.experiments.passes import write_passes_report
-from rhc_toolbox.experiments.pool import pool_outcomes
+from rhc_toolbox.experiments.pool import (
+    WORKERS_PER_CORE,
+    max_workers,
+    pool_outcomes,
+    usable_cores,
+)
 from rhc_toolbox.experiments.readings import write_readings_report
 from rhc_toolbox.experiments.runs import (
     MARKER,
@@ -70,8 +75,8 @@ from rhc_toolbox.experiments.runs import (
     run_seed,
 )
 from rhc_toolbox.experiments.study_report import write_study_outputs
-from rhc_toolbox.experiments.studyfile import Cell, StudySpec, read_study
-from rhc_toolbox.files import check_writable
+from rhc_toolbox.experiments.studyfile import Cell, StudySpec, read_study, runs_value
+from rhc_toolbox.files import check_writable, output_lock
 from rhc_toolbox.progress import Progress
 from rhc_toolbox.scenarios import scenario_from_dict
 
@@ -313,6 +318,52 @@ def _studies(spec: StudySpec) -> list[StudySpec]:
     return [read_study(name) for name in spec.include] if spec.include else [spec]
 
 
+def check_workers(workers: int | None, field: str) -> None:
+    """Refuse a worker count outside 1..:func:`~rhc_toolbox.experiments.pool.max_workers`
+    (``None``: the default, one per core), naming ``field`` and why it ends there."""
+    limit = max_workers()
+    if workers is not None and not 1 <= workers <= limit:
+        cores = usable_cores()
+        shown = workers if abs(workers) < 10**12 else "more"
+        raise ScenarioError(
+            field,
+            f"must be an integer in 1..{limit}: {WORKERS_PER_CORE} processes for each of this "
+            f"machine's {cores} core{'' if cores == 1 else 's'}; the runs are CPU-bound, so "
+            f"more processes only share the cores and multiply the memory (got {shown})",
+        )
+
+
+def check_disk(root: Path, cells: Iterable[tuple[Cell, Sequence[RunTask]]]) -> None:
+    """Refuse a study whose runs cannot fit on ``root``'s disk: each stored run takes at
+    most its record (:func:`~rhc_toolbox.config.parse.record_bytes`; compressed on disk)
+    and its summary; runs already stored count too, as a bound."""
+    need = count = 0
+    for cell, tasks in cells:
+        scenario = cell.scenario
+        per_run = record_bytes(scenario.steps, scenario.vehicles.count) + SUMMARY_BYTES
+        need += per_run * len(tasks)
+        count += len(tasks)
+    free = shutil.disk_usage(_existing_folder(root)).free
+    if need > free:
+        raise ScenarioError(
+            "--runs",
+            f"the study's {count} runs may need up to {need / 1e9:.3g} GB, "
+            f"but the disk of {root} has {free / 1e9:.3g} GB free; ask for fewer runs "
+            "or another --out",
+        )
+
+
+def _existing_folder(path: Path) -> Path:
+    """``path`` or its nearest existing ancestor."""
+    while not path.exists() and path.parent != path:
+        path = path.parent
+    return path
+
+
+SUMMARY_BYTES = 4096
+"""An upper bound on one stored run's summary (about 1.6 kB measured)."""
+
+
 def run_study(
     spec: StudySpec | str | Path,
     out: str | Path,
@@ -371,14 +422,15 @@ def run_study(
     """
     if not isinstance(spec, StudySpec):
         spec = read_study(spec)
-    if runs is not None and runs < 1:
-        raise ScenarioError("--runs", f"must be ≥ 1 (got {runs})")
-    if workers is not None and workers < 1:
-        raise ScenarioError("--workers", f"must be ≥ 1 (got {workers})")
+    if runs is not None:
+        runs_value(runs, "--runs")
+    check_workers(workers, "--workers")
+    check_workers(spec.workers, "workers")
     root = check_writable(out, "--out", folders=("runs",))
     store = RunStore(root)
     studies = [_with_runs(s, runs, quick) if runs else s for s in _studies(spec)]
     plans = {study.name: plan(study, quick) for study in studies}
+    check_disk(root, [cell_tasks for p in plans.values() for cell_tasks in p])
     seeds: dict[str, int] = {}  # cell key → the root seed of the (first) study that has it
     for study in studies:
         for cell, _ in plans[study.name]:
@@ -387,14 +439,15 @@ def run_study(
         plans, {s.name: s.seed for s in studies}, {s.name: s.paired for s in studies}
     )
     check_folder(store, spec.name, definition, quick, seeds, resume)
-    client = connect(scheduler, connect_timeout) if scheduler else None
-    try:
-        return _run(
-            spec, studies, plans, store, definition, workers, client, quick, progress, runner
-        )
-    finally:
-        if client is not None:
-            client.close()
+    with output_lock(root, "--out"):  # one writer per study folder
+        client = connect(scheduler, connect_timeout) if scheduler else None
+        try:
+            return _run(
+                spec, studies, plans, store, definition, workers, client, quick, progress, runner
+            )
+        finally:
+            if client is not None:
+                client.close()
 
 
 def _run(
@@ -411,7 +464,7 @@ def _run(
 ) -> StudyResult:
     """Execute the pending runs of a checked study folder, then write its report."""
     root = store.root
-    n_workers = workers or spec.workers or os.cpu_count() or 1
+    n_workers = workers or spec.workers or usable_cores()
     pending: dict[tuple[str, int], RunTask] = {}
     planned: set[tuple[str, int]] = set()
     serial: set[tuple[str, int]] = set()  # tasks of studies that time things (workers = 1)
@@ -457,8 +510,9 @@ def _run(
             spec, root, quick, collect_all(studies, root, quick), len(pending), failed
         )
         write_report(result, studies, n_workers if client is None else 1, progress)
-    except KeyboardInterrupt:  # the finished runs stay for --resume
-        raise StudyInterrupted(str(root), len(planned) - len(pending) + saved) from None
+    except KeyboardInterrupt as interrupt:  # the finished runs stay for --resume
+        kept = len(planned) - len(pending) + saved
+        raise StudyInterrupted(str(root), kept, isinstance(interrupt, Terminated)) from None
     return result
 
 

@@ -170,6 +170,30 @@ def read_study(name_or_path: str | Path) -> StudySpec:
     return study_from_dict(data)
 
 
+MAX_RUNS_PER_CELL = 10_000
+"""The most runs one cell may have (``runs``, ``[quick] runs``, ``--runs``): at the
+paper scenario's ≈ 5 s of one core per run that is 14 h per cell, and ten thousand runs
+resolve a collision rate to ±1 % (95 %); more is a typo, not a study."""
+
+
+def runs_value(value: object, field: str) -> int:
+    """``value`` as runs per cell: an integer in 1..:data:`MAX_RUNS_PER_CELL`.
+
+    Raises
+    ------
+    ScenarioError
+        Under ``field``, with the range and why it ends there.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_RUNS_PER_CELL:
+        shown = f"{value!r}" if not isinstance(value, int) or abs(value) < 10**12 else "more"
+        raise ScenarioError(
+            field,
+            f"must be an integer in 1..{MAX_RUNS_PER_CELL} runs per cell, about 14 h of one "
+            f"core per cell with the paper scenario (got {shown})",
+        )
+    return value
+
+
 def _int(data: Mapping[str, Any], key: str, default: int | None, low: int) -> int:
     value = data.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -241,7 +265,7 @@ def study_from_dict(data: Mapping[str, Any]) -> StudySpec:
     workers = data.get("workers")
     if workers is not None:
         workers = _int(data, "workers", None, 1)
-    runs = _int(data, "runs", 1, 1)
+    runs = runs_value(data.get("runs", 1), "runs")
     flags = {}
     for key in ("paired", "diagnostics"):
         flags[key] = data.get(key, False)
@@ -255,7 +279,7 @@ def study_from_dict(data: Mapping[str, Any]) -> StudySpec:
         report=report,
         fixed=_table(data, "set"),
         axes=tuple(_axis(i, a) for i, a in enumerate(raw_axes)),
-        quick_runs=_int(quick, "runs", min(2, runs), 1),
+        quick_runs=runs_value(quick.get("runs", min(2, runs)), "quick.runs"),
         quick_set=_table(quick, "set"),
         include=tuple(include),
         workers=workers,

@@ -202,7 +202,7 @@ class ClosedLoop:
         Raises
         ------
         ScenarioError
-            Under ``seed``: not an integer ≥ 0.
+            Under ``seed``: not an integer in 0..2**64 - 1.
         """
         self.seed = self.scenario.seed if seed is None else seed_value(seed)
         # the links' and the forecast's streams are spawned last (children are numbered),
@@ -391,7 +391,7 @@ def simulate(
         Override the scenario's estimator by name, or a callable ``setup -> Estimator``
         building one vehicle's custom estimator (see :class:`ClosedLoop`).
     seed
-        Override the scenario's seed (an integer ≥ 0). Same seed → bit-identical run.
+        Override the scenario's seed (an integer in 0..2**64 - 1). Same seed → bit-identical run.
     progress
         Show progress over the control steps on stderr (a bar on a terminal, plain
         lines otherwise: :class:`~rhc_toolbox.progress.Progress`).
@@ -406,7 +406,7 @@ def simulate(
     Raises
     ------
     ScenarioError
-        For an invalid scenario name or file, or a ``seed`` that is not an integer ≥ 0,
+        For an invalid scenario name or file, or a ``seed`` that is not an integer in 0..2**64 - 1,
         before anything is built.
     """
     start = wall_clock.perf_counter()

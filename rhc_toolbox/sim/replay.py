@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from rhc_toolbox import solvers as solver_registry
+from rhc_toolbox.config.convert import seed_value
 from rhc_toolbox.config.scenario import Scenario, SolverConfig
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.progress import track
@@ -199,7 +200,7 @@ def check_replay(
     ------
     ScenarioError
         ``at``: outside [0, D) or not a multiple of δt; ``for``: not in (0, D − at];
-        ``vehicle``: not a vehicle of the run; ``reseed``: not an integer ≥ 0;
+        ``vehicle``: not a vehicle of the run; ``reseed``: not an integer in 0..2**64 - 1;
         ``solver``/``solver.*``: an unknown
         backend or an invalid option; ``run``: the run was made with a custom backend or
         estimator (a replay rebuilds them by name).
@@ -224,10 +225,8 @@ def check_replay(
                 f"must be vehicles 0..{n - 1} of the run (got {list(intervention.vehicles)})",
             )
     reseed = intervention.reseed
-    if reseed is not None and (
-        isinstance(reseed, bool) or not isinstance(reseed, int) or reseed < 0
-    ):
-        raise ScenarioError("reseed", f"must be an integer >= 0 (got {reseed!r})")
+    if reseed is not None:
+        seed_value(reseed, "reseed")
     changes = intervention.solver is not None or intervention.changes
     solver = changed_solver(scenario, intervention) if changes else None
     return start, start + length, solver

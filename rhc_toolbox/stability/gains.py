@@ -466,7 +466,7 @@ def check_gains(
     empirical_samples
         Terminal states sampled in Ω for the Eq. 18 check (0 skips it).
     seed
-        Seed of both random checks (an integer ≥ 0).
+        Seed of both random checks (an integer in 0..2**64 - 1).
 
     Returns
     -------
@@ -477,7 +477,7 @@ def check_gains(
     Raises
     ------
     ScenarioError
-        For an invalid scenario name or file, or a ``seed`` that is not an integer ≥ 0.
+        For an invalid scenario name or file, or a ``seed`` that is not an integer in 0..2**64 - 1.
     """
     scenario = as_scenario(scenario)
     seed = seed_value(seed)

@@ -31,6 +31,10 @@ FloatArray = npt.NDArray[np.float64]
 FIELD = "current.grid.file"
 COORDS = ("x", "y", "t")
 COMPONENTS = ("u", "v")
+MAX_GRID_SPEED = 10.0
+"""m/s: the largest current component a grid file may hold (NaN aside, for land); the
+fastest ocean and tidal currents reach a few m/s, and the toolbox's ``error_speed`` has
+the same bound."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,6 +189,14 @@ def _read_checked(file: str, mtime_ns: int, size: int) -> GridData:
             raise ScenarioError(
                 FIELD,
                 f"{path}: {name!r} has shape {arrays[name].shape}; must be (t, y, x) = {shape}",
+            )
+        speeds = np.abs(arrays[name][np.isfinite(arrays[name])])
+        if speeds.size and speeds.max() > MAX_GRID_SPEED:
+            raise ScenarioError(
+                FIELD,
+                f"{path}: {name!r} must be within ±{MAX_GRID_SPEED:g} m/s, beyond the "
+                f"fastest ocean currents (about 2.5 m/s) and any USV's speed "
+                f"(got {speeds.max():.3g} m/s)",
             )
     for value in arrays.values():
         value.flags.writeable = False
