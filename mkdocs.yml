@@ -119,5 +119,6 @@ nav:
       - passes/report.md
       - fairness/report.md
       - readings/report.md
+      - heading-repair/report.md
   - Design notes: design.md
   - Changelog: changelog.md

@@ -176,7 +176,7 @@ def test_kalman_noise_at_the_bound_is_accepted() -> None:
     assert scenario.estimator.name == "kalman"
 
 
-@pytest.mark.parametrize("speed", [1e300, -11.0, MAX_GRID_SPEED * 1.01])
+@pytest.mark.parametrize("speed", [1e300, -101.0, MAX_GRID_SPEED * 1.01])
 def test_a_grid_file_faster_than_any_current_is_refused(tmp_path: Path, speed: float) -> None:
     x, y, t = np.linspace(0, 10, 3), np.linspace(0, 10, 3), np.array([0.0, 1.0])
     u = np.zeros((2, 3, 3))

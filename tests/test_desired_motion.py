@@ -24,9 +24,15 @@ def event_steps() -> list[int]:
     return [k for c in CORNERS_AND_SWITCHES for k in range(c - WINDOW, c + WINDOW)]
 
 
-@pytest.fixture(scope="module", params=registry.names(registry.BACKENDS))
+ONE_PER_FAMILY = ("smc-pso", "pso", "mppi", "sqp")
+"""The paper's method and one backend of each family (swarm, sampling, gradient): the
+desired motion is bounded by the closed loop before any backend sees it, so the other
+seven added about a minute of CI time (the gradient ones 5–18 s each), not a case."""
+
+
+@pytest.fixture(scope="module", params=ONE_PER_FAMILY)
 def through_corners(request: pytest.FixtureRequest) -> SimulationResult:
-    """Every backend through the square's first three corners and both pattern switches."""
+    """A backend through the square's first three corners and both pattern switches."""
     small = (
         {"solver.particles": 8, "solver.generations": 4}
         if registry.backend(request.param).stochastic

@@ -44,26 +44,24 @@ from rhc_toolbox.world.forecast import Forecast, resolve_forecast
 
 FloatArray = npt.NDArray[np.float64]
 
-_REAL_KINDS = frozenset("biuf")  # bool, signed and unsigned integers, floats
-
-
 def real_array(values: npt.ArrayLike, where: str) -> FloatArray:
-    """``values`` as a float64 array, refusing what is not real numbers.
+    """``values`` as a float64 array, as ``numpy.asarray(values, dtype=float)`` makes it
+    (numeric text included), except that complex values are refused.
 
-    ``numpy.asarray(..., dtype=float)`` drops the imaginary part of complex values with
-    only a ``ComplexWarning``, and fails inside numpy on strings; a problem's
-    parameters, decision vectors and plans are real, so anything but booleans,
-    integers and floats is refused here, naming the call.
+    numpy drops the imaginary part of complex values with only a ``ComplexWarning``; a
+    problem's parameters, decision vectors and plans are real, so a complex array is
+    refused here, naming the call.
 
     Raises
     ------
     ValueError
-        ``WHERE: expected real numbers (got dtype …)``.
+        ``WHERE: expected real numbers (got dtype complex…)``, or numpy's own error for
+        what does not convert at all.
     """
     array = np.asarray(values)
-    if array.dtype.kind not in _REAL_KINDS:
+    if array.dtype.kind == "c":
         raise ValueError(f"{where}: expected real numbers (got dtype {array.dtype})")
-    return array.astype(np.float64, copy=False)
+    return np.asarray(array, dtype=np.float64)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ Wilcoxon's signed-rank test with a paired bootstrap interval
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from rhc_toolbox.experiments.paper_report import steady_contrast
@@ -74,7 +74,7 @@ def paired_colliding(a: CellRuns, b: CellRuns) -> PairedRateContrast | None:
     return compare_paired_rates([x[k] for k in seeds], [y[k] for k in seeds])
 
 
-def _claims(
+def paired_claims(
     title: str, pairs: Sequence[tuple[str, CellRuns, CellRuns]], expected: int
 ) -> list[str]:
     """Two claims over ``pairs`` (label, a, b): "a collides in fewer runs" and "a's steady
@@ -115,7 +115,7 @@ def d_safe_findings(cells: Mapping[CellKey, CellRuns], base: float) -> list[str]
         if d_safe == PAPER_D_SAFE and not warm and own in cells:
             paper = cells[name, objective, d_safe, warm]
             pairs.append((method_label(name, objective), paper, cells[own]))
-    return _claims(f"d_safe = {PAPER_D_SAFE:g} m against {base:g} m", pairs, expected=1)
+    return paired_claims(f"d_safe = {PAPER_D_SAFE:g} m against {base:g} m", pairs, expected=1)
 
 
 def warm_start_findings(cells: Mapping[CellKey, CellRuns], base: float) -> list[str]:
@@ -125,30 +125,40 @@ def warm_start_findings(cells: Mapping[CellKey, CellRuns], base: float) -> list[
         for name in ("rhpso", "smc-pso")
         if (name, "shared", base, True) in cells and (name, "shared", base, False) in cells
     ]
-    lines = _claims("warm start against cold", warm, expected=-1)
+    lines = paired_claims("warm start against cold", warm, expected=-1)
     safe = cells.get(("safe-pso", "shared", base, False))
     if safe is not None and warm:
         against = [(f"safe-pso against {name} warm", safe, w) for name, w, _ in warm]
-        lines += _claims("safe-pso against the warm baselines", against, expected=-1)
+        lines += paired_claims("safe-pso against the warm baselines", against, expected=-1)
+    return lines
+
+
+def runs_table(
+    headers: Sequence[str],
+    labelled: Iterable[tuple[Sequence[str], CellRuns]],
+    rows: Mapping[str, Mapping[str, Any]],
+) -> list[str]:
+    """A markdown table of cells: the ``headers`` columns with each cell's labels, then
+    runs, runs colliding, N_co / N_total and the steady error with its interval
+    (``rows``: the study table's rows by cell key)."""
+    columns = [*headers, "runs", "runs colliding", "N_co / N_total", "steady_error [95 % CI]"]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for labels, cell in labelled:
+        row = rows[cell.cell.key]
+        k = sum(colliding_by_seed(cell).values())
+        steady = interval(row["steady_error"], row["steady_low"], row["steady_high"])
+        values = [*labels, str(row["runs"]), str(k), f"{row['N_co']} / {row['N_total']}", steady]
+        lines.append("| " + " | ".join(values) + " |")
     return lines
 
 
 def table(cells: Mapping[CellKey, CellRuns], rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """One row per cell: method, d_safe, warm start, runs colliding, N_co, steady error."""
-    lines = [
-        "| method | d_safe (m) | warm start | runs | runs colliding | N_co / N_total "
-        "| steady_error [95 % CI] |",
-        "|---|---|---|---|---|---|---|",
+    labelled = [
+        ((method_label(name, objective), f"{d_safe:g}", "on" if warm else "off"), cell)
+        for (name, objective, d_safe, warm), cell in cells.items()
     ]
-    for (name, objective, d_safe, warm), cell in cells.items():
-        row = rows[cell.cell.key]
-        k = sum(colliding_by_seed(cell).values())
-        lines.append(
-            f"| {method_label(name, objective)} | {d_safe:g} | {'on' if warm else 'off'} "
-            f"| {row['runs']} | {k} | {row['N_co']} / {row['N_total']} "
-            f"| {interval(row['steady_error'], row['steady_low'], row['steady_high'])} |"
-        )
-    return lines
+    return runs_table(("method", "d_safe (m)", "warm start"), labelled, rows)
 
 
 def write_fairness_report(

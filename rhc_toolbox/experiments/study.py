@@ -53,6 +53,7 @@ import numpy.typing as npt
 from rhc_toolbox.config.parse import record_bytes
 from rhc_toolbox.errors import ScenarioError, StudyInterrupted, Terminated
 from rhc_toolbox.experiments.fairness import write_fairness_report
+from rhc_toolbox.experiments.heading_repair import write_heading_repair_report
 from rhc_toolbox.experiments.mechanism import write_mechanism_report
 from rhc_toolbox.experiments.paper_report import write_paper_report
 from rhc_toolbox.experiments.passes import write_passes_report
@@ -540,7 +541,11 @@ def clean_staging(root: Path) -> None:
 
 ReportWriter = Callable[[StudyResult, StudySpec, Mapping[str, Any]], None]
 REPORT_WRITERS: Mapping[str, ReportWriter] = types.MappingProxyType(
-    {"fairness": write_fairness_report, "readings": write_readings_report}
+    {
+        "fairness": write_fairness_report,
+        "readings": write_readings_report,
+        "heading-repair": write_heading_repair_report,
+    }
 )
 """The reports that write ``report.md`` beside a study's tables, by ``report`` kind."""
 

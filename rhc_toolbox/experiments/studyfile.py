@@ -64,6 +64,7 @@ REPORTS = (
     "passes",
     "fairness",
     "readings",
+    "heading-repair",
 )
 _KEYS = (
     "name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers",

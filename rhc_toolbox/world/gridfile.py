@@ -31,10 +31,11 @@ FloatArray = npt.NDArray[np.float64]
 FIELD = "current.grid.file"
 COORDS = ("x", "y", "t")
 COMPONENTS = ("u", "v")
-MAX_GRID_SPEED = 10.0
-"""m/s: the largest current component a grid file may hold (NaN aside, for land); the
-fastest ocean and tidal currents reach a few m/s, and the toolbox's ``error_speed`` has
-the same bound."""
+MAX_GRID_SPEED = 100.0
+"""m/s: the largest current component a grid file may hold (NaN aside, for land). The
+fastest ocean and tidal currents reach a few m/s; no field in m/s comes near 100, while
+±1e300 (which ended in numerical errors mid-run) or most fields written in cm/s do not
+pass."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,8 +195,8 @@ def _read_checked(file: str, mtime_ns: int, size: int) -> GridData:
         if speeds.size and speeds.max() > MAX_GRID_SPEED:
             raise ScenarioError(
                 FIELD,
-                f"{path}: {name!r} must be within ±{MAX_GRID_SPEED:g} m/s, beyond the "
-                f"fastest ocean currents (about 2.5 m/s) and any USV's speed "
+                f"{path}: {name!r} must be within ±{MAX_GRID_SPEED:g} m/s, far beyond the "
+                f"fastest ocean currents (a few m/s; a field in cm/s?) "
                 f"(got {speeds.max():.3g} m/s)",
             )
     for value in arrays.values():
