@@ -132,3 +132,12 @@ def test_the_readings_report_says_which_reading_comes_within_the_papers_columns(
     table = [line for line in pairs if line.startswith(("| rhpso |", "| smc-pso |"))]
     assert len(table) == 4  # each method: linked and unlinked pairs, graph against all
     assert all("Fisher's exact p = " in line for line in table)
+
+
+def test_the_heading_repair_report_judges_repair_off_against_on_per_plant() -> None:
+    text = (ROOT / "docs" / "heading-repair" / "report.md").read_text(encoding="utf-8")
+    rows = [line for line in text.splitlines() if line.startswith(("| kinematic |", "| dynamic |"))]
+    assert len(rows) == 4  # both plants, repair on and off
+    claims = text[text.index("## Repair off against on") :]
+    assert claims.count("McNemar's exact p = ") == 2 and claims.count("Wilcoxon p = ") == 2
+    assert "the steady error is lower* — **" in claims
