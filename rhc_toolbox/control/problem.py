@@ -44,6 +44,7 @@ from rhc_toolbox.world.forecast import Forecast, resolve_forecast
 
 FloatArray = npt.NDArray[np.float64]
 
+
 def real_array(values: npt.ArrayLike, where: str) -> FloatArray:
     """``values`` as a float64 array, as ``numpy.asarray(values, dtype=float)`` makes it
     (numeric text included), except that complex values are refused.
