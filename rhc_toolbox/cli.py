@@ -740,7 +740,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rhc-toolbox: interrupted; nothing partial was written", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except OSError as error:
+    except BrokenPipeError:  # output piped into e.g. `head`, which closed it: not an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    except OSError as error:  # after BrokenPipeError, an OSError too
         if error.errno not in (errno.ENOSPC, errno.EDQUOT):
             raise
         where = f" writing {error.filename}" if error.filename else ""
@@ -750,10 +754,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
-    except BrokenPipeError:  # output piped into e.g. `head`, which closed it: not an error
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,6 +6,7 @@ work, or a clean exit with nothing left half-written."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -504,3 +505,22 @@ def test_complex_parameters_are_refused_naming_the_field(problem: Any) -> None:
     with pytest.raises(ValueError, match=r"ProblemParameters\.current: expected real"):
         problem.pack(bad)
     assert problem.pack(params).dtype == np.float64  # the real one still packs
+
+
+def test_a_closed_pipe_is_not_an_error_nor_taken_for_a_full_disk(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``rhc-toolbox list | head -1``: the reader gone, writing raises BrokenPipeError (an
+    OSError, whose full-disk handler must not take it): exit 0, nothing on stderr."""
+    import io
+
+    read, write = os.pipe()
+    os.close(read)
+    stdout = io.TextIOWrapper(os.fdopen(write, "wb"), line_buffering=True)
+    monkeypatch.setattr(sys, "stdout", stdout)
+    try:
+        assert cli.main(["list"]) == 0
+    finally:
+        monkeypatch.undo()
+        with contextlib.suppress(OSError):
+            stdout.close()
