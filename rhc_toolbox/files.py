@@ -104,8 +104,17 @@ def output_lock(target: Path, field: str) -> Iterator[None]:
     """
     import fcntl  # POSIX; the toolbox runs on Linux (DESIGN.md §1)
 
-    target.parent.mkdir(parents=True, exist_ok=True)
     path = target.parent / f".{target.name}.lock"
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        path.touch()
+    except OSError as error:  # e.g. a writable folder in a read-only parent
+        reason = error.strerror or type(error).__name__
+        raise ScenarioError(
+            field,
+            f"cannot create the lock {str(path)!r} that keeps a second command out of "
+            f"{str(target)!r}: {reason}; give a folder whose parent can be written",
+        ) from None
     while True:  # until the file locked is the one at ``path`` (not one just removed)
         handle = path.open("a+b")
         try:

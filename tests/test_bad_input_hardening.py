@@ -524,3 +524,18 @@ def test_a_closed_pipe_is_not_an_error_nor_taken_for_a_full_disk(
         monkeypatch.undo()
         with contextlib.suppress(OSError):
             stdout.close()
+
+
+def test_a_lock_that_cannot_be_created_is_one_named_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A folder whose parent cannot be written (root ignores permission bits, so the
+    refusal is simulated): the lock's ScenarioError names the field, not an OSError."""
+
+    def refuse(self: Path, *args: Any, **kwargs: Any) -> None:
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(Path, "touch", refuse)
+    with pytest.raises(ScenarioError) as caught, output_lock(tmp_path / "out", "--out"):
+        pass
+    assert caught.value.field == "--out" and "Permission denied" in caught.value.message
