@@ -8,6 +8,7 @@ nothing should be.
 
 from __future__ import annotations
 
+import concurrent.futures.process
 import csv
 import os
 import re
@@ -434,13 +435,17 @@ def test_an_interrupted_pool_ends_its_workers_runs_without_killing_them() -> Non
     """Ctrl-C: the runs in flight and the ones the pool had queued end by KeyboardInterrupt
     (exit code 0, not the -15 of a kill, which can leave half a result in the pipe)."""
     executor = ProcessPoolExecutor(max_workers=2, initializer=pool._leave_ctrl_c_to_the_driver)
-    futures = [executor.submit(pool._interruptible, sleep_through, HANG_GUARD_S) for _ in range(6)]
+    futures = [executor.submit(pool._interruptible, sleep_through, HANG_GUARD_S) for _ in range(10)]
     while sum(f.running() for f in futures) < 2:
         time.sleep(0.05)
     processes = list(executor._processes.values())
     pool._stop_pool(executor)
     assert [p.exitcode for p in processes] == [0, 0]
-    assert sum(f.cancelled() for f in futures) >= 6 - 2 - 2  # at most one queued per worker
+    # beside the 2 running, the executor's call queue holds up to max_workers +
+    # EXTRA_QUEUED_CALLS = 3 more, which cannot be cancelled (it once held 3: 6 − 2 − 2
+    # failed under load); every other one is
+    queued = 2 + concurrent.futures.process.EXTRA_QUEUED_CALLS
+    assert sum(f.cancelled() for f in futures) >= 10 - 2 - queued
     for future in futures[:2]:
         assert isinstance(future.exception(timeout=HANG_GUARD_S), KeyboardInterrupt)
 
