@@ -276,11 +276,14 @@ class RHCProblem:
                     f"ProblemParameters.{name}: expected shape {shape}, got {np.shape(array)}"
                 )
         return np.concatenate(
-            [
-                real_array(a, f"ProblemParameters.{name}").ravel()
-                for a, (name, _) in zip(parts, self._fields, strict=True)
-            ]
+            [real_array(a, where).ravel() for a, where in zip(parts, self._wheres, strict=True)]
         )
+
+    @functools.cached_property
+    def _wheres(self) -> tuple[str, ...]:
+        """Each :class:`ProblemParameters` field's name for an error, made once (``pack``
+        runs for every solve)."""
+        return tuple(f"ProblemParameters.{name}" for name, _ in self._fields)
 
     def pack_fleet(
         self,

@@ -124,8 +124,26 @@ class Rate:
         )
 
 
+class _Judged:
+    """What every contrast shares: judged at :attr:`alpha` by :attr:`p_value`, and
+    re-judged by a (Holm-)adjusted one. A plain base of the frozen dataclasses below
+    (its annotations are theirs to declare as fields)."""
+
+    p_value: float
+    alpha: float
+
+    @property
+    def differs(self) -> bool:
+        """Whether the test tells the cells apart at :attr:`alpha`."""
+        return self.p_value < self.alpha
+
+    def adjusted(self, p_value: float) -> Self:
+        """The same contrast judged by a (Holm-)adjusted p-value."""
+        return dataclasses.replace(self, p_value=p_value)  # type: ignore[type-var]  # every subclass is a dataclass
+
+
 @dataclass(frozen=True)
-class RateContrast:
+class RateContrast(_Judged):
     """Two independent cells' rates compared by Fisher's exact test.
 
     Attributes
@@ -155,18 +173,9 @@ class RateContrast:
     alpha: float = ALPHA
 
     @property
-    def differs(self) -> bool:
-        """Whether the test tells the cells apart at :attr:`alpha`."""
-        return self.p_value < self.alpha
-
-    @property
     def direction(self) -> int:
         """+1 when a's rate is the higher, −1 when b's, 0 when equal."""
         return int(np.sign(self.a.k * self.b.n - self.b.k * self.a.n))
-
-    def adjusted(self, p_value: float) -> RateContrast:
-        """The same contrast judged by a (Holm-)adjusted p-value."""
-        return dataclasses.replace(self, p_value=p_value)
 
     def describe(self, unit: str = "run") -> str:
         """The sentence a report prints: "differs (…)" or "no difference detected …";
@@ -318,7 +327,7 @@ def mcnemar(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, float]:
 
 
 @dataclass(frozen=True)
-class PairedRateContrast:
+class PairedRateContrast(_Judged):
     """Two cells' binary outcomes on paired seeds (run i of each has the same seed),
     compared by McNemar's exact test.
 
@@ -345,17 +354,9 @@ class PairedRateContrast:
     alpha: float = ALPHA
 
     @property
-    def differs(self) -> bool:
-        return self.p_value < self.alpha
-
-    @property
     def direction(self) -> int:
         """+1 when a's rate is the higher, −1 when b's, 0 when equal."""
         return int(np.sign(self.a.k - self.b.k))
-
-    def adjusted(self, p_value: float) -> PairedRateContrast:
-        """The same contrast judged by a (Holm-)adjusted p-value."""
-        return dataclasses.replace(self, p_value=p_value)
 
     def describe(self, unit: str = "seed") -> str:
         """The sentence a report prints: "differs (…)" or "no difference detected …";
@@ -389,7 +390,7 @@ def compare_paired_rates(
 
 
 @dataclass(frozen=True)
-class PairedContrast:
+class PairedContrast(_Judged):
     """A per-seed value of two cells on paired seeds.
 
     Attributes
@@ -409,17 +410,9 @@ class PairedContrast:
     alpha: float = ALPHA
 
     @property
-    def differs(self) -> bool:
-        return self.p_value < self.alpha
-
-    @property
     def direction(self) -> int:
         """+1 when a's mean is the higher, −1 when b's, 0 when equal."""
         return int(np.sign(self.mean_difference))
-
-    def adjusted(self, p_value: float) -> PairedContrast:
-        """The same contrast judged by a (Holm-)adjusted p-value."""
-        return dataclasses.replace(self, p_value=p_value)
 
     def describe(self, unit: str = "") -> str:
         low, high = self.interval
@@ -447,7 +440,7 @@ def compare_paired(a: Sequence[float], b: Sequence[float], alpha: float = ALPHA)
 
 
 @dataclass(frozen=True)
-class MeanContrast:
+class MeanContrast(_Judged):
     """A per-run value (the steady error, …) of two independent cells.
 
     Attributes
@@ -478,17 +471,9 @@ class MeanContrast:
         return self.a_mean - self.b_mean
 
     @property
-    def differs(self) -> bool:
-        return self.p_value < self.alpha
-
-    @property
     def direction(self) -> int:
         """+1 when a's mean is the higher, −1 when b's, 0 when equal."""
         return int(np.sign(self.mean_difference))
-
-    def adjusted(self, p_value: float) -> MeanContrast:
-        """The same contrast judged by a (Holm-)adjusted p-value."""
-        return dataclasses.replace(self, p_value=p_value)
 
     def describe(self, unit: str = "") -> str:
         """ "differs (…)" or "no difference detected with n runs per cell (…)"."""
