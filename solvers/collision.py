@@ -20,7 +20,14 @@ hence every other waypoint stays where it was. (The paper's Alg. 3 writes the sa
 the heading of the step's *end*, which shifts its ω indices by one.) If any recomputed
 input violates Eq. 12b–c the particle keeps its inputs and is flagged; a waypoint at
 m = 1 cannot move sideways (ψ_0 is measured) and is flagged when close. A final check
-flags the particle when a repaired waypoint ends up close to a third vehicle. With a
+flags the particle when a repaired waypoint ends up close to a third vehicle.
+
+With ``first_input`` (``repair_first_input``, an intervention, not the paper's Alg. 3) a
+close first waypoint is repaired too: p¹ can only move along the measured heading ψ⁰,
+p¹(s) = p⁰ + δtV̂_c + s[cos ψ⁰, sin ψ⁰] with s = δt·u⁰, so u⁰ is re-fitted to the root of
+|p¹(s) − o¹| = d_safe + margin nearest the old s whose speed lies in Eq. 12b, and the
+segment p¹' → p² is re-fitted as above (ψ¹, u¹, ω⁰, ω¹). With a
+
 forecast (``[forecast]``) the drift of each segment is the predicted current at the
 segment's original start waypoint, not re-sampled at the moved one: the re-fit is then
 exact up to the forecast's change over the moved distance (at most d_safe).
@@ -28,14 +35,21 @@ exact up to the forecast's change over the moved distance (at most d_safe).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 
-from rhc_toolbox.control.problem import RHCProblem
+from rhc_toolbox.control.problem import ProblemSettings, ProblemSymbols, RHCProblem
 from rhc_toolbox.world import model
 
 
-def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function:
+def collision_repair_function(
+    problem: RHCProblem, margin: float, first_input: bool = False
+) -> ca.Function:
     """(z, p) → (z', flag, depth, step): Alg. 3 / Eq. 28 repair (see the module docstring).
+
+    ``first_input`` also repairs a close first waypoint by re-fitting u⁰ (the module
+    docstring); False is the paper's Alg. 3, which leaves u⁰ as it is.
 
     ``flag`` is 1 when the particle could not be repaired within Eq. 12b–c (it then
     keeps colliding steps, which the shared cost charges), else 0. ``depth`` and
@@ -76,7 +90,10 @@ def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function
             dist = ca.norm_2(d)
             close = dist < d_safe
             if m == 1:
-                continue  # judged by the final check below
+                if first_input:
+                    ok, apply = _repair_first(sym, s, P, psi, u, w, drift, i, margin, fit)
+                    flag = ca.logic_or(flag, ca.logic_and(close, ca.logic_not(ok)))
+                continue  # also judged by the final check below
             side = ca.vertcat(-ca.sin(psi[m]), ca.cos(psi[m]))
             direction = ca.if_else(dist > 1e-12, d / ca.fmax(dist, 1e-12), side)
             moved = P[m] - (d_safe + margin - dist) * direction
@@ -112,3 +129,62 @@ def collision_repair_function(problem: RHCProblem, margin: float) -> ca.Function
         ["z", "p"],
         ["z_repaired", "flag", "depth", "step"],
     )
+
+
+def _repair_first(
+    sym: ProblemSymbols,
+    s: ProblemSettings,
+    P: list[ca.SX],
+    psi: list[ca.SX],
+    u: list[ca.SX],
+    w: list[ca.SX],
+    drift: list[ca.SX],
+    i: int,
+    margin: float,
+    fit: Callable[[ca.SX, ca.SX], tuple[ca.SX, ca.SX]],
+) -> tuple[ca.SX, ca.SX]:
+    """Move a close p¹ along the measured heading ψ⁰ out to d_safe + margin from vehicle
+    ``i`` by re-fitting u⁰, then re-fit the segment to p² (``first_input``; the module
+    docstring). Updates ``P``, ``psi``, ``u``, ``w`` in place (symbolically, under the
+    condition) and returns (ok, applied): ok is 0 when no root keeps Eq. 12b–c."""
+    M, dt = s.horizon, s.dt
+    o = sym.other(i, 1)
+    dist = ca.norm_2(o - P[1])
+    close = dist < s.d_safe
+    h = ca.vertcat(ca.cos(psi[0]), ca.sin(psi[0]))
+    b = P[0] + drift[0] - o  # p¹(s) − o¹ = b + s·h
+    hb = ca.dot(h, b)
+    R = s.d_safe + margin
+    root = ca.sqrt(ca.fmax(hb * hb - ca.dot(b, b) + R * R, 0))
+    s_old = dt * u[0]
+    low, high = -hb - root, -hb + root  # the two crossings, s_old between them
+
+    def feasible(step: ca.SX) -> ca.SX:
+        v = step / dt
+        return ca.logic_and(v >= s.u_min, v <= s.u_max)
+
+    near_high = high - s_old <= s_old - low
+    first = ca.if_else(near_high, high, low)
+    second = ca.if_else(near_high, low, high)
+    step = ca.if_else(feasible(first), first, second)
+    ok = ca.logic_or(feasible(first), feasible(second))
+    moved = b + step * h + o
+    u0 = step / dt
+    if M > 1:
+        psi_1, u_1 = fit(P[2] - moved - drift[1], psi[1])
+        w_0 = (psi_1 - psi[0]) / dt
+        w_1 = (psi[2] - psi_1) / dt
+        rate = ca.logic_and(ca.fabs(w_0) <= s.omega_max, ca.fabs(w_1) <= s.omega_max)
+        speed = ca.logic_and(u_1 >= s.u_min, u_1 <= s.u_max)
+        ok = ca.logic_and(ok, ca.logic_and(rate, speed))
+    apply = ca.logic_and(close, ok)
+    P[1] = ca.if_else(apply, moved, P[1])
+    u[0] = ca.if_else(apply, u0, u[0])
+    if M > 1:
+        psi[1] = ca.if_else(apply, psi_1, psi[1])
+        u[1] = ca.if_else(apply, u_1, u[1])
+        w[0] = ca.if_else(apply, w_0, w[0])
+        w[1] = ca.if_else(apply, w_1, w[1])
+    else:
+        psi[1] = psi[0] + dt * w[0]
+    return ok, apply

@@ -27,7 +27,7 @@ import casadi as ca
 
 from rhc_toolbox.config.options import RHPSOOptions
 from rhc_toolbox.control.problem import RHCProblem
-from rhc_toolbox.solvers.swarm import Mode, SwarmBackend, SwarmFunctions, ranking
+from rhc_toolbox.solvers.swarm import Mode, Repair, SwarmBackend, SwarmFunctions, ranking
 from rhc_toolbox.world import model
 
 
@@ -55,5 +55,5 @@ class RHPSOSolver(SwarmBackend):
             ranking(problem, opts, with_count=True),
             repair=heading_repair_function(problem),
         )
-        self.use_repair = opts.heading_repair
+        self.use_repair = Repair.RANKED if opts.heading_repair else Repair.OFF
         super().__init__(problem, opts, functions)

@@ -51,7 +51,7 @@ from rhc_toolbox.control.cbuffers import c_array, c_pointer, check_status
 from rhc_toolbox.control.codegen import CompiledLibrary
 from rhc_toolbox.control.problem import BatchEvaluator, ProblemParameters, RHCProblem
 from rhc_toolbox.solvers.base import REPAIR_STATS, FloatArray
-from rhc_toolbox.solvers.swarm import SwarmOutcome
+from rhc_toolbox.solvers.swarm import Repair, SwarmOutcome
 from rhc_toolbox.world import model
 
 IntArray = npt.NDArray[np.int64]
@@ -394,7 +394,7 @@ class CompiledSMC:
         warm: FloatArray | None,
         options: PSOOptions,
         seed: int,
-        use_repair: bool,
+        use_repair: Repair,
         history: FloatArray | None = None,
     ) -> tuple[SwarmOutcome, FloatArray]:
         """One smc-pso solve in C: Alg. 2 (``warm``, if given, replaces particle 0), then

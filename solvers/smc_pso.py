@@ -36,6 +36,7 @@ from rhc_toolbox.solvers.smc import CompiledSMC, SMCInitialiser, penultimate_fun
 from rhc_toolbox.solvers.swarm import (
     Clock,
     Mode,
+    Repair,
     SwarmBackend,
     SwarmFunctions,
     SwarmOutcome,
@@ -54,11 +55,14 @@ class SMCPSOSolver(SwarmBackend):
         functions = SwarmFunctions(
             Mode.REPAIR_COLLIDING,
             ranking(problem, opts, with_count=True),
-            repair=collision_repair_function(problem, opts.repair_margin),
+            repair=collision_repair_function(problem, opts.repair_margin, opts.repair_first_input),
             extra=((penultimate, opts.candidates), (penultimate, opts.particles)),
             initialise=penultimate,
         )
-        self.use_repair = opts.repair and problem.settings.n_others > 0
+        if not opts.repair or problem.settings.n_others == 0:
+            self.use_repair = Repair.OFF
+        else:
+            self.use_repair = Repair.RANKED if opts.rank_repaired else Repair.UNRANKED
         super().__init__(problem, opts, functions)
         self._smc = SMCInitialiser(
             problem,

@@ -223,6 +223,15 @@ class Mode(enum.IntEnum):
     REPAIR_COLLIDING = 2  # (J, n) = cost(z); if n > 0: z ← repair(z), J = cost(z)
 
 
+class Repair(enum.IntEnum):
+    """Whether a swarm repairs, and how the repaired particles rank (the driver's
+    ``use_repair``): truthy exactly when it repairs."""
+
+    OFF = 0
+    RANKED = 1  # a repaired particle ranks by its cost (the paper)
+    UNRANKED = 2  # a particle sent to Alg. 3 counts +inf in that generation's ranking
+
+
 @dataclass(frozen=True)
 class SwarmFunctions:
     """The (z, p) Functions one PSO-family backend evaluates per particle.
@@ -291,7 +300,7 @@ class CompiledSwarm:
         upper: FloatArray,
         options: PSOOptions,
         seed: int,
-        use_repair: bool,
+        use_repair: Repair,
         randoms: FloatArray | None = None,
         history: FloatArray | None = None,
     ) -> tuple[SwarmOutcome, FloatArray]:
@@ -334,7 +343,7 @@ class CompiledSwarm:
         outcome = SwarmOutcome(self._best.copy(), float(self._best_cost[0]), L, (L + 1) * n)
         return outcome, self._seconds.copy()
 
-    def objective(self, X: FloatArray, p: FloatArray, use_repair: bool) -> FloatArray:
+    def objective(self, X: FloatArray, p: FloatArray, use_repair: Repair) -> FloatArray:
         """One evaluation of the compiled swarm objective of particles ``X`` (n × d, n ≥ 1),
         repaired in place, at ``p`` (n_p,).
 
@@ -380,7 +389,7 @@ class CompiledFleet:
         lower: FloatArray,
         upper: FloatArray,
         options: PSOOptions,
-        use_repair: bool,
+        use_repair: Repair,
         smc: tuple[int, int, float] = (0, 0, 0.0),
         warms: FloatArray | None = None,
         has_warm: npt.NDArray[np.int32] | None = None,
@@ -504,7 +513,7 @@ class SwarmBackend:
     """
 
     name = "swarm"
-    use_repair = True
+    use_repair: Repair = Repair.RANKED
     DRIVERS: tuple[str, ...] = ("swarm_driver.c",)
     """The C loops compiled with the backend's functions (:func:`_driver_source`)."""
 
@@ -723,7 +732,7 @@ class SwarmBackend:
             else None
             for v in range(k)
         ]
-        best, _, seconds, wall = self._fleet_run(X, P, seeds, warms, has_warm, history)
+        best, best_costs, seconds, wall = self._fleet_run(X, P, seeds, warms, has_warm, history)
         if k not in self._fleet_costs:
             self._fleet_costs[k] = BufferedFunction(problem.cost.map(k))
         costs = self._fleet_costs[k](best.T, P.T)[0].ravel()
@@ -740,7 +749,12 @@ class SwarmBackend:
         ]
         return [
             self._result(
-                inputs[v], float(costs[v]), float(wall[v]) + share, clocks[v], diagnostics[v]
+                inputs[v],
+                float(costs[v]),
+                float(wall[v]) + share,
+                clocks[v],
+                diagnostics[v],
+                ranked=bool(np.isfinite(best_costs[v])),
             )
             for v in range(k)
         ]
@@ -749,7 +763,7 @@ class SwarmBackend:
     def repairs_collisions(self) -> bool:
         """True when solves run Alg. 3's collision repair (and so report
         :class:`~rhc_toolbox.solvers.base.RepairStats`)."""
-        return self.functions.mode is Mode.REPAIR_COLLIDING and self.use_repair
+        return self.functions.mode is Mode.REPAIR_COLLIDING and self.use_repair is not Repair.OFF
 
     def _diagnostics(
         self, z: FloatArray, p: FloatArray, buffer: FloatArray, X0: FloatArray
@@ -821,6 +835,8 @@ class SwarmBackend:
                 X[colliding] = repaired[colliding]
                 after, count_after = self._cost.evaluate(X, p)
                 J[colliding] = after[colliding]
+                if self.use_repair is Repair.UNRANKED:
+                    J[colliding] = np.inf
                 if tally is not None:
                     applied = ~(count_after[colliding] > 0)
                     tally.record(colliding, delta, depth[colliding], step[colliding], applied)
@@ -880,7 +896,7 @@ class SwarmBackend:
             if history is None
             else self._diagnostics(outcome.best, p, history, self._initial_X)
         )
-        return self._result(inputs, cost, wall, clock, found)
+        return self._result(inputs, cost, wall, clock, found, ranked=np.isfinite(outcome.best_cost))
 
     def _result(
         self,
@@ -890,11 +906,15 @@ class SwarmBackend:
         clock: Clock,
         diagnostics: SolveDiagnostics | None = None,
         evaluations: int | None = None,
+        ranked: bool | np.bool_ = True,
     ) -> SolveResult:
         """The result of one solve: ``inputs`` (M × 2) with their shared ``cost``, the
         component times of ``clock`` (ms) and ``optimisation`` as the rest of ``wall``
         (measured before the diagnostics were computed), ``diagnostics`` and the cost
-        evaluations (a swarm's (L + 1)·particles unless given)."""
+        evaluations (a swarm's (L + 1)·particles unless given). ``ranked`` False (the
+        swarm's own best is +inf) with repaired particles unranked
+        (:attr:`Repair.UNRANKED`) means no particle free of close steps was found: the
+        status is then ``INFEASIBLE`` and the controller falls back."""
         components = {k: 1e3 * v for k, v in clock.items()}
         if components:
             components["optimisation"] = 1e3 * wall - sum(components.values())
@@ -902,7 +922,13 @@ class SwarmBackend:
         return SolveResult(
             inputs=inputs,
             cost=cost,
-            status=SolveStatus.SUCCESS if np.isfinite(cost) else SolveStatus.NUMERICAL_ERROR,
+            status=(
+                SolveStatus.INFEASIBLE
+                if not ranked and self.use_repair is Repair.UNRANKED
+                else SolveStatus.SUCCESS
+                if np.isfinite(cost)
+                else SolveStatus.NUMERICAL_ERROR
+            ),
             iterations=L,
             evaluations=(L + 1) * self.options.particles if evaluations is None else evaluations,
             wall_time_s=wall,

@@ -4,6 +4,8 @@
  *   RHC_MODE   0: J = COST(z)                      (pso)
  *              1: z = REPAIR(z); J = COST(z)       (rhpso, yaw-rate repair)
  *              2: (J, n) = COST(z); if n > 0: z = REPAIR(z), J = COST(z)  (smc-pso)
+ *              use_repair (an argument): 0 no repair, 1 repair, 2 repair with the repaired
+ *              particles unranked (mode 2: J = +inf instead of COST(z), swarm.Repair).
  *   RHC_COST, RHC_REPAIR  names of generated functions of (z, p); in modes 1 and 2
  *   COST has a second output, the number of colliding steps (the collision check).
  *   RHC_LANE_COST (optional) name of the lane form of COST (rhc_toolbox.control.simd.lane_source):
@@ -336,6 +338,11 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
           tally->sbin[i] = m < 1 ? 0 : (m > RHC_STEP_BINS ? RHC_STEP_BINS - 1 : m - 1);
         }
         memcpy(X + (size_t)i * d, tmp, sizeof(double) * (size_t)d);
+        if (use_repair == 2) { /* unranked: +inf, not re-evaluated; -1 repaired, -2 not */
+          J[i] = INFINITY;
+          count[i] = flag > 0 ? -2.0 : -1.0;
+          continue;
+        }
 #ifndef RHC_LANE_COST
         wk->arg[0] = X + (size_t)i * d; wk->res[0] = J + i; wk->res[1] = count + i;
         if (RHC_COST(wk->arg, wk->res, wk->iw, wk->w, 0)) return 2;
@@ -349,7 +356,7 @@ static int rhc_objective(rhc_work* wk, int n, int d, double* X, const double* p,
       double* out = tally->out;
       for (i = 0; i < n; ++i) {
         if (!tally->mark[i]) continue;
-        int applied = !(count[i] > 0);
+        int applied = !(count[i] > 0) && count[i] != -2.0;
         out[0] += 1; out[1] += applied;
         out[2 + tally->dbin[i]] += 1;
         out[2 + RHC_DEPTH_BINS + tally->dbin[i]] += applied;

@@ -189,6 +189,16 @@ class SMCPSOOptions(PSOOptions):
     repair_margin
         Extra distance (m) beyond d_safe to which a repaired waypoint is moved, so that
         rounding cannot leave it a hair inside d_safe.
+    repair_first_input
+        Let Alg. 3 also repair the first waypoint by re-fitting the first speed u⁰ along
+        the measured heading (ψ⁰ cannot change), an intervention of the mechanism
+        studies; off by default, as in the paper, where a close first step stays close
+        and u⁰ never changes (:func:`~rhc_toolbox.solvers.collision.collision_repair_function`).
+    rank_repaired
+        Rank a particle that Alg. 3 has just repaired by its cost like any other (the
+        paper, default). False excludes every particle that had a close step from that
+        generation's personal and global bests (its cost counts as +∞), so the plan
+        applied never comes out of a repair: an intervention of the mechanism studies.
     """
 
     candidates: int = 100
@@ -198,6 +208,8 @@ class SMCPSOOptions(PSOOptions):
     violation_weight: float = 1e-3
     repair: bool = True
     repair_margin: float = 1e-6
+    repair_first_input: bool = False
+    rank_repaired: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()

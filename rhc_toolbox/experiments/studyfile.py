@@ -65,6 +65,7 @@ REPORTS = (
     "fairness",
     "readings",
     "heading-repair",
+    "hull-speed",
 )
 _KEYS = (
     "name", "base", "runs", "seed", "report", "set", "axis", "quick", "include", "workers",
@@ -137,7 +138,9 @@ class StudySpec:
         return self.quick_runs if quick else self.runs
 
 
-KEY_NEUTRAL_SOLVER_OPTIONS: Mapping[str, Any] = types.MappingProxyType({"objective": "shared"})
+KEY_NEUTRAL_SOLVER_OPTIONS: Mapping[str, Any] = types.MappingProxyType(
+    {"objective": "shared", "repair_first_input": False, "rank_repaired": True}
+)
 """Solver options added after studies had been stored, with the value every earlier run
 had: at that value an option is left out of a cell's key, so a cell stored before the
 option existed keeps its key, and so its runs' seeds and stored runs."""
