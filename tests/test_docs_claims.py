@@ -69,7 +69,7 @@ PASSES = ROOT / "docs" / "passes" / "report.md"
 def test_the_passes_report_gives_every_exposure_and_intervention_its_test() -> None:
     """docs/passes/report.md, as ``rhc-toolbox study passes`` writes it: each exposure row
     has both shares with intervals, the odds ratio's interval and Fisher's p; each
-    intervention row its interval and (but for the two references) McNemar's test; no
+    intervention row its interval and (but for the two references) Wilcoxon's test; no
     finding says "refuted", and the unchanged replays reproduced every collision."""
     text = PASSES.read_text(encoding="utf-8")
     assert "refuted" not in text
@@ -83,7 +83,8 @@ def test_the_passes_report_gives_every_exposure_and_intervention_its_test() -> N
     for row in interventions:
         label = row.split("|")[1].strip()
         assert "95 % CI" in row
-        assert ("McNemar" in row) == (label not in ("none", passes.PLACEBO)), row
+        assert ("Wilcoxon p = " in row) == (label not in ("none", passes.PLACEBO)), row
+    assert f"every other row {passes.DRAWS} times per case" in text
     assert "The unchanged replay reproduced every collision" in text
 
 

@@ -117,43 +117,83 @@ def test_case_control_gives_fishers_p_holm_adjusted_over_the_exposures() -> None
     assert case_control(audits[:10]) == []  # no controls: no table
 
 
-def outcomes(avoided: dict[str, int], n: int) -> dict[tuple[str, str], ReplayOutcome]:
-    return {
-        (f"case{i}", label): ReplayOutcome(f"case{i}", label, collided=i >= k, closest_m=1.0)
-        for label, k in avoided.items()
-        for i in range(n)
-    }
+def outcomes(
+    avoided: dict[str, list[int]], draws: int
+) -> dict[tuple[str, str, int], ReplayOutcome]:
+    """Case i of label L avoided in its first avoided[L][i] draws (``none``: one draw)."""
+    out = {}
+    for label, per_case in avoided.items():
+        n = 1 if label == "none" else draws
+        for i, k in enumerate(per_case):
+            for d in range(n):
+                out[(f"case{i}", label, d)] = ReplayOutcome(
+                    f"case{i}", label, d, collided=d >= k, closest_m=1.0
+                )
+    return out
 
 
-def test_each_intervention_is_judged_against_the_placebo_on_the_same_cases() -> None:
-    """repair off avoids 9 of 10, the placebo 1 of those: 8 discordant cases all one way,
-    McNemar's exact p = 2·0.5⁸ = 0.0078, × 3 by Holm (the smallest of three)."""
-    keys = [f"case{i}" for i in range(10)]
-    judged = judge_interventions(
-        keys, outcomes({"none": 0, PLACEBO: 1, "repair off": 9, "SMC off": 1, "rhpso": 2}, 10)
-    )
+def test_each_intervention_is_judged_per_case_against_the_placebo() -> None:
+    """10 cases, 10 draws: the placebo avoids none, repair off 1, 2, …, 10 of case i's
+    draws — ten positive, distinct differences, so Wilcoxon's exact two-sided p is
+    2/2¹⁰ = 0.00195, × 5 by Holm (the smallest of five); the other changes equal the
+    placebo (p = 1). The mean share and its interval are over the cases."""
+    cases = 10
+    keys = [f"case{i}" for i in range(cases)]
+    zeros = [0] * cases
+    avoided = {label: zeros for label in passes.INTERVENTIONS}
+    avoided["repair off"] = list(range(1, cases + 1))
+    judged = judge_interventions(keys, outcomes(avoided, 10))
     by = {j.label: j for j in judged}
     assert by["none"].against_placebo is None and by[PLACEBO].against_placebo is None
     repair = by["repair off"].against_placebo
-    assert repair is not None and repair.p_value == pytest.approx(3 * 2 * 0.5**8)
+    assert repair is not None and repair.p_value == pytest.approx(5 * 2 / 2**10)
     assert repair.differs and repair.direction == 1
+    assert repair.mean_difference == pytest.approx(0.55)
+    assert (by["repair off"].avoided.k, by["repair off"].avoided.n) == (55, 100)
+    low, high = by["repair off"].interval
+    assert low < 0.55 < high
     smc = by["SMC off"].against_placebo
-    assert smc is not None and not smc.differs
+    assert smc is not None and not smc.differs and smc.p_value == 1.0
     lines = intervention_findings(judged)
     assert lines[0].startswith("- The unchanged replay reproduced every collision (10 of 10)")
     assert lines[1].startswith(
-        "- Re-drawn random numbers alone, with nothing else changed, avoid 1 of 10"
+        "- Re-drawn random numbers alone, with nothing else changed, avoid 0 % of a case's"
     )
-    assert lines[2].startswith("- **repair off** avoids the largest share: 9 of 10")
-    assert "more than re-drawn random numbers alone do (1 of 10" in lines[2]
+    assert lines[2].startswith("- **repair off** avoids more collisions than the placebo")
+    assert lines[3].startswith("- **repair off** avoids the largest share: 55 %")
+    assert "more than re-drawn random numbers alone do (Wilcoxon" in lines[3]
 
 
 def test_an_unchanged_replay_that_avoids_a_collision_says_the_table_does_not_hold() -> None:
     keys = [f"case{i}" for i in range(4)]
     judged = judge_interventions(
-        keys, outcomes({"none": 1, PLACEBO: 1, "repair off": 1, "SMC off": 1, "rhpso": 1}, 4)
+        keys, outcomes({label: [1, 0, 0, 0] for label in passes.INTERVENTIONS}, 2)
     )
     assert "do not reproduce the recorded runs" in intervention_findings(judged)[0]
+
+
+def test_one_case_is_reported_but_not_tested() -> None:
+    judged = judge_interventions(
+        ["case0"], outcomes({label: [0] for label in passes.INTERVENTIONS}, 2)
+    )
+    assert all(j.against_placebo is None for j in judged)
+    assert intervention_findings(judged)[-1] == (
+        "- Too few cases to test a change against the placebo."
+    )
+
+
+def test_a_case_is_replayed_under_every_arm_with_the_streams_re_drawn_per_draw() -> None:
+    task = passes.ReplayTask("k", {}, 0, 0, 1, (0, 1), False, draws=3)
+    arms = task.arms()
+    others = [label for label in passes.INTERVENTIONS if label != "none"]
+    assert arms[0] == ("none", 0) and len(arms) == 1 + 3 * len(others)
+    assert passes.intervention_for("none", (0, 1)).reseed is None
+    placebo = passes.intervention_for(PLACEBO, (0, 1), 2)
+    assert (placebo.reseed, placebo.vehicles, placebo.solver, placebo.changes) == (
+        2, (0, 1), None, {}
+    )  # fmt: skip
+    unranked = passes.intervention_for("repaired particles unranked", (2, 3), 1)
+    assert unranked.changes == {"rank_repaired": False} and unranked.reseed == 1
 
 
 def test_pair_slack_is_plan_slack_per_neighbour_for_six_vehicles() -> None:
@@ -196,14 +236,16 @@ def test_the_quick_passes_study_replays_its_cases_and_resumes_them(tmp_path: Pat
     assert "The unchanged replay reproduced every collision" in report
     assert "![exposures and replays](passes.png)" in report and (out / "passes.png").stat().st_size
     files = sorted((out / "replays").glob("*.json"))
-    cases = {json.loads(f.read_text())["key"] for f in files}
-    assert len(files) == len(cases) * len(passes.INTERVENTIONS) >= 5
+    records = [json.loads(f.read_text()) for f in files]
+    arms = 1 + passes.DRAWS * (len(passes.INTERVENTIONS) - 1)
+    assert len(files) >= 1 and all(len(r["outcomes"]) == arms for r in records)
     stamps = [f.stat().st_mtime_ns for f in files]
     again = run_cli("study", "passes", "--quick", "--quiet", "--resume", "--out", str(out))
     assert again.returncode == 0, again.stderr
     assert [f.stat().st_mtime_ns for f in files] == stamps  # read back, not replayed
     assert (out / "report.md").read_text() == report
-    assert not math.isnan(json.loads(files[0].read_text())["closest_m"])
+    assert not any(math.isnan(o["closest_m"]) for o in records[0]["outcomes"])
+    assert not any(o["error"] for r in records for o in r["outcomes"])
 
 
 def test_the_figure_draws_the_reports_shares() -> None:

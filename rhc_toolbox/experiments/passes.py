@@ -30,12 +30,17 @@ share of runs whose cases and controls differ, is left for later).
 Then, for every case, the closed loop is replayed from :data:`REPLAY_BEFORE_S` before
 the collision (:mod:`rhc_toolbox.sim.replay`) under each of :data:`INTERVENTIONS`,
 applied to the pair's two vehicles, for :data:`REPLAY_BEFORE_S` +
-:data:`REPLAY_AFTER_S`. A case is *avoided* when the pair has no collision in the
-replayed span. ``none`` is the unchanged replay (it must reproduce every collision bit
-for bit); ``random streams re-drawn`` changes nothing but the pair's random numbers:
-the control group, since a chaotic closed loop can avoid a collision after any change.
-Each intervention is compared with it over the same cases by McNemar's exact test
-(Holm over the interventions). Each replay is written to ``replays/`` as it finishes,
+:data:`REPLAY_AFTER_S`, all from one shared prefix
+(:func:`~rhc_toolbox.sim.replay.continue_branches`). A replay *avoids* the collision
+when the pair has no collision in the replayed span. ``none`` is the unchanged replay
+(it must reproduce every collision bit for bit); every other intervention is replayed
+:data:`DRAWS` times per case with the pair's random streams re-drawn, so each case gets
+a share avoided per intervention: its chance of avoiding that collision from that
+state. ``random streams re-drawn`` changes nothing but the random numbers: the control
+group, since a chaotic closed loop can avoid a collision after any change. Each
+intervention's per-case shares are compared with the placebo's on the same cases by
+Wilcoxon's signed-rank test (Holm over the interventions), with a bootstrap interval of
+the mean difference. Each case's replays are written to ``replays/`` when they finish,
 so an interrupted report resumes.
 """
 
@@ -55,20 +60,21 @@ from rhc_toolbox.experiments.mechanism import LEAD_S, TAIL_S
 from rhc_toolbox.experiments.pool import pool_outcomes
 from rhc_toolbox.experiments.runs import StudyResult, Traces
 from rhc_toolbox.experiments.stats import (
-    PairedRateContrast,
+    PairedContrast,
     Rate,
     RateContrast,
-    compare_paired_rates,
+    compare_paired,
     compare_rates,
     holm,
     holm_adjusted,
+    mean_interval,
 )
 from rhc_toolbox.files import atomic_write
 from rhc_toolbox.plots.passes import Share, plot_passes
 from rhc_toolbox.plots.style import save_png
 from rhc_toolbox.progress import Progress
-from rhc_toolbox.sim.replay import Intervention, continue_run
-from rhc_toolbox.sim.result import ON_D_SAFE
+from rhc_toolbox.sim.replay import BranchFailure, Intervention, continue_branches
+from rhc_toolbox.sim.result import ON_D_SAFE, SimulationResult
 
 LOOKBACKS_S: tuple[tuple[float, float], ...] = ((0.0, 2.0), (2.0, 10.0))
 """The spans (s before a pass's reference time) over which exposures are measured: the
@@ -83,15 +89,24 @@ REPLAY_AFTER_S = 10.0
 PLACEBO = "random streams re-drawn"
 """The control intervention: the pair's solver random numbers re-drawn, nothing else."""
 
+DRAWS = 4
+"""Replays of a case under each intervention but ``none``, draw d with the pair's solver
+random streams re-drawn from d (1..DRAWS): a case's share avoided over its draws
+estimates that change's chance of avoiding the collision from the recorded state, and
+the placebo's the chance that perturbing the random numbers alone avoids it."""
+
 INTERVENTIONS: Mapping[str, Mapping[str, Any]] = {
     "none": {},
-    PLACEBO: {"reseed": 1},
+    PLACEBO: {},
     "repair off": {"changes": {"repair": False}},
+    "repaired particles unranked": {"changes": {"rank_repaired": False}},
+    "u⁰ refitted by the repair": {"changes": {"repair_first_input": True}},
     "SMC off": {"changes": {"smc_iterations": 0}},
     "rhpso": {"solver": "rhpso"},
 }
 """The interventions of a case's replays, applied to the pair's two vehicles: label →
-:class:`~rhc_toolbox.sim.replay.Intervention` fields (``vehicles`` is the pair)."""
+:class:`~rhc_toolbox.sim.replay.Intervention` fields (``vehicles`` is the pair; every
+label but ``none`` also re-draws the streams, once per draw)."""
 
 EXPOSURES = ("plan on d_safe", "plan inside d_safe", "repaired plan applied")
 
@@ -235,61 +250,87 @@ def case_control(passes: Sequence[PassAudit]) -> list[ExposureContrast]:
 
 @dataclass(frozen=True)
 class ReplayTask:
-    """One case replayed under one intervention (plain data: it goes to a worker)."""
+    """One case replayed under every intervention and draw (plain data: it goes to a
+    worker)."""
 
     key: str
-    label: str
     scenario: Mapping[str, Any]
     seed: int
     start: int
     end: int
     pair: tuple[int, int]
     diagnostics: bool
+    draws: int = DRAWS
+
+    def arms(self) -> list[tuple[str, int]]:
+        """(label, draw) of each replay: ``none`` once (draw 0), every other label at
+        draws 1..``draws``."""
+        others = [label for label in INTERVENTIONS if label != "none"]
+        return [("none", 0)] + [(label, d) for label in others for d in range(1, self.draws + 1)]
 
 
 @dataclass(frozen=True)
 class ReplayOutcome:
-    """Whether the case's pair still collided in the replayed span."""
+    """Whether the case's pair still collided in one replayed span."""
 
     key: str
     label: str
+    draw: int
     collided: bool
     closest_m: float
     error: str | None = None
 
 
-def intervention_for(label: str, pair: tuple[int, int]) -> Intervention:
-    """The :data:`INTERVENTIONS` entry ``label`` applied to ``pair``'s vehicles."""
+@dataclass(frozen=True)
+class CaseReplays:
+    """Every replay of one case, in :meth:`ReplayTask.arms` order."""
+
+    key: str
+    outcomes: tuple[ReplayOutcome, ...]
+
+
+def intervention_for(label: str, pair: tuple[int, int], draw: int = 0) -> Intervention:
+    """The :data:`INTERVENTIONS` entry ``label`` applied to ``pair``'s vehicles, with
+    the streams re-drawn from ``draw`` (none for ``none``)."""
     fields = dict(INTERVENTIONS[label])
-    return Intervention(vehicles=pair, **fields)
+    reseed = None if label == "none" else draw
+    return Intervention(vehicles=pair, reseed=reseed, **fields)
 
 
-def run_replay(task: ReplayTask) -> ReplayOutcome:
-    """Replay one case (in any worker); a failing replay is an outcome with its error."""
+def _pair_outcome(
+    pair: tuple[int, int], start: int, dt: float, result: SimulationResult
+) -> tuple[bool, float]:
+    """(the pair collided from step ``start`` on, its closest distance there)."""
+    a, b = pair
+    collided = any(e.pair == (a, b) and e.end >= start * dt for e in result.collision_events())
+    closest = float(result.distances[start:, result.pairs.index((a, b))].min())
+    return collided, closest
+
+
+def run_replay(task: ReplayTask) -> CaseReplays:
+    """Replay one case under every arm from one shared prefix (in any worker;
+    :func:`~rhc_toolbox.sim.replay.continue_branches`); a replay that fails is an
+    outcome with its error, the case's other replays carry on."""
     from rhc_toolbox.scenarios import scenario_from_dict
 
+    arms = task.arms()
     try:
         scenario = scenario_from_dict(task.scenario)
-        result = continue_run(
-            scenario,
-            task.seed,
-            task.start,
-            task.end,
-            intervention_for(task.label, task.pair),
+        measure = functools.partial(_pair_outcome, task.pair, task.start, scenario.controller.dt)
+        interventions = [intervention_for(label, task.pair, d) for label, d in arms]
+        values = continue_branches(
+            scenario, task.seed, task.start, task.end, interventions, measure,
             diagnostics=task.diagnostics,
-        )
-        dt = scenario.controller.dt
-        a, b = task.pair
-        collided = any(
-            e.pair == (a, b) and e.end >= task.start * dt for e in result.collision_events()
-        )
-        pair_index = result.pairs.index((a, b))
-        closest = float(result.distances[task.start :, pair_index].min())
-        return ReplayOutcome(task.key, task.label, collided, closest)
-    except Exception as error:  # recorded, the report carries on
-        return ReplayOutcome(
-            task.key, task.label, True, math.nan, f"{type(error).__name__}: {error}"
-        )
+        )  # fmt: skip
+    except Exception as error:  # the prefix failed: every replay carries the error
+        values = [BranchFailure(f"{type(error).__name__}: {error}")] * len(arms)
+    outcomes = []
+    for (label, d), value in zip(arms, values, strict=True):
+        if isinstance(value, BranchFailure):
+            outcomes.append(ReplayOutcome(task.key, label, d, True, math.nan, value.error))
+        else:
+            outcomes.append(ReplayOutcome(task.key, label, d, *value))
+    return CaseReplays(task.key, tuple(outcomes))
 
 
 def case_key(cell: str, case: PassAudit) -> str:
@@ -299,36 +340,43 @@ def case_key(cell: str, case: PassAudit) -> str:
 
 
 def replay_tasks(
-    cell: str, scenario: Any, cases: Iterable[PassAudit], diagnostics: bool
+    cell: str, scenario: Any, cases: Iterable[PassAudit], diagnostics: bool, draws: int = DRAWS
 ) -> list[ReplayTask]:
-    """Every case under every intervention."""
+    """Every case, each to be replayed under every arm."""
     dt, steps = scenario.controller.dt, scenario.steps
     data = scenario.to_dict()
     tasks = []
     for case in cases:
         start = max(0, math.floor((case.reference - REPLAY_BEFORE_S) / dt + 1e-9))
         end = min(steps, math.ceil((case.reference + REPLAY_AFTER_S) / dt - 1e-9))
-        for label in INTERVENTIONS:
-            tasks.append(
-                ReplayTask(
-                    case_key(cell, case), label, data, case.seed, start, end, case.pair, diagnostics
-                )
+        tasks.append(
+            ReplayTask(
+                case_key(cell, case), data, case.seed, start, end, case.pair, diagnostics, draws
             )
+        )
     return tasks
 
 
-def _cached(path: Path) -> ReplayOutcome | None:
+def _cached(path: Path, task: ReplayTask) -> CaseReplays | None:
+    """The case's replays as written, if complete for ``task``'s arms and error-free."""
     try:
         data = json.loads(path.read_text())
-        return ReplayOutcome(
-            data["key"],
-            data["label"],
-            bool(data["collided"]),
-            float(data["closest_m"]),
-            data.get("error"),
+        outcomes = tuple(
+            ReplayOutcome(
+                o["key"],
+                o["label"],
+                int(o["draw"]),
+                bool(o["collided"]),
+                float(o["closest_m"]),
+                o.get("error"),
+            )
+            for o in data["outcomes"]
         )
-    except (OSError, ValueError, KeyError):
+    except (OSError, ValueError, KeyError, TypeError):
         return None
+    if [(o.label, o.draw) for o in outcomes] != task.arms() or any(o.error for o in outcomes):
+        return None
+    return CaseReplays(task.key, outcomes)
 
 
 def _write(data: bytes, handle: BinaryIO) -> None:
@@ -336,31 +384,32 @@ def _write(data: bytes, handle: BinaryIO) -> None:
 
 
 def _file(root: Path, task: ReplayTask) -> Path:
-    return root / "replays" / f"{task.key}-{task.label.replace(' ', '_')}.json"
+    return root / "replays" / f"{task.key}.json"
 
 
 def replay_cases(
     root: Path, tasks: Sequence[ReplayTask], workers: int, progress: bool
-) -> dict[tuple[str, str], ReplayOutcome]:
-    """Every task's outcome: read from ``replays/`` where done, else replayed (in
-    ``workers`` processes) and written there atomically as it finishes."""
+) -> dict[tuple[str, str, int], ReplayOutcome]:
+    """Every replay's outcome by (case, label, draw): read from ``replays/`` where a
+    case is done, else replayed (one case per task, in ``workers`` processes) and its
+    file written atomically as it finishes."""
     (root / "replays").mkdir(parents=True, exist_ok=True)
-    done: dict[tuple[str, str], ReplayOutcome] = {}
+    done: dict[tuple[str, str, int], ReplayOutcome] = {}
     pending = []
     for task in tasks:
-        cached = _cached(_file(root, task))
-        if cached is not None and cached.error is None:
-            done[(task.key, task.label)] = cached
-        else:
+        cached = _cached(_file(root, task), task)
+        if cached is None:
             pending.append(task)
-    bar = Progress(len(pending), "replays", "replay", enabled=progress)
-    by_key = {(t.key, t.label): t for t in pending}
+        else:
+            done.update({(o.key, o.label, o.draw): o for o in cached.outcomes})
+    bar = Progress(len(pending), "replays", "case", enabled=progress)
+    by_key = {t.key: t for t in pending}
     try:
-        for outcome in pool_outcomes(pending, workers, run_replay):
-            task = by_key[(outcome.key, outcome.label)]
-            data = (json.dumps(outcome.__dict__, sort_keys=True) + "\n").encode()
-            atomic_write(_file(root, task), functools.partial(_write, data))
-            done[(outcome.key, outcome.label)] = outcome
+        for case in pool_outcomes(pending, workers, run_replay):
+            record = {"key": case.key, "outcomes": [o.__dict__ for o in case.outcomes]}
+            data = (json.dumps(record, sort_keys=True) + "\n").encode()
+            atomic_write(_file(root, by_key[case.key]), functools.partial(_write, data))
+            done.update({(o.key, o.label, o.draw): o for o in case.outcomes})
             bar.update()
     finally:
         bar.close()
@@ -369,36 +418,66 @@ def replay_cases(
 
 @dataclass(frozen=True)
 class InterventionResult:
-    """One intervention over every case: the cases it avoided, and its contrast with the
-    placebo (McNemar over the same cases; Holm-adjusted)."""
+    """One intervention over every case.
+
+    Attributes
+    ----------
+    label
+        The :data:`INTERVENTIONS` label.
+    avoided
+        Replays in which the pair did not collide, of all of this label's replays.
+    per_case
+        Each case's share of its draws avoided, in the cases' order.
+    interval
+        The bootstrap 95 % interval of the mean of ``per_case`` over the cases (the
+        mean is ``avoided``'s share: every case has the same draws).
+    against_placebo
+        Its per-case shares against the placebo's on the same cases (Wilcoxon's
+        signed-rank test, Holm over the interventions); None for ``none``, the placebo
+        and with fewer than two cases.
+    errors
+        Replays that failed (counted as collided).
+    """
 
     label: str
     avoided: Rate
-    against_placebo: PairedRateContrast | None
+    per_case: tuple[float, ...]
+    interval: tuple[float, float]
+    against_placebo: PairedContrast | None
     errors: int
 
 
 def judge_interventions(
-    keys: Sequence[str], outcomes: Mapping[tuple[str, str], ReplayOutcome]
+    keys: Sequence[str], outcomes: Mapping[tuple[str, str, int], ReplayOutcome]
 ) -> list[InterventionResult]:
-    """Each intervention's share of avoided cases, and whether it avoids more (or fewer)
-    than the placebo on the same cases."""
-    avoided = {
-        label: [not outcomes[(key, label)].collided for key in keys] for label in INTERVENTIONS
+    """Each intervention's share of avoided replays per case, and whether it avoids
+    more (or fewer) than the placebo on the same cases."""
+    draws: dict[str, dict[str, list[ReplayOutcome]]] = {
+        label: {key: [] for key in keys} for label in INTERVENTIONS
     }
-    errors = {
-        label: sum(outcomes[(key, label)].error is not None for key in keys)
+    for (key, label, _), outcome in outcomes.items():
+        if key in draws[label]:
+            draws[label][key].append(outcome)
+    shares = {
+        label: [sum(not o.collided for o in draws[label][k]) / len(draws[label][k]) for k in keys]
         for label in INTERVENTIONS
     }
     compared = [label for label in INTERVENTIONS if label not in ("none", PLACEBO)]
-    raw = {label: compare_paired_rates(avoided[label], avoided[PLACEBO]) for label in compared}
-    adjusted = dict(zip(compared, holm([raw[c].p_value for c in compared]), strict=True))
+    raw = (
+        {label: compare_paired(shares[label], shares[PLACEBO]) for label in compared}
+        if len(keys) >= 2
+        else {}
+    )
+    adjusted = dict(zip(raw, holm([c.p_value for c in raw.values()]), strict=True))
     out = []
     for label in INTERVENTIONS:
+        replays = [o for k in keys for o in draws[label][k]]
+        rate = Rate(sum(not o.collided for o in replays), len(replays))
+        per_case = shares[label]
+        interval = mean_interval(per_case) if len(per_case) >= 2 else (per_case[0],) * 2
         contrast = raw[label].adjusted(adjusted[label]) if label in raw else None
-        out.append(
-            InterventionResult(label, Rate(sum(avoided[label]), len(keys)), contrast, errors[label])
-        )
+        errors = sum(o.error is not None for o in replays)
+        out.append(InterventionResult(label, rate, tuple(per_case), interval, contrast, errors))
     return out
 
 
@@ -467,13 +546,13 @@ def passes_report(result: StudyResult, workers: int = 1, progress: bool = False)
         if cases:
             tasks = replay_tasks(cell.key, cell.scenario, cases, result.spec.diagnostics)
             outcomes = replay_cases(result.root, tasks, workers, progress)
-            keys = list(dict.fromkeys(t.key for t in tasks))
+            keys = [t.key for t in tasks]
             judged = judge_interventions(keys, outcomes)
             figure = "passes.png" if len(result.cells) == 1 else f"passes-{cell.key[:8]}.png"
             save_png(
                 plot_passes(
                     {c.exposure: (_share(c.contrast.a), _share(c.contrast.b)) for c in contrasts},
-                    {j.label: _share(j.avoided) for j in judged},
+                    {j.label: (j.avoided.k, j.avoided.n, *j.interval) for j in judged},
                 ),
                 result.root / figure,
             )
@@ -482,10 +561,16 @@ def passes_report(result: StudyResult, workers: int = 1, progress: bool = False)
                 "",
                 f"Each of the {len(keys)} cases replayed from {REPLAY_BEFORE_S:g} s before "
                 f"its collision to {REPLAY_AFTER_S:g} s after it, the change applied to the "
-                "pair's two vehicles; *avoided*: the pair did not collide in that span.",
+                "pair's two vehicles; *avoided*: the pair did not collide in that span. "
+                f"Unchanged once; every other row {DRAWS} times per case, each draw with "
+                "the pair's random streams re-drawn from another number, so a case's share "
+                "of its draws avoided estimates the change's chance of avoiding that "
+                "collision from the recorded state. The placebo re-draws the streams and "
+                "changes nothing else.",
                 "",
-                "| intervention | cases avoided (95 % CI) | against the placebo (McNemar, Holm) |",
-                "|---|---|---|",
+                "| intervention | replays avoided | mean share per case (95 % CI) | against "
+                "the placebo, per case (Wilcoxon, Holm) |",
+                "|---|---|---|---|",
                 *(_intervention_row(j) for j in judged),
                 "",
                 *intervention_findings(judged),
@@ -501,10 +586,34 @@ def _share(rate: Rate) -> Share:
     return rate.k, rate.n, low, high
 
 
+def _percent(x: float) -> str:
+    return f"{100 * x:.0f} %"
+
+
+def _against(contrast: PairedContrast) -> str:
+    low, high = contrast.interval
+    what = (
+        f"mean difference {100 * contrast.mean_difference:+.0f} points, 95 % CI "
+        f"{100 * low:+.0f} to {100 * high:+.0f}; Wilcoxon p = {_p(contrast.p_value)}; "
+        f"{contrast.n} cases"
+    )
+    return f"differs ({what})" if contrast.differs else f"no difference detected ({what})"
+
+
 def _intervention_row(judged: InterventionResult) -> str:
-    versus = "—" if judged.against_placebo is None else judged.against_placebo.describe("case")
+    if judged.against_placebo is not None:
+        versus = _against(judged.against_placebo)
+    elif judged.label in ("none", PLACEBO):
+        versus = "—"
+    else:
+        versus = "too few cases to test"
     failed = f" ({judged.errors} replays failed)" if judged.errors else ""
-    return f"| {judged.label} | {judged.avoided.describe()}{failed} | {versus} |"
+    low, high = judged.interval
+    mean = judged.avoided.k / judged.avoided.n if judged.avoided.n else math.nan
+    return (
+        f"| {judged.label} | {judged.avoided.k}/{judged.avoided.n}{failed} | "
+        f"{_percent(mean)} (95 % CI {_percent(low)}–{_percent(high)}) | {versus} |"
+    )
 
 
 def exposure_findings(contrasts: Sequence[ExposureContrast]) -> list[str]:
@@ -530,7 +639,8 @@ def exposure_findings(contrasts: Sequence[ExposureContrast]) -> list[str]:
 
 
 def intervention_findings(judged: Sequence[InterventionResult]) -> list[str]:
-    """The unchanged replay's check, and which intervention avoids the largest share."""
+    """The unchanged replay's check, the placebo's share, which changes differ from it,
+    and which avoids the largest share."""
     by = {j.label: j for j in judged}
     none = by["none"]
     out = [
@@ -543,27 +653,44 @@ def intervention_findings(judged: Sequence[InterventionResult]) -> list[str]:
             "machine's recording?); the table below does not hold.**"
         )
     ]
+    placebo = by[PLACEBO]
+    p_low, p_high = placebo.interval
+    out.append(
+        f"- Re-drawn random numbers alone, with nothing else changed, avoid "
+        f"{_percent(placebo.avoided.k / placebo.avoided.n)} of a case's replays on average "
+        f"(95 % CI {_percent(p_low)}–{_percent(p_high)}): the chance a change must beat to "
+        "show it acts on the cause and not only perturbs a chaotic closed loop."
+    )
     tested = [j for j in judged if j.against_placebo is not None]
+    if not tested:
+        out.append("- Too few cases to test a change against the placebo.")
+        return out
+    differ = [j for j in tested if j.against_placebo is not None and j.against_placebo.differs]
+    for j in differ:
+        assert j.against_placebo is not None
+        side = "more" if j.against_placebo.direction > 0 else "fewer"
+        out.append(
+            f"- **{j.label}** avoids {side} collisions than the placebo: "
+            f"{_against(j.against_placebo)}, Holm-adjusted."
+        )
+    if not differ:
+        out.append(
+            f"- No change avoids detectably more or fewer collisions than the placebo "
+            f"({len(tested)} changes, Holm-adjusted; each row gives its interval)."
+        )
     best = max(tested, key=lambda j: (j.avoided.k, j.label))
-    low, high = best.avoided.interval()
     assert best.against_placebo is not None
+    low, high = best.interval
     verdict = (
         "more than re-drawn random numbers alone do"
         if best.against_placebo.differs and best.against_placebo.direction > 0
         else "not detectably more than re-drawn random numbers alone do"
     )
-    placebo = by[PLACEBO].avoided
-    p_low, p_high = placebo.interval()
     out.append(
-        f"- Re-drawn random numbers alone, with nothing else changed, avoid {placebo.k} of "
-        f"{placebo.n} collisions (95 % CI {100 * p_low:.0f}–{100 * p_high:.0f} %): the "
-        "share a change must beat to show it acts on the cause and not only perturbs a "
-        "chaotic closed loop."
-    )
-    out.append(
-        f"- **{best.label}** avoids the largest share: {best.avoided.k} of {best.avoided.n} "
-        f"(95 % CI {100 * low:.0f}–{100 * high:.0f} %), {verdict} ({placebo.k} of "
-        f"{placebo.n}; McNemar, Holm-adjusted p = {_p(best.against_placebo.p_value)})."
+        f"- **{best.label}** avoids the largest share: "
+        f"{_percent(best.avoided.k / best.avoided.n)} of a case's replays on average "
+        f"(95 % CI {_percent(low)}–{_percent(high)}), {verdict} (Wilcoxon, Holm-adjusted "
+        f"p = {_p(best.against_placebo.p_value)})."
     )
     return out
 
@@ -589,10 +716,12 @@ def write_passes_report(result: StudyResult, workers: int = 1, progress: bool = 
 
 
 __all__ = [
+    "DRAWS",
     "EXPOSURES",
     "INTERVENTIONS",
     "LOOKBACKS_S",
     "PLACEBO",
+    "CaseReplays",
     "PassAudit",
     "case_control",
     "find_passes",

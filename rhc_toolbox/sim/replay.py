@@ -28,14 +28,19 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import functools
 import math
+import os
+import pickle
+import signal
 import time as wall_clock
 import types
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -43,11 +48,13 @@ from rhc_toolbox import solvers as solver_registry
 from rhc_toolbox.config.convert import seed_value
 from rhc_toolbox.config.scenario import Scenario, SolverConfig
 from rhc_toolbox.errors import ScenarioError
-from rhc_toolbox.progress import track
+from rhc_toolbox.progress import Progress
 from rhc_toolbox.scenarios import scenario_from_dict
 from rhc_toolbox.sim.loop import ClosedLoop, Recorder
 from rhc_toolbox.sim.quantities import quantities
 from rhc_toolbox.sim.result import SimulationResult
+
+T = TypeVar("T")
 
 MEASURED = frozenset({"solve_times"})
 """Quantities that are measured, not computed: never compared between a replay and its
@@ -253,17 +260,147 @@ def continue_run(
     loop = ClosedLoop(scenario, diagnostics=diagnostics)
     loop.reset(seed)
     recorder = Recorder(loop, steps=end)
-    vehicles = range(loop.n_vehicles) if intervention.vehicles is None else intervention.vehicles
     label = f"replay {scenario.name} [{loop.solver_name}]"
-    for k in track(range(end), end, label, "step", enabled=progress):
-        if k == start:
-            if solver is not None:
-                loop.fleet.change_backend(solver, vehicles)
-            if intervention.reseed is not None:
-                loop.fleet.redraw_streams(vehicles, intervention.reseed)
+    with Progress(end, label, "step", enabled=progress) as bar:
+        for _ in range(start):
+            recorder.record(loop.step())
+            bar.update()
+        return _finish(loop, recorder, start, end, intervention, solver, clock, bar.update)
+
+
+def _loop_at(
+    scenario: Scenario, seed: int, start: int, end: int, diagnostics: bool
+) -> tuple[ClosedLoop, Recorder]:
+    """The closed loop of ``scenario`` with ``seed`` after its first ``start`` steps,
+    recording (for ``end`` steps in all)."""
+    loop = ClosedLoop(scenario, diagnostics=diagnostics)
+    loop.reset(seed)
+    recorder = Recorder(loop, steps=end)
+    for _ in range(start):
         recorder.record(loop.step())
+    return loop, recorder
+
+
+def _finish(
+    loop: ClosedLoop,
+    recorder: Recorder,
+    start: int,
+    end: int,
+    intervention: Intervention,
+    solver: SolverConfig | None,
+    clock: float,
+    on_step: Callable[[], object] | None = None,
+) -> SimulationResult:
+    """Apply ``intervention`` (its ``[solver]`` table ``solver``) and run steps
+    ``start``..``end`` − 1 (calling ``on_step`` after each)."""
+    vehicles = range(loop.n_vehicles) if intervention.vehicles is None else intervention.vehicles
+    if solver is not None:
+        loop.fleet.change_backend(solver, vehicles)
+    if intervention.reseed is not None:
+        loop.fleet.redraw_streams(vehicles, intervention.reseed)
+    for _ in range(start, end):
+        recorder.record(loop.step())
+        if on_step is not None:
+            on_step()
     elapsed = wall_clock.perf_counter() - clock
     return dataclasses.replace(recorder.result(elapsed), loop_time_s=elapsed)
+
+
+@dataclass(frozen=True)
+class BranchFailure:
+    """A branch of :func:`continue_branches` that raised or died: its error, one line."""
+
+    error: str
+
+
+def _in_child(work: Callable[[], T]) -> T | BranchFailure:
+    """``work()`` in a forked copy of this process (its state is the parent's at the
+    fork and is thrown away after): the value, pickled back, or what went wrong."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into the caller's code
+        os.close(read)
+        try:
+            payload = pickle.dumps((True, work()))
+        except BaseException as error:  # reported to the parent
+            payload = pickle.dumps((False, f"{type(error).__name__}: {error}"))
+        try:
+            with os.fdopen(write, "wb") as pipe:
+                pipe.write(payload)
+        finally:
+            os._exit(0)
+    os.close(write)
+    reaped = False
+    try:
+        with os.fdopen(read, "rb") as pipe:
+            data = pipe.read()
+        _, status = os.waitpid(pid, 0)
+        reaped = True
+    finally:
+        if not reaped:  # interrupted: do not leave the child running
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+    if not data:
+        return BranchFailure(f"the branch died (wait status {status})")
+    ok, value = pickle.loads(data)
+    return value if ok else BranchFailure(str(value))
+
+
+def continue_branches(
+    scenario: Scenario,
+    seed: int,
+    start: int,
+    end: int,
+    interventions: Sequence[Intervention],
+    measure: Callable[[SimulationResult], T],
+    *,
+    diagnostics: bool = False,
+) -> list[T | BranchFailure]:
+    """:func:`continue_run` under each of ``interventions`` from one shared prefix:
+    ``measure`` of each replayed run, in order.
+
+    The first ``start`` steps are run once; each branch then continues a forked copy
+    of the process holding the loop at ``start`` (``os.fork``: every part's hidden
+    state is copied as it is, so a branch equals its own :func:`continue_run` bit for
+    bit — tested), and only ``measure``'s value (plain data) comes back. Branches run
+    one after another, so this uses one core. A branch that raises or dies is a
+    :class:`BranchFailure`, the others carry on. Where the platform cannot fork, each
+    branch re-runs the prefix (the same values, slower). Validate the interventions
+    first (:func:`changed_solver`): each one's table is built before any step.
+    """
+    tables = [
+        changed_solver(scenario, i) if i.solver is not None or i.changes else None
+        for i in interventions
+    ]
+    if not hasattr(os, "fork"):  # pragma: no cover - POSIX here
+        return [
+            measure(continue_run(scenario, seed, start, end, i, diagnostics=diagnostics))
+            for i in interventions
+        ]
+    clock = wall_clock.perf_counter()
+    loop, recorder = _loop_at(scenario, seed, start, end, diagnostics)
+    return [
+        _in_child(
+            functools.partial(
+                _measured, measure, loop, recorder, start, end, intervention, table, clock
+            )
+        )
+        for intervention, table in zip(interventions, tables, strict=True)
+    ]
+
+
+def _measured(
+    measure: Callable[[SimulationResult], T],
+    loop: ClosedLoop,
+    recorder: Recorder,
+    start: int,
+    end: int,
+    intervention: Intervention,
+    solver: SolverConfig | None,
+    clock: float,
+) -> T:
+    return measure(_finish(loop, recorder, start, end, intervention, solver, clock))
 
 
 def replay(
@@ -318,10 +455,12 @@ def replay(
 
 __all__ = [
     "MEASURED",
+    "BranchFailure",
     "Intervention",
     "Replay",
     "changed_solver",
     "check_replay",
+    "continue_branches",
     "continue_run",
     "replay",
 ]
