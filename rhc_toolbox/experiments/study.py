@@ -52,8 +52,10 @@ import numpy.typing as npt
 
 from rhc_toolbox.config.parse import record_bytes
 from rhc_toolbox.errors import ScenarioError, StudyInterrupted, Terminated
+from rhc_toolbox.experiments.contrasts import contrast_lines
 from rhc_toolbox.experiments.fairness import write_fairness_report
 from rhc_toolbox.experiments.heading_repair import write_heading_repair_report
+from rhc_toolbox.experiments.hull_speed import write_hull_speed_report
 from rhc_toolbox.experiments.mechanism import write_mechanism_report
 from rhc_toolbox.experiments.paper_report import write_paper_report
 from rhc_toolbox.experiments.passes import write_passes_report
@@ -75,9 +77,9 @@ from rhc_toolbox.experiments.runs import (
     plan,
     run_seed,
 )
-from rhc_toolbox.experiments.study_report import write_study_outputs
+from rhc_toolbox.experiments.study_report import QUICK, write_study_outputs
 from rhc_toolbox.experiments.studyfile import Cell, StudySpec, read_study, runs_value
-from rhc_toolbox.files import check_writable, output_lock
+from rhc_toolbox.files import atomic_write, check_writable, output_lock
 from rhc_toolbox.progress import Progress
 from rhc_toolbox.scenarios import scenario_from_dict
 
@@ -545,9 +547,23 @@ REPORT_WRITERS: Mapping[str, ReportWriter] = types.MappingProxyType(
         "fairness": write_fairness_report,
         "readings": write_readings_report,
         "heading-repair": write_heading_repair_report,
+        "hull-speed": write_hull_speed_report,
     }
 )
 """The reports that write ``report.md`` beside a study's tables, by ``report`` kind."""
+
+
+def write_contrasts(
+    result: StudyResult, study: StudySpec, cells: Sequence[CellRuns], folder: Path
+) -> None:
+    """``contrasts.md``: every cell against its group's first on the paired seeds
+    (:func:`~rhc_toolbox.experiments.contrasts.contrast_lines`), if any can be tested."""
+    lines = contrast_lines(cells, [axis.paths for axis in study.axes])
+    if not lines:
+        return
+    title = f"# {study.name}{QUICK if result.quick else ''}: every cell against the first"
+    text = "\n".join([title, "", *lines]) + "\n"
+    atomic_write(folder / "contrasts.md", lambda f: f.write(text.encode()))
 
 
 def write_report(
@@ -570,7 +586,9 @@ def write_report(
         REPORT_WRITERS[result.spec.report](result, studies[0], outputs)
         return
     if result.spec.report != "paper":
-        write_study_outputs(result, studies[0], root)
+        outputs = write_study_outputs(result, studies[0], root)
+        if studies[0].paired and result.spec.report in ("table", "cells"):
+            write_contrasts(result, studies[0], outputs["cells"], root)
         return
     outputs = {s.name: write_study_outputs(result, s, root / s.name) for s in studies}
     write_paper_report(result, outputs)

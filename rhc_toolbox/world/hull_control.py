@@ -47,10 +47,13 @@ fastest closed-loop time constant (≈ 0.2 s) is 4 sub-steps.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
+import numpy as np
+import numpy.typing as npt
 
 from rhc_toolbox.world import hull, model
 from rhc_toolbox.world.hull import HullParameters
@@ -162,3 +165,77 @@ def hull_step_function(
         x = model.rk4(rate, x, t + i * h, h)
     step = ca.Function("hull_plant_step", [state, command, theta, t], [x])
     return step.map(n_vehicles)
+
+
+@dataclass(frozen=True)
+class SteadyTurn:
+    """Where the hull settles under a held command (still water).
+
+    Attributes
+    ----------
+    u_command, omega_command
+        The held command [u_c, ω_c] (m/s, rad/s).
+    u, v, r
+        The settled surge and sway speeds through the water (m/s) and yaw rate (rad/s).
+    settled
+        The largest change of u, v, r over the last second (their units): how far from
+        steady the hull still was.
+    """
+
+    u_command: float
+    omega_command: float
+    u: float
+    v: float
+    r: float
+    settled: float
+
+
+def _still_water(xy: Expr, time: Expr, theta: Expr) -> Expr:
+    return ca.vertcat(0 * xy[0], 0 * xy[1])
+
+
+def steady_turn(
+    u_command: float,
+    omega_command: float,
+    p: HullParameters = hull.OTTER,
+    surge_bandwidth: float = 2.0,
+    yaw_bandwidth: float = 4.0,
+    seconds: float = 60.0,
+    dt: float = 0.2,
+) -> SteadyTurn:
+    """The hull under the low-level controller with [u_c, ω_c] held for ``seconds`` from
+    rest in still water (the dynamic plant's own step, :func:`hull_step_function`):
+    the yaw rate it can turn at that commanded speed, which the surge-first allocation
+    limits (module docstring). The defaults are ``[plant]``'s bandwidths."""
+    step = hull_step_function(dt, 1, _still_water, 0, surge_bandwidth, yaw_bandwidth, p)
+    steps = max(1, round(seconds / dt))
+    last = max(1, round(1.0 / dt))
+    x = np.zeros(6)
+    command = np.array([u_command, omega_command])
+    theta = np.zeros((0, 1))
+    tail = []
+    for k in range(steps):
+        x = np.asarray(step(x, command, theta, k * dt)).ravel()
+        if k >= steps - last - 1:
+            tail.append(x[3:6].copy())
+    spread = np.ptp(np.array(tail), axis=0)
+    return SteadyTurn(
+        float(u_command), float(omega_command), float(x[3]), float(x[4]), float(x[5]),
+        float(spread.max()),
+    )  # fmt: skip
+
+
+def turn_rate_envelope(
+    speeds: Sequence[float] | npt.NDArray[np.float64],
+    omega_command: float = math.pi / 2,
+    p: HullParameters = hull.OTTER,
+    surge_bandwidth: float = 2.0,
+    yaw_bandwidth: float = 4.0,
+) -> list[SteadyTurn]:
+    """:func:`steady_turn` at each commanded speed with ``omega_command`` (default the
+    paper's ω_max): the speed–turn-rate envelope of the hull under the surge-first
+    allocation. Near u_c = 0 the yaw rate approaches
+    :func:`~rhc_toolbox.world.hull.spin_rate_limit`; at u_c ≥
+    :func:`~rhc_toolbox.world.hull.max_speed` both propellers run at full thrust and no
+    yaw moment is left."""
+    return [steady_turn(float(u), omega_command, p, surge_bandwidth, yaw_bandwidth) for u in speeds]

@@ -1,0 +1,75 @@
+"""``contrasts.md`` of a paired study: every cell against the first, by McNemar's and
+Wilcoxon's tests, Holm over the cells — on hand-made runs whose p-values are known."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from rhc_toolbox.experiments.contrasts import against_first, cell_label, contrast_lines, groups
+from rhc_toolbox.experiments.runs import CellRuns
+from rhc_toolbox.experiments.study_report import axes_of
+from rhc_toolbox.experiments.studyfile import read_study
+from tests.helpers import run_cli
+
+SEEDS = list(range(10))
+
+
+def runs(cell: Any, colliding: list[int], steady: list[float]) -> CellRuns:
+    summaries = tuple(
+        {"seed": k, "collision_events": [{}] if k in colliding else [], "steady_error": v}
+        for k, v in zip(SEEDS, steady, strict=True)
+    )
+    return CellRuns(cell, len(SEEDS), summaries, tuple(SEEDS), ())
+
+
+def test_each_cell_is_judged_against_the_first_with_holm_over_the_cells() -> None:
+    """Cell 2 collides on 8 seeds where the first does not: McNemar's exact p = 2·0.5⁸
+    = 0.0078, × 2 by Holm = 0.016; its steady error is below the first's on all ten
+    seeds: Wilcoxon's exact p = 2/2¹⁰ = 0.00195, × 2 = 0.0039. Cell 3 equals the first."""
+    spec = read_study("safe-ablation")
+    first, second, third = spec.cells(quick=True)[:3]
+    base = [0.5 + 0.01 * k for k in SEEDS]
+    cells = [
+        runs(first, [], base),
+        runs(second, list(range(8)), [v - 0.1 - 0.001 * k for k, v in enumerate(base)]),
+        runs(third, [], base),
+    ]
+    lines = against_first(cells, axes_of(spec))
+    assert lines[0].startswith("Each cell against **solver.clearance_weight = 1.0")
+    assert "Holm over the 2 cells" in lines[0]
+    two, three = lines[2], lines[3]
+    assert two.startswith("- **solver.clearance_first = False**: runs colliding differs")
+    assert "McNemar's exact p = 0.016" in two and "Wilcoxon p = 0.0039" in two
+    assert "no difference detected" in three and "Wilcoxon p = 1" in three
+    assert cell_label(cells[2], axes_of(spec), cells[0]) == "solver.clearance_weight = 0.0"
+
+
+def test_fewer_than_two_shared_seeds_or_cells_give_no_contrasts() -> None:
+    spec = read_study("safe-ablation")
+    first = spec.cells(quick=True)[0]
+    one = CellRuns(first, 1, ({"seed": 0, "collision_events": [], "steady_error": 0.1},), (0,), ())
+    assert against_first([one, one], axes_of(spec)) == []
+    assert against_first([runs(first, [], [0.1] * 10)], axes_of(spec)) == []
+
+
+def test_a_paired_table_study_writes_its_contrasts(tmp_path: Path) -> None:
+    out = tmp_path / "ablation"
+    done = run_cli("study", "safe-ablation", "--quick", "--runs", "2", "--quiet", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    text = (out / "contrasts.md").read_text()
+    assert text.startswith("# safe-ablation (quick): every cell against the first")
+    assert text.count("\n- **") == 7  # the seven other cells
+
+
+def test_with_two_axes_each_group_of_the_first_axis_has_its_own_reference() -> None:
+    """The links study (backend × link setting): each backend's settings against its
+    own perfect links, Holm within the backend."""
+    spec = read_study("links")
+    cells = [runs(c, [], [0.1 + 0.01 * k for k in SEEDS]) for c in spec.cells(quick=True)]
+    found = groups(cells, [a.paths for a in spec.axes])
+    names = [{g.cell.scenario.solver.name for g in group} for group in found]
+    assert all(len(n) == 1 for n in names) and len(found) == len(spec.axes[0].values)
+    lines = contrast_lines(cells, [a.paths for a in spec.axes])
+    heads = [line for line in lines if line.startswith("Each cell against")]
+    assert len(heads) == len(found)
