@@ -142,3 +142,36 @@ def test_the_heading_repair_report_judges_repair_off_against_on_per_plant() -> N
     claims = text[text.index("## Repair off against on") :]
     assert claims.count("McNemar's exact p = ") == 2 and claims.count("Wilcoxon p = ") == 2
     assert "the steady error is lower* — **" in claims
+
+
+def test_the_mechanism_power_report_names_its_tests_at_100_runs() -> None:
+    """docs/mechanism-power/report.md, as ``rhc-toolbox study mechanism-power`` writes
+    it: 100 paired runs per cell, and every contrast names its test and p-value."""
+    text = (ROOT / "docs" / "mechanism-power" / "report.md").read_text(encoding="utf-8")
+    assert "500 runs in 5 cells, paired seeds" in text
+    summary = text[: text.index("## Findings checked")]
+    assert "refuted" not in summary
+    sentences = re.findall(r"(?:differs|no difference detected)[^;)]*\([^)]*\)", text)
+    assert len(sentences) >= 4
+    for sentence in sentences:
+        assert "p = " in sentence, sentence
+
+
+def test_the_hull_speed_report_judges_each_contrast_per_backend() -> None:
+    text = (ROOT / "docs" / "hull-speed" / "report.md").read_text(encoding="utf-8")
+    assert "![the speed–turn-rate envelope](hull_envelope.png)" in text
+    assert (ROOT / "docs" / "hull-speed" / "hull_envelope.png").stat().st_size > 0
+    claims = text[text.index("## Findings") :]
+    lines = [line for line in claims.splitlines() if line.startswith("- *")]
+    assert len(lines) == 6  # three contrasts, each on collisions and on steady error
+    for line in lines:
+        assert any(v in line for v in VERDICTS), line
+        assert "McNemar's exact p = " in line or "Wilcoxon p = " in line, line
+
+
+def test_the_safe_ablation_contrasts_name_their_tests() -> None:
+    text = (ROOT / "docs" / "safe-ablation" / "contrasts.md").read_text(encoding="utf-8")
+    cells = [line for line in text.splitlines() if line.startswith("- **")]
+    assert len(cells) == 7
+    for line in cells:
+        assert "McNemar's exact p = " in line and "Wilcoxon p = " in line, line

@@ -5,6 +5,7 @@ the report's tables print, so the figure shows exactly what they say."""
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping
 
 import numpy as np
@@ -58,7 +59,7 @@ def plot_passes(
     if placebo is not None:
         right.axhspan(100 * placebo[2], 100 * placebo[3], color="0.9", label="placebo's 95 % CI")
     _bars(right, xi, [interventions[n] for n in labels], 0.6, color=distinct_colors(len(labels)))
-    right.set_xticks(xi, [n.replace(" ", "\n", 1) for n in labels], fontsize=8)
+    right.set_xticks(xi, [textwrap.fill(n, 11) for n in labels], fontsize=7)
     right.set_ylabel("replays avoided, % (mean per case, 95 % CI)")
     right.set_ylim(0, 105)
     right.set_title("One change from 10 s before each collision")
