@@ -109,3 +109,4 @@ def test_slowing_that_lowers_every_seeds_error_under_the_hull_is_reproduced() ->
     assert slower.count(p) == n_backends
     assert "at u_max = 2: the steady error is higher* — **reproduced**" in faster_hull
     assert "**reproduced**" not in slower_hull and "Wilcoxon p = 1" in slower_hull
+    assert "at u_max = 2: more runs collide* — **not shown**" in lines[2]

@@ -75,11 +75,15 @@ def paired_colliding(a: CellRuns, b: CellRuns) -> PairedRateContrast | None:
 
 
 def paired_claims(
-    title: str, pairs: Sequence[tuple[str, CellRuns, CellRuns]], expected: int
+    title: str,
+    pairs: Sequence[tuple[str, CellRuns, CellRuns]],
+    expected: int,
+    collide: int = -1,
 ) -> list[str]:
-    """Two claims over ``pairs`` (label, a, b): "a collides in fewer runs" and "a's steady
-    error is lower" (``expected`` = −1) or higher (+1); each Holm-adjusted over the
-    pairs, worded by :func:`~rhc_toolbox.experiments.stats.verdict`."""
+    """Two claims over ``pairs`` (label, a, b): "a collides in fewer runs" (``collide`` =
+    −1) or more (+1), and "a's steady error is lower" (``expected`` = −1) or higher (+1);
+    each Holm-adjusted over the pairs, worded by
+    :func:`~rhc_toolbox.experiments.stats.verdict`."""
     lines = []
     rates = [paired_colliding(a, b) for _, a, b in pairs]
     if pairs and all(r is not None for r in rates):
@@ -87,8 +91,10 @@ def paired_claims(
         details = "; ".join(
             f"{label}: {c.describe()}" for (label, _, _), c in zip(pairs, judged, strict=True)
         )
+        fewer = "fewer" if collide < 0 else "more"
         lines.append(
-            f"- *{title}: fewer runs collide* — {verdict(judged, expected=-1)}: {details}."
+            f"- *{title}: {fewer} runs collide* — {verdict(judged, expected=collide)}: "
+            f"{details}."
         )
     steady = [steady_contrast(a, b) for _, a, b in pairs]
     if pairs and all(c is not None for c in steady):

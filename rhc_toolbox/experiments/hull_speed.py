@@ -9,8 +9,8 @@ draws it. The study then runs backends of each family on both plants at the pape
 u_max = 2 m/s and at 1 m/s, on paired seeds, and judges per backend, by Wilcoxon's
 signed-rank and McNemar's exact tests with Holm over the backends
 (:func:`~rhc_toolbox.experiments.fairness.paired_claims`): "under the hull, u_max = 1
-lowers the steady error" and "the hull raises the steady error against Eq. 1" at each
-u_max. Nothing in the report is a number typed in: every claim is a rule over the
+lowers the steady error and the runs colliding" and "the hull raises them against Eq. 1"
+at each u_max. Nothing in the report is a number typed in: every claim is a rule over the
 study's runs.
 """
 
@@ -110,6 +110,7 @@ def findings(cells: Mapping[CellKey, CellRuns], fast: float, slow: float) -> lis
             f"the hull against Eq. 1 at u_max = {bound:g}",
             pairs(("dynamic", bound), ("kinematic", bound)),
             expected=1,
+            collide=1,
         )
     return lines
 
@@ -137,7 +138,7 @@ def write_hull_speed_report(
             plot_turn_envelope(
                 turns,
                 {"hull-matched": 0.3},
-                {f"u_max {i + 1}": u for i, u in enumerate(bounds)},
+                {f"a cell's u_max = {u:g} m/s": u for u in bounds},
             ),
             result.root / "hull_envelope.png",
         )

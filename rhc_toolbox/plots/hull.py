@@ -18,8 +18,8 @@ def plot_turn_envelope(
 ) -> Figure:
     """The settled yaw rate r (rad/s) against the commanded speed u_c (m/s) of ``turns``
     (one :class:`SteadyTurn` each, the same ω_c), with the planning bounds ``bounds``
-    (label → ω_max, horizontal lines) and the speed limits ``speeds`` (label → u_max,
-    vertical lines)."""
+    (label → ω_max, horizontal lines) and the speed limits ``speeds`` (legend label →
+    u_max, vertical lines)."""
     fig = new_figure(7.0, 4.2)
     ax = fig.subplots()
     u = np.array([t.u_command for t in turns])
@@ -30,7 +30,7 @@ def plot_turn_envelope(
     for (label, value), color in zip(bounds.items(), colors, strict=False):
         ax.axhline(value, color=color, linestyle="--", label=f"{label}: ω_max = {value:.3g}")
     for (label, value), color in zip(speeds.items(), colors[len(bounds) :], strict=False):
-        ax.axvline(value, color=color, linestyle=":", label=f"{label}: u_max = {value:g}")
+        ax.axvline(value, color=color, linestyle=":", label=label)
     ax.set_xlabel("commanded surge speed u_c (m/s)")
     ax.set_ylabel("yaw rate (rad/s)")
     top = max([*r, *(v for v in bounds.values() if v < 1.0), 0.1])
