@@ -93,8 +93,7 @@ def paired_claims(
         )
         fewer = "fewer" if collide < 0 else "more"
         lines.append(
-            f"- *{title}: {fewer} runs collide* — {verdict(judged, expected=collide)}: "
-            f"{details}."
+            f"- *{title}: {fewer} runs collide* — {verdict(judged, expected=collide)}: {details}."
         )
     steady = [steady_contrast(a, b) for _, a, b in pairs]
     if pairs and all(c is not None for c in steady):
