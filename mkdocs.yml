@@ -120,5 +120,7 @@ nav:
       - fairness/report.md
       - readings/report.md
       - heading-repair/report.md
+      - mechanism-power/report.md
+      - hull-speed/report.md
   - Design notes: design.md
   - Changelog: changelog.md

@@ -18,26 +18,12 @@ from hypothesis import strategies as st
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config.options import SMCPSOOptions
-from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
+from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.solvers.base import FleetJob, SolveStatus, solve_fleet
 from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
+from tests.test_repair import SETTINGS
 
-SETTINGS = ProblemSettings(
-    horizon=10,
-    dt=0.2,
-    gamma=2.0,
-    Q=(0.2, 0.2, 0.02),
-    R=(0.04, 0.04),
-    collision_penalty=50.0,
-    d_safe=1.4,
-    u_min=0.0,
-    u_max=2.0,
-    omega_max=np.pi / 2,
-    K_x=0.2,
-    K_psi=0.2,
-    n_others=2,
-)
 CURRENT = np.array([0.1, 0.05])
 MARGIN = 1e-6
 

@@ -155,6 +155,10 @@ def test_wilcoxon_of_all_positive_differences_is_the_exact_tail() -> None:
     same = compare_paired([1.0, 2.0], [1.0, 2.0])
     assert same.p_value == 1.0 and same.interval == (0.0, 0.0)
     assert same.describe().startswith("no difference detected (mean difference 0")
+    shares = compare_paired([0.5] * 4 + [0.75] * 4, [0.25] * 8)
+    assert shares.describe(" points", scale=100.0, pairs="cases").startswith(
+        "differs (mean difference 37.5 points, 95 % CI "
+    ) and shares.describe(" points", scale=100.0, pairs="cases").endswith("; 8 cases)")
 
 
 def test_the_bootstrap_interval_is_fixed_and_covers_the_mean() -> None:

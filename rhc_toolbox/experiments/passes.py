@@ -590,19 +590,8 @@ def _percent(x: float) -> str:
     return f"{100 * x:.0f} %"
 
 
-def _points(x: float) -> str:
-    """A difference of shares in signed percentage points (no "−0")."""
-    return f"{round(100 * x) + 0:+d}"
-
-
 def _against(contrast: PairedContrast) -> str:
-    low, high = contrast.interval
-    what = (
-        f"mean difference {_points(contrast.mean_difference)} points, 95 % CI "
-        f"{_points(low)} to {_points(high)}; Wilcoxon p = {_p(contrast.p_value)}; "
-        f"{contrast.n} cases"
-    )
-    return f"differs ({what})" if contrast.differs else f"no difference detected ({what})"
+    return contrast.describe(" points", scale=100.0, pairs="cases")
 
 
 def _intervention_row(judged: InterventionResult) -> str:

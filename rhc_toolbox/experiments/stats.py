@@ -414,12 +414,15 @@ class PairedContrast(_Judged):
         """+1 when a's mean is the higher, −1 when b's, 0 when equal."""
         return int(np.sign(self.mean_difference))
 
-    def describe(self, unit: str = "") -> str:
-        low, high = self.interval
+    def describe(self, unit: str = "", *, scale: float = 1.0, pairs: str = "paired seeds") -> str:
+        """The verdict with its numbers; the difference and interval × ``scale`` in
+        ``unit`` (e.g. shares as `` points`` with ``scale`` 100), the pairs named
+        ``pairs``."""
+        low, high = (scale * x for x in self.interval)
         what = (
-            f"mean difference {_num(self.mean_difference)}{unit}, 95 % CI "
+            f"mean difference {_num(scale * self.mean_difference)}{unit}, 95 % CI "
             f"{_num(low)}–{_num(high)}{unit}; Wilcoxon p = {_p(self.p_value)}; "
-            f"{self.n} paired seeds"
+            f"{self.n} {pairs}"
         )
         return f"differs ({what})" if self.differs else f"no difference detected ({what})"
 

@@ -380,27 +380,14 @@ def continue_branches(
         ]
     clock = wall_clock.perf_counter()
     loop, recorder = _loop_at(scenario, seed, start, end, diagnostics)
+
+    def branch(intervention: Intervention, table: SolverConfig | None) -> T:
+        return measure(_finish(loop, recorder, start, end, intervention, table, clock))
+
     return [
-        _in_child(
-            functools.partial(
-                _measured, measure, loop, recorder, start, end, intervention, table, clock
-            )
-        )
+        _in_child(functools.partial(branch, intervention, table))
         for intervention, table in zip(interventions, tables, strict=True)
     ]
-
-
-def _measured(
-    measure: Callable[[SimulationResult], T],
-    loop: ClosedLoop,
-    recorder: Recorder,
-    start: int,
-    end: int,
-    intervention: Intervention,
-    solver: SolverConfig | None,
-    clock: float,
-) -> T:
-    return measure(_finish(loop, recorder, start, end, intervention, solver, clock))
 
 
 def replay(
