@@ -16,7 +16,9 @@ At T the :class:`Intervention`, if any, is applied: another backend or other
 ``[solver]`` options for all vehicles or some; the loop then continues for the chosen
 time. Without an intervention the replay reproduces the recorded run's remainder bit
 for bit (:attr:`Replay.identical`; tested for every backend). Solve times, which are
-measured, are never compared.
+measured, are never compared. :func:`continue_branches` continues one instant under
+several interventions from a single run of the prefix, each in a forked copy of the
+process (docs/design.md says why).
 
 Examples
 --------
