@@ -122,5 +122,6 @@ nav:
       - heading-repair/report.md
       - mechanism-power/report.md
       - hull-speed/report.md
+      - safe-ablation/contrasts.md
   - Design notes: design.md
   - Changelog: changelog.md
