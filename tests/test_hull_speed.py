@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,7 @@ from rhc_toolbox.experiments.runs import CellRuns
 from rhc_toolbox.experiments.studyfile import read_study
 from rhc_toolbox.world import hull
 from rhc_toolbox.world.hull_control import steady_turn, turn_rate_envelope
+from tests.helpers import run_cli
 
 SEEDS = list(range(10))
 
@@ -110,3 +112,14 @@ def test_slowing_that_lowers_every_seeds_error_under_the_hull_is_reproduced() ->
     assert "at u_max = 2: the steady error is higher* — **reproduced**" in faster_hull
     assert "**reproduced**" not in slower_hull and "Wilcoxon p = 1" in slower_hull
     assert "at u_max = 2: more runs collide* — **not shown**" in lines[2]
+
+
+def test_the_quick_study_writes_its_envelope_table_and_findings(tmp_path: Path) -> None:
+    out = tmp_path / "hull-speed"
+    done = run_cli("study", "hull-speed", "--quick", "--quiet", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    text = (out / "report.md").read_text()
+    assert text.startswith("# hull-speed (quick): the hull's envelope and speed")
+    assert "| 2 | 1.963 | -0.349 | 0.166 |" in text  # the envelope at the paper's u_max
+    assert "- u_max = 1 m/s: breaks Eq. 24" in text
+    assert text.count("\n- *") == 6 and (out / "hull_envelope.png").stat().st_size > 0
