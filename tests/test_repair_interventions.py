@@ -18,31 +18,14 @@ from hypothesis import strategies as st
 
 from rhc_toolbox import solvers
 from rhc_toolbox.config.options import SMCPSOOptions
-from rhc_toolbox.control.problem import ProblemParameters, RHCProblem
+from rhc_toolbox.control.problem import RHCProblem
 from rhc_toolbox.errors import ScenarioError
 from rhc_toolbox.solvers.base import FleetJob, SolveStatus, solve_fleet
 from rhc_toolbox.solvers.smc_pso import SMCPSOSolver
-from tests.test_repair import SETTINGS
+from tests.test_repair import SETTINGS, params_with, standing
 
-CURRENT = np.array([0.1, 0.05])
+CURRENT = np.array([0.1, 0.05])  # test_repair.params_with's current
 MARGIN = 1e-6
-
-
-def params_with(others: np.ndarray, M: int) -> ProblemParameters:
-    dt = SETTINGS.dt
-    m = np.arange(M + 1)
-    return ProblemParameters(
-        eta0=np.zeros(3),
-        eta_d=np.column_stack([1.0 + 0.5 * dt * m, np.zeros(M + 1), np.zeros(M + 1)]),
-        u_d=np.full(M + 1, 0.5),
-        omega_d=np.zeros(M),
-        current=CURRENT,
-        others=others,
-    )
-
-
-def standing(x: float, y: float, M: int) -> np.ndarray:
-    return np.tile([x, y], (M + 1, 1))
 
 
 def problem_of(M: int) -> RHCProblem:
