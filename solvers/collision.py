@@ -26,9 +26,9 @@ With ``first_input`` (``repair_first_input``, an intervention, not the paper's A
 close first waypoint is repaired too: p¹ can only move along the measured heading ψ⁰,
 p¹(s) = p⁰ + δtV̂_c + s[cos ψ⁰, sin ψ⁰] with s = δt·u⁰, so u⁰ is re-fitted to the root of
 |p¹(s) − o¹| = d_safe + margin nearest the old s whose speed lies in Eq. 12b, and the
-segment p¹' → p² is re-fitted as above (ψ¹, u¹, ω⁰, ω¹). With a
+segment p¹' → p² is re-fitted as above (ψ¹, u¹, ω⁰, ω¹).
 
-forecast (``[forecast]``) the drift of each segment is the predicted current at the
+With a forecast (``[forecast]``) the drift of each segment is the predicted current at the
 segment's original start waypoint, not re-sampled at the moved one: the re-fit is then
 exact up to the forecast's change over the moved distance (at most d_safe).
 """
@@ -91,7 +91,7 @@ def collision_repair_function(
             close = dist < d_safe
             if m == 1:
                 if first_input:
-                    ok, apply = _repair_first(sym, s, P, psi, u, w, drift, i, margin, fit)
+                    ok = _repair_first(sym, s, P, psi, u, w, drift, i, margin, fit)
                     flag = ca.logic_or(flag, ca.logic_and(close, ca.logic_not(ok)))
                 continue  # also judged by the final check below
             side = ca.vertcat(-ca.sin(psi[m]), ca.cos(psi[m]))
@@ -142,11 +142,11 @@ def _repair_first(
     i: int,
     margin: float,
     fit: Callable[[ca.SX, ca.SX], tuple[ca.SX, ca.SX]],
-) -> tuple[ca.SX, ca.SX]:
+) -> ca.SX:
     """Move a close p¹ along the measured heading ψ⁰ out to d_safe + margin from vehicle
     ``i`` by re-fitting u⁰, then re-fit the segment to p² (``first_input``; the module
     docstring). Updates ``P``, ``psi``, ``u``, ``w`` in place (symbolically, under the
-    condition) and returns (ok, applied): ok is 0 when no root keeps Eq. 12b–c."""
+    condition) and returns ok: 0 when no root keeps Eq. 12b–c."""
     M, dt = s.horizon, s.dt
     o = sym.other(i, 1)
     dist = ca.norm_2(o - P[1])
@@ -187,4 +187,4 @@ def _repair_first(
         w[1] = ca.if_else(apply, w_1, w[1])
     else:
         psi[1] = psi[0] + dt * w[0]
-    return ok, apply
+    return ok

@@ -9,12 +9,14 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rhc_toolbox.control.problem import ProblemParameters, ProblemSettings, RHCProblem
+from rhc_toolbox.experiments.runs import CellRuns
 
 ASYMMETRIC = ProblemSettings(
     horizon=1,
@@ -162,3 +164,14 @@ def assert_one_line_error(proc: subprocess.CompletedProcess[str]) -> str:
     assert len(lines) == 1 and lines[0].startswith("rhc-toolbox: error: "), proc.stderr
     assert "Traceback" not in proc.stderr
     return lines[0]
+
+
+def hand_made_runs(cell: Any, colliding: Sequence[int], steady: Sequence[float]) -> CellRuns:
+    """A cell's runs on seeds 0..len(steady) − 1 with these steady errors; the seeds in
+    ``colliding`` with a collision event (what the paired reports read)."""
+    seeds = list(range(len(steady)))
+    summaries = tuple(
+        {"seed": k, "collision_events": [{}] if k in colliding else [], "steady_error": v}
+        for k, v in zip(seeds, steady, strict=True)
+    )
+    return CellRuns(cell, len(seeds), summaries, tuple(seeds), ())

@@ -4,23 +4,14 @@ Wilcoxon's tests, Holm over the cells — on hand-made runs whose p-values are k
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 from rhc_toolbox.experiments.contrasts import against_first, cell_label, contrast_lines, groups
 from rhc_toolbox.experiments.runs import CellRuns
 from rhc_toolbox.experiments.study_report import axes_of
 from rhc_toolbox.experiments.studyfile import read_study
-from tests.helpers import run_cli
+from tests.helpers import hand_made_runs, run_cli
 
 SEEDS = list(range(10))
-
-
-def runs(cell: Any, colliding: list[int], steady: list[float]) -> CellRuns:
-    summaries = tuple(
-        {"seed": k, "collision_events": [{}] if k in colliding else [], "steady_error": v}
-        for k, v in zip(SEEDS, steady, strict=True)
-    )
-    return CellRuns(cell, len(SEEDS), summaries, tuple(SEEDS), ())
 
 
 def test_each_cell_is_judged_against_the_first_with_holm_over_the_cells() -> None:
@@ -31,9 +22,9 @@ def test_each_cell_is_judged_against_the_first_with_holm_over_the_cells() -> Non
     first, second, third = spec.cells(quick=True)[:3]
     base = [0.5 + 0.01 * k for k in SEEDS]
     cells = [
-        runs(first, [], base),
-        runs(second, list(range(8)), [v - 0.1 - 0.001 * k for k, v in enumerate(base)]),
-        runs(third, [], base),
+        hand_made_runs(first, [], base),
+        hand_made_runs(second, list(range(8)), [v - 0.1 - 0.001 * k for k, v in enumerate(base)]),
+        hand_made_runs(third, [], base),
     ]
     lines = against_first(cells, axes_of(spec))
     assert lines[0].startswith("Each cell against **solver.clearance_weight = 1.0")
@@ -50,7 +41,7 @@ def test_fewer_than_two_shared_seeds_or_cells_give_no_contrasts() -> None:
     first = spec.cells(quick=True)[0]
     one = CellRuns(first, 1, ({"seed": 0, "collision_events": [], "steady_error": 0.1},), (0,), ())
     assert against_first([one, one], axes_of(spec)) == []
-    assert against_first([runs(first, [], [0.1] * 10)], axes_of(spec)) == []
+    assert against_first([hand_made_runs(first, [], [0.1] * 10)], axes_of(spec)) == []
 
 
 def test_a_paired_table_study_writes_its_contrasts(tmp_path: Path) -> None:
@@ -66,7 +57,7 @@ def test_with_two_axes_each_group_of_the_first_axis_has_its_own_reference() -> N
     """The links study (backend × link setting): each backend's settings against its
     own perfect links, Holm within the backend."""
     spec = read_study("links")
-    cells = [runs(c, [], [0.1 + 0.01 * k for k in SEEDS]) for c in spec.cells(quick=True)]
+    cells = [hand_made_runs(c, [], [0.1 + 0.01 * k for k in SEEDS]) for c in spec.cells(quick=True)]
     found = groups(cells, [a.paths for a in spec.axes])
     names = [{g.cell.scenario.solver.name for g in group} for group in found]
     assert all(len(n) == 1 for n in names) and len(found) == len(spec.axes[0].values)

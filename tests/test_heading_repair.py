@@ -5,7 +5,6 @@ runs whose answers are known."""
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from rhc_toolbox import load_scenario
 from rhc_toolbox.experiments.heading_repair import cell_key, findings, repair_shift
 from rhc_toolbox.experiments.runs import CellRuns
 from rhc_toolbox.experiments.studyfile import read_study
+from tests.helpers import hand_made_runs
 
 SEEDS = list(range(10))
 
@@ -58,15 +58,6 @@ def test_the_study_crosses_repair_with_both_plants_for_rhpso_at_the_hulls_bound(
     assert keys == {(p, r) for p in ("kinematic", "dynamic") for r in (True, False)}
 
 
-def runs(cell: Any, colliding: list[int], steady: list[float]) -> CellRuns:
-    """Ten runs on seeds 0–9; those in ``colliding`` with a collision event."""
-    summaries = tuple(
-        {"seed": k, "collision_events": [{}] if k in colliding else [], "steady_error": v}
-        for k, v in zip(SEEDS, steady, strict=True)
-    )
-    return CellRuns(cell, len(SEEDS), summaries, tuple(SEEDS), ())
-
-
 def test_off_lowering_the_steady_error_on_every_seed_is_reproduced_per_plant() -> None:
     """Off below on on all ten seeds: Wilcoxon's exact two-sided p = 2/2¹⁰ = 0.00195,
     Holm ×2 over the plants = 0.0039; runs colliding 0 vs 0: McNemar p = 1."""
@@ -74,7 +65,7 @@ def test_off_lowering_the_steady_error_on_every_seed_is_reproduced_per_plant() -
     cells = {cell_key(CellRuns(c, 0, (), (), ())): c for c in spec.cells(quick=True)}
     base = [0.5 + 0.01 * k for k in SEEDS]
     made = {
-        key: runs(c, [], [v - 0.4 for v in base] if not key[1] else base)
+        key: hand_made_runs(c, [], [v - 0.4 for v in base] if not key[1] else base)
         for key, c in cells.items()
     }
     lines = findings(made)
@@ -91,7 +82,7 @@ def test_off_on_one_plant_only_is_judged_per_plant() -> None:
     cells = {cell_key(CellRuns(c, 0, (), (), ())): c for c in spec.cells(quick=True)}
     base = [0.5 + 0.01 * k for k in SEEDS]
     made = {
-        key: runs(
+        key: hand_made_runs(
             c,
             [0, 1, 2] if key[1] else [],
             [v - 0.4 for v in base] if key == ("kinematic", False) else base,

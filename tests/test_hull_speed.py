@@ -7,7 +7,6 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from rhc_toolbox.experiments.runs import CellRuns
 from rhc_toolbox.experiments.studyfile import read_study
 from rhc_toolbox.world import hull
 from rhc_toolbox.world.hull_control import steady_turn, turn_rate_envelope
-from tests.helpers import run_cli
+from tests.helpers import hand_made_runs, run_cli
 
 SEEDS = list(range(10))
 
@@ -80,14 +79,6 @@ def test_the_study_crosses_backends_plants_and_speed_bounds() -> None:
     assert keys == {(b, p, u) for b in backends for p in plants for u in (2.0, 1.0)}
 
 
-def runs(cell: Any, steady: list[float]) -> CellRuns:
-    summaries = tuple(
-        {"seed": k, "collision_events": [], "steady_error": v}
-        for k, v in zip(SEEDS, steady, strict=True)
-    )
-    return CellRuns(cell, len(SEEDS), summaries, tuple(SEEDS), ())
-
-
 def test_slowing_that_lowers_every_seeds_error_under_the_hull_is_reproduced() -> None:
     """Under the hull the error at u_max = 1 is below u_max = 2's on all ten seeds for
     every backend: Wilcoxon's exact p = 2/2¹⁰ each, Holm × the backends; the hull is
@@ -102,7 +93,7 @@ def test_slowing_that_lowers_every_seeds_error_under_the_hull_is_reproduced() ->
         ("dynamic", 2.0): 3 * base + 0.7,
         ("dynamic", 1.0): base + 0.2,
     }
-    made = {key: runs(c, list(steady[key[1:]])) for key, c in cells.items()}
+    made = {key: hand_made_runs(c, [], list(steady[key[1:]])) for key, c in cells.items()}
     lines = findings(made, 2.0, 1.0)
     assert len(lines) == 6
     slower, faster_hull, slower_hull = lines[1], lines[3], lines[5]

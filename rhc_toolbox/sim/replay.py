@@ -259,27 +259,29 @@ def continue_run(
     if intervention.solver is not None or intervention.changes:
         solver = changed_solver(scenario, intervention)
     clock = wall_clock.perf_counter()
-    loop = ClosedLoop(scenario, diagnostics=diagnostics)
-    loop.reset(seed)
-    recorder = Recorder(loop, steps=end)
-    label = f"replay {scenario.name} [{loop.solver_name}]"
+    label = f"replay {scenario.name} [{scenario.solver.name}]"
     with Progress(end, label, "step", enabled=progress) as bar:
-        for _ in range(start):
-            recorder.record(loop.step())
-            bar.update()
+        loop, recorder = _loop_at(scenario, seed, start, end, diagnostics, bar.update)
         return _finish(loop, recorder, start, end, intervention, solver, clock, bar.update)
 
 
 def _loop_at(
-    scenario: Scenario, seed: int, start: int, end: int, diagnostics: bool
+    scenario: Scenario,
+    seed: int,
+    start: int,
+    end: int,
+    diagnostics: bool,
+    on_step: Callable[[], object] | None = None,
 ) -> tuple[ClosedLoop, Recorder]:
     """The closed loop of ``scenario`` with ``seed`` after its first ``start`` steps,
-    recording (for ``end`` steps in all)."""
+    recording (for ``end`` steps in all; ``on_step`` called after each)."""
     loop = ClosedLoop(scenario, diagnostics=diagnostics)
     loop.reset(seed)
     recorder = Recorder(loop, steps=end)
     for _ in range(start):
         recorder.record(loop.step())
+        if on_step is not None:
+            on_step()
     return loop, recorder
 
 
