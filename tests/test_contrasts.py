@@ -64,3 +64,25 @@ def test_with_two_axes_each_group_of_the_first_axis_has_its_own_reference() -> N
     lines = contrast_lines(cells, [a.paths for a in spec.axes])
     heads = [line for line in lines if line.startswith("Each cell against")]
     assert len(heads) == len(found)
+
+
+def test_a_paired_backends_study_writes_each_backend_against_the_first(tmp_path: Path) -> None:
+    """The ``backends`` report also writes ``contrasts.md``: one line per backend after
+    the first, both measures named with their tests."""
+    study = tmp_path / "two.toml"
+    study.write_text(
+        'name = "two"\nbase = "paper-square"\nruns = 2\nseed = 5\nreport = "backends"\n'
+        'paired = true\n\n[[axis]]\npath = "solver.name"\nvalues = ["pso", "rhpso", "cem"]\n\n'
+        '[quick]\nruns = 2\nset = { duration = 2.0, "solver.particles" = 6, '
+        '"solver.generations" = 3 }\n'
+    )
+    out = tmp_path / "two"
+    done = run_cli("study", str(study), "--quick", "--quiet", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert (out / "backends.md").is_file()
+    text = (out / "contrasts.md").read_text()
+    assert "Each cell against **solver.name = pso**" in text
+    lines = [line for line in text.splitlines() if line.startswith("- **")]
+    assert [line.split("**")[1] for line in lines] == ["solver.name = rhpso", "solver.name = cem"]
+    for line in lines:
+        assert "McNemar's exact p = " in line and "Wilcoxon p = " in line, line

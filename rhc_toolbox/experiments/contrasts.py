@@ -6,8 +6,8 @@ steady error by Wilcoxon's signed-rank test with a paired bootstrap interval
 (:mod:`rhc_toolbox.experiments.stats`), each Holm-adjusted over the group's cells. With
 one axis the reference is the study's first cell; with several, the cells are grouped by
 the first axis's value (a backend, say) and each group's first cell is its reference, so
-"each link setting against perfect links, per backend" is what is tested. The ``table``
-and ``cells`` reports write it beside ``table.md``, so an ablation's "what each
+"each link setting against perfect links, per backend" is what is tested. The ``table``,
+``cells`` and ``backends`` reports write it beside their tables, so an ablation's "what each
 ingredient buys" is a set of tests, not a reading of the table.
 """
 

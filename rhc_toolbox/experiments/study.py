@@ -553,6 +553,11 @@ REPORT_WRITERS: Mapping[str, ReportWriter] = types.MappingProxyType(
 """The reports that write ``report.md`` beside a study's tables, by ``report`` kind."""
 
 
+CONTRASTED_REPORTS = frozenset({"table", "cells", "backends"})
+"""The report kinds of a paired study that also write ``contrasts.md``
+(:func:`write_contrasts`)."""
+
+
 def write_contrasts(
     result: StudyResult, study: StudySpec, cells: Sequence[CellRuns], folder: Path
 ) -> None:
@@ -587,7 +592,7 @@ def write_report(
         return
     if result.spec.report != "paper":
         outputs = write_study_outputs(result, studies[0], root)
-        if studies[0].paired and result.spec.report in ("table", "cells"):
+        if studies[0].paired and result.spec.report in CONTRASTED_REPORTS:
             write_contrasts(result, studies[0], outputs["cells"], root)
         return
     outputs = {s.name: write_study_outputs(result, s, root / s.name) for s in studies}
