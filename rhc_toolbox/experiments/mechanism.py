@@ -790,7 +790,9 @@ def mechanism_summary(audits: Sequence[CellAudit]) -> list[str]:
         "",
         "What this does not show: the audit counts plans and events. It does not replay a "
         "solve with another first input, and it does not compare collisions with the "
-        "passes that did not collide, so it shows no cause. With "
+        "passes that did not collide, so it shows no cause: `rhc-toolbox study passes` "
+        "does both (case-control odds ratios of each exposure per pass, and counterfactual "
+        "replays of every switch-window collision under single interventions). With "
         f"{len(smc.runs)} runs per cell, smc-pso's rate of colliding runs "
         f"({_pct(smc.colliding_runs / len(smc.runs))}) is told apart (80 % power, "
         f"Fisher's exact test) only from rates {reach or 'that no cell of this size reaches'}: "
