@@ -16,7 +16,8 @@ within d_safe, so it never sees the dropped vehicles either.
 With a forecast (``[forecast]``) the predicted current is F(p^m, t) + ĉ, not ĉ alone:
 the centres stay p^0 + m δt ĉ and every radius grows by m δt·|F|max, the bound of the
 issued forecast (:meth:`rhc_toolbox.world.forecast.Forecast.bound`), passed as
-``drift_bound``; exact again.
+``drift_bound``; exact again where that bound holds (for a double-gyre forecast only
+on the gyre's domain, see :meth:`~rhc_toolbox.world.forecast.Forecast.bound`).
 
 A problem built for S < N − 1 other vehicles ("slots") holds the reachable ones in
 their original order; unused slots hold a far-away sentinel that no admissible

@@ -155,8 +155,12 @@ class Forecast:
         return float(np.nanmax(np.hypot(data.u, data.v)))
 
     def bound(self, theta: FloatArray) -> float:
-        """A bound of |F(p, t; θ)| everywhere (m/s): a·|F₀|max + σ√(2/K)Σ_k|a_k| (for
-        the exact pruning of :mod:`rhc_toolbox.control.reach`)."""
+        """A bound of |F(p, t; θ)| (m/s): a·|F₀|max + σ√(2/K)Σ_k|a_k| (for the exact
+        pruning of :mod:`rhc_toolbox.control.reach`). It holds everywhere for a vortex
+        and a grid (queries are clamped to the grid), but for a double gyre only on its
+        ``domain``: its formula continues outside, where with ε > 0 the y velocity grows
+        with |x̂| (the peak speed is a bound on the domain), so the pruning is exact only
+        while the predicted positions stay inside it."""
         top = self.config.amplitude * self.base_peak
         K = self.modes
         if K:
