@@ -86,3 +86,32 @@ def test_a_paired_backends_study_writes_each_backend_against_the_first(tmp_path:
     assert [line.split("**")[1] for line in lines] == ["solver.name = rhpso", "solver.name = cem"]
     for line in lines:
         assert "McNemar's exact p = " in line and "Wilcoxon p = " in line, line
+
+
+def test_holm_runs_over_every_tested_cell_of_the_study() -> None:
+    """hull-matched (backend × plant): each backend's hull against its Eq. 1 is one
+    test per measure, and "for every backend" is one family: a 10-seed sign-consistent
+    rise gives Wilcoxon's exact p = 2/2¹⁰ = 0.00195 per backend, × 11 by Holm = 0.021."""
+    spec = read_study("hull-matched")
+    base = [0.1 + 0.01 * k for k in SEEDS]
+    cells = [
+        hand_made_runs(c, [], [v + (0.5 if k % 2 else 0.0) for v in base])
+        for k, c in enumerate(spec.cells(quick=True))
+    ]
+    lines = contrast_lines(cells, [a.paths for a in spec.axes])
+    heads = [line for line in lines if line.startswith("Each cell against")]
+    assert len(heads) == len(spec.axes[0].values) == 11
+    assert all(h.endswith("Holm over the 11 cells of the study for each.") for h in heads)
+    tested = [line for line in lines if line.startswith("- **plant.model = dynamic**")]
+    assert len(tested) == len(heads)
+    assert all("Wilcoxon p = 0.021" in line for line in tested), tested[0]
+
+
+def test_a_single_tested_cell_has_no_correction_to_make() -> None:
+    spec = read_study("hull-matched")
+    first, second = spec.cells(quick=True)[:2]
+    base = [0.1 + 0.01 * k for k in SEEDS]
+    cells = [hand_made_runs(first, [], base), hand_made_runs(second, [], [v + 0.5 for v in base])]
+    lines = contrast_lines(cells, [a.paths for a in spec.axes])
+    assert lines[0].endswith("one cell, so no correction.")
+    assert "Wilcoxon p = 0.002" in lines[2]

@@ -169,9 +169,17 @@ def test_the_hull_speed_report_judges_each_contrast_per_backend() -> None:
         assert "McNemar's exact p = " in line or "Wilcoxon p = " in line, line
 
 
-def test_the_safe_ablation_contrasts_name_their_tests() -> None:
-    text = (ROOT / "docs" / "safe-ablation" / "contrasts.md").read_text(encoding="utf-8")
-    cells = [line for line in text.splitlines() if line.startswith("- **")]
-    assert len(cells) == 7
-    for line in cells:
-        assert "McNemar's exact p = " in line and "Wilcoxon p = " in line, line
+CONTRASTS = {"safe-ablation": 7, "hull-matched": 11}
+"""The bundled ``contrasts.md`` of each re-run paired study and its number of tested
+cells (every cell but each group's reference)."""
+
+
+def test_the_bundled_contrasts_name_their_tests() -> None:
+    for name, count in CONTRASTS.items():
+        text = (ROOT / "docs" / name / "contrasts.md").read_text(encoding="utf-8")
+        assert text.startswith(f"# {name}: every cell against the first"), name
+        cells = [line for line in text.splitlines() if line.startswith("- **")]
+        assert len(cells) == count, name
+        for line in cells:
+            assert "McNemar's exact p = " in line and "Wilcoxon p = " in line, line
+            assert any(v in line for v in ("differs", "no difference detected")), line
