@@ -2,6 +2,7 @@
 
     pip install -e ".[test,mutation]"
     python benchmarks/mutation.py                          # every group, one after the other
+    python benchmarks/mutation.py --set newer              # the modules of issue 35 only
     python benchmarks/mutation.py --groups swarm,smc       # some groups
     python benchmarks/mutation.py --report-only            # re-read the finished groups
 
@@ -182,11 +183,112 @@ GROUPS = (
         (*STABILITY_TESTS, "tests/test_oracles_metrics.py", "tests/test_oracles_formation.py"),
     ),
 )
-"""The core modules in groups, each with its selection: the modules the issue names
+"""The core modules in groups, each with its selection: the modules issue 26 names
 (:data:`CORE_MODULES`)."""
 
 CORE_MODULES = tuple(m for g in GROUPS for m in g.modules)
-"""The modules the issue names, at their import paths."""
+"""The modules issue 26 names, at their import paths."""
+
+NEWER_GROUPS = (
+    Group(
+        "sampling",
+        (
+            "rhc_toolbox/solvers/sampling.py",
+            "rhc_toolbox/solvers/mppi.py",
+            "rhc_toolbox/solvers/cem.py",
+        ),
+        ("tests/test_sampling.py", *ORACLES, "tests/test_oracles_sampling.py"),
+    ),
+    Group(
+        "safe-pso",
+        ("rhc_toolbox/solvers/safe_pso.py",),
+        (
+            "tests/test_safe_pso.py",
+            *ORACLES,
+            "tests/test_oracles_safe_pso.py",
+            *deselect("tests/test_safe_pso.py", "the_safe_ablation_study_runs_quick"),
+        ),
+    ),
+    Group(
+        "hull",
+        ("rhc_toolbox/world/hull.py", "rhc_toolbox/world/hull_control.py"),
+        (
+            "tests/test_hull.py",
+            "tests/test_hull_speed.py",
+            *ORACLES,
+            "tests/test_oracles_hull.py",
+            *deselect(
+                "tests/test_hull_speed.py", "the_quick_study_writes_its_envelope_table_and_findings"
+            ),
+        ),
+    ),
+    Group(
+        "forecast-reach",
+        ("rhc_toolbox/world/forecast.py", "rhc_toolbox/control/reach.py"),
+        (
+            "tests/test_forecast.py",
+            "tests/test_reach.py",
+            *ORACLES,
+            "tests/test_oracles_forecast.py",
+            *deselect(
+                "tests/test_forecast.py",
+                "the_forecast_study_runs_quick_with_its_figure",
+                "the_cli_refuses_a_bad_forecast_in_one_line",
+            ),
+        ),
+    ),
+    Group(
+        "links",
+        ("rhc_toolbox/sim/links.py",),
+        ("tests/test_links.py", *ORACLES, "tests/test_oracles_links.py"),
+    ),
+    Group(
+        "budget",
+        ("rhc_toolbox/experiments/budget.py",),
+        (
+            "tests/test_budget.py",
+            "tests/test_bad_input_budgets.py",
+            *ORACLES,
+            "tests/test_oracles_budget.py",
+            *deselect("tests/test_budget.py", "cli_compares_all_backends_at_budgets"),
+        ),
+    ),
+    Group(
+        "mechanism",
+        ("rhc_toolbox/experiments/mechanism.py", "rhc_toolbox/experiments/passes.py"),
+        (
+            "tests/test_mechanism.py",
+            "tests/test_passes.py",
+            *ORACLES,
+            "tests/test_oracles_mechanism.py",
+            *deselect("tests/test_mechanism.py", "the_bundled_mechanism_study_runs_quick"),
+            *deselect(
+                "tests/test_passes.py", "the_quick_passes_study_replays_its_cases_and_resumes_them"
+            ),
+        ),
+    ),
+    Group(
+        "fleet",
+        ("rhc_toolbox/sim/fleet.py",),
+        (
+            "tests/test_loop_parts.py",
+            "tests/test_fleet.py",
+            *ORACLES,
+            "tests/test_oracles_fleet.py",
+        ),
+    ),
+)
+"""The modules added since the core run (issue 35: sampling, safe-pso, the hull, the
+forecast and reach, the links, the budgets, the mechanism audit, the fleet), each with
+its lean selection: the modules' own fast tests and their oracle tests
+(``tests/test_oracles_<module>.py``), the bundled studies' quick runs left out."""
+
+NEWER_MODULES = tuple(m for g in NEWER_GROUPS for m in g.modules)
+"""The modules issue 35 names, at their import paths."""
+
+SETS = {"core": GROUPS, "newer": NEWER_GROUPS, "all": GROUPS + NEWER_GROUPS}
+"""The groups ``--set`` runs: the core modules (issue 26), the newer ones (issue 35), or
+both."""
 
 DETECTED = ("killed", "timeout", "segfault")
 """Verdicts that count as caught: a failing test, a run past mutmut's time limit, a
@@ -350,7 +452,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--groups",
-        help="comma-separated group names (default: all): " + ", ".join(g.name for g in GROUPS),
+        help="comma-separated group names (default: every group of --set): "
+        + ", ".join(g.name for g in SETS["all"]),
+    )
+    parser.add_argument(
+        "--set",
+        choices=sorted(SETS),
+        default="all",
+        help="the groups to run without --groups: core (issue 26), newer (issue 35) or all "
+        "(default: all)",
     )
     parser.add_argument(
         "--modules", help="comma-separated module paths: an ad-hoc group 'custom' with --tests"
@@ -370,7 +480,7 @@ def main(argv: list[str] | None = None) -> int:
         help="continue interrupted groups in mutation/ (mutmut skips the mutants it judged)",
     )
     args = parser.parse_args(argv)
-    known = {g.name: g for g in GROUPS}
+    known = {g.name: g for g in SETS["all"]}
     if args.modules:
         if not args.tests:
             parser.error("--modules needs --tests")
@@ -381,7 +491,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--groups: unknown {', '.join(unknown)}; known: {', '.join(known)}")
         groups = [known[n] for n in args.groups.split(",")]
     else:
-        groups = list(GROUPS)
+        groups = list(SETS[args.set])
     if not args.report_only:
         for group in groups:
             folder = STAGE / group.name

@@ -39,14 +39,21 @@ def installed_path(module: str) -> Path:
 
 def test_every_core_module_is_in_one_group_and_every_selected_test_exists() -> None:
     m = mutation()
-    modules = [x for g in m.GROUPS for x in g.modules]
+    assert m.SETS["all"] == m.GROUPS + m.NEWER_GROUPS
+    modules = [x for g in m.SETS["all"] for x in g.modules]
     assert len(modules) == len(set(modules)), "a module is mutated in two groups"
     for x in modules:
         assert installed_path(x).is_file(), x
     issue = ("problem", "collision", "smc", "swarm", "observer", "kalman", "gains", "lyapunov")
     issue += ("metrics", "formation", "currents", "fields", "runs")
     assert {Path(x).stem for x in modules} >= set(issue)
-    for group in m.GROUPS:
+    newer = ("sampling", "mppi", "cem", "safe_pso", "hull", "hull_control", "forecast", "reach")
+    newer += ("links", "budget", "mechanism", "passes", "fleet")
+    assert {Path(x).stem for x in m.NEWER_MODULES} == set(newer)
+    for group in m.NEWER_GROUPS:  # each judged by its own oracle tests, not only the core's
+        own = [t for t in group.tests if t.startswith("tests/test_oracles_")]
+        assert set(own) - set(m.ORACLES), group.name
+    for group in m.SETS["all"]:
         options = [t for t in group.tests if t.startswith("-")]
         assert set(options) <= {"--deselect"}
         for t in group.tests:
