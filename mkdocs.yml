@@ -123,6 +123,7 @@ nav:
       - mechanism-power/report.md
       - hull-speed/report.md
       - safe-ablation/contrasts.md
+      - backends/contrasts.md
       - hull/contrasts.md
       - hull-matched/contrasts.md
   - Design notes: design.md
