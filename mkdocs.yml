@@ -126,5 +126,7 @@ nav:
       - backends/contrasts.md
       - hull/contrasts.md
       - hull-matched/contrasts.md
+      - forecast-vortex/contrasts.md
+      - forecast-gyre/contrasts.md
   - Design notes: design.md
   - Changelog: changelog.md

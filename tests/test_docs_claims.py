@@ -169,7 +169,14 @@ def test_the_hull_speed_report_judges_each_contrast_per_backend() -> None:
         assert "McNemar's exact p = " in line or "Wilcoxon p = " in line, line
 
 
-CONTRASTS = {"safe-ablation": 7, "backends": 10, "hull": 11, "hull-matched": 11}
+CONTRASTS = {
+    "safe-ablation": 7,
+    "backends": 10,
+    "hull": 11,
+    "hull-matched": 11,
+    "forecast-vortex": 4,
+    "forecast-gyre": 4,
+}
 """The bundled ``contrasts.md`` of each re-run paired study and its number of tested
 cells (every cell but each group's reference)."""
 
